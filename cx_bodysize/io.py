@@ -1,0 +1,151 @@
+"""Result and model files: atomic writes, a schema tag, and validated loading.
+
+Every file is written to a temporary name in the destination folder and renamed into
+place (``os.replace`` is atomic on POSIX), so an interrupted run never leaves a
+half-written ``summary.json``: it leaves no file, or the previous one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io as _io
+import json
+import math
+import os
+import tempfile
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "write_json",
+    "read_json",
+    "write_csv",
+    "ensure_out_dir",
+    "to_jsonable",
+]
+
+#: Version of every JSON file this package writes; bumped when a field changes meaning.
+SCHEMA_VERSION = 1
+
+
+def ensure_out_dir(path: str | os.PathLike) -> Path:
+    """Create an output folder (with parents) and check that it is writable.
+
+    Raises
+    ------
+    ValueError
+        If the path exists and is not a folder, or cannot be created or written.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ValueError(f"out must be a folder, but {str(p)!r} is a file")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"cannot create output folder {str(p)!r}: {exc.strerror}") from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise ValueError(f"output folder {str(p)!r} is not writable")
+    return p
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return p
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write UTF-8 text atomically (see :func:`atomic_write_bytes`)."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Convert numpy scalars and arrays (and NaN, as null) into plain JSON values."""
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, list | tuple):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.bool_ | bool):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        x = float(obj)
+        return x if math.isfinite(x) else None
+    return obj
+
+
+def write_json(path: str | os.PathLike, data: Mapping[str, Any], *, kind: str) -> Path:
+    """Write a JSON object tagged with ``schema`` and ``kind``, atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        Destination.
+    data : mapping
+        The content; numpy values and NaN are converted (NaN becomes null).
+    kind : str
+        What the file is, e.g. ``"parallax_sweep"`` or ``"body_size_model"``.
+    """
+    payload = {"schema": SCHEMA_VERSION, "kind": kind, **to_jsonable(dict(data))}
+    return atomic_write_text(path, json.dumps(payload, indent=2, allow_nan=False) + "\n")
+
+
+def read_json(path: str | os.PathLike, *, kind: str) -> dict[str, Any]:
+    """Read a file written by :func:`write_json`, checking its schema and kind.
+
+    Raises
+    ------
+    ValueError
+        For a missing, corrupt or foreign file, naming the path and what is wrong.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"cannot read {str(p)!r}: {exc.strerror}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{str(p)!r} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    if not isinstance(data, dict) or "schema" not in data or "kind" not in data:
+        raise ValueError(f"{str(p)!r} is not a cx_bodysize file (no schema/kind fields)")
+    if data["kind"] != kind:
+        raise ValueError(f"{str(p)!r} holds a {data['kind']!r}, not a {kind!r}")
+    if data["schema"] != SCHEMA_VERSION:
+        raise ValueError(
+            f"{str(p)!r} has schema {data['schema']!r}; this version reads schema {SCHEMA_VERSION}"
+        )
+    return data
+
+
+def write_csv(
+    path: str | os.PathLike, rows: Iterable[Mapping[str, Any]], columns: Sequence[str]
+) -> Path:
+    """Write a tidy CSV (one row per observation) atomically."""
+    buf = _io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(columns), extrasaction="raise")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({c: to_jsonable(row.get(c)) for c in columns})
+    return atomic_write_text(path, buf.getvalue())

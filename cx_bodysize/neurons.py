@@ -1,0 +1,308 @@
+"""Izhikevich neurons with Brian2 units.
+
+The model (Izhikevich 2003, 2004)::
+
+    dv/dt = p2 v^2 + p1 v + p0 - u + I
+    du/dt = a (b v - u)
+    if v >= v_peak: v <- c, u <- u + d
+
+with v in mV, u and I in mV/ms. The classic model has p2 = 0.04 /(ms mV), p1 = 5 /ms,
+p0 = 140 mV/ms; the class 1 excitable preset of Izhikevich (2004, Fig. 1G) uses
+p1 = 4.1 /ms and p0 = 108 mV/ms.
+
+The paper builds its parallax network from "Izhikevich's class II" neurons: a class 2
+neuron starts firing at a non-zero frequency once its input passes a threshold, which
+makes every above-threshold neuron of layer 1 fire at a similar rate and so lets layer 2
+compare neighbours.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import brian2 as b2
+import numpy as np
+
+from cx_bodysize import engine as _engine
+
+__all__ = [
+    "IzhikevichParams",
+    "class_1",
+    "class_2",
+    "PRESETS",
+    "izhikevich_equations",
+    "make_izhikevich_group",
+    "current_clamp",
+    "published_protocol",
+]
+
+
+@dataclass(frozen=True)
+class IzhikevichParams:
+    """Parameters of one Izhikevich neuron type.
+
+    Attributes
+    ----------
+    a : float, 1/ms
+        Recovery rate of u.
+    b : float, 1/ms
+        Sensitivity of u to v (u is in mV/ms, so b carries 1/ms).
+    c_mV : float, mV
+        Reset value of v after a spike.
+    d : float, mV/ms
+        Increment of u after a spike.
+    v0_mV : float, mV
+        Initial membrane potential; u starts at ``b * v0``.
+    bias : float, mV/ms
+        Constant input added to I (the published protocols' resting current).
+    p2 : float, 1/(ms mV)
+        Quadratic coefficient (0.04 in the classic model).
+    p1 : float, 1/ms
+        Linear coefficient (5 classic, 4.1 for class 1 of Izhikevich 2004).
+    p0 : float, mV/ms
+        Constant coefficient (140 classic, 108 for class 1 of Izhikevich 2004).
+    v_peak_mV : float, mV
+        Spike cut-off.
+    """
+
+    a: float
+    b: float
+    c_mV: float
+    d: float
+    v0_mV: float
+    bias: float = 0.0
+    p2: float = 0.04
+    p1: float = 5.0
+    p0: float = 140.0
+    v_peak_mV: float = 30.0
+    name: str = "izhikevich"
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            if f.name == "name":
+                continue
+            value = getattr(self, f.name)
+            if not isinstance(value, int | float) or not math.isfinite(value):
+                raise ValueError(f"IzhikevichParams.{f.name} must be a finite number, got {value!r}")
+        if self.a <= 0:
+            raise ValueError(f"IzhikevichParams.a must be > 0 (1/ms), got a={self.a!r}")
+        if self.p2 <= 0:
+            raise ValueError(f"IzhikevichParams.p2 must be > 0, got p2={self.p2!r}")
+        if self.c_mV >= self.v_peak_mV:
+            raise ValueError(
+                f"IzhikevichParams.c_mV must be below v_peak_mV={self.v_peak_mV!r}, got {self.c_mV!r}"
+            )
+
+    @property
+    def u0(self) -> float:
+        """Initial recovery variable, ``b * v0`` in mV/ms."""
+        return self.b * self.v0_mV
+
+
+#: Class 1 excitable [Izhikevich 2004, Fig. 1G]: fires at an arbitrarily low rate.
+class_1 = IzhikevichParams(
+    a=0.02, b=-0.1, c_mV=-55.0, d=6.0, v0_mV=-60.0, bias=0.0, p1=4.1, p0=108.0, name="class_1"
+)
+#: Class 2 excitable [Izhikevich 2004, Fig. 1H]: starts firing at a non-zero rate.
+class_2 = IzhikevichParams(
+    a=0.2, b=0.26, c_mV=-65.0, d=0.0, v0_mV=-64.0, bias=-0.5, name="class_2"
+)
+PRESETS: dict[str, IzhikevichParams] = {"class_1": class_1, "class_2": class_2}
+
+
+def _resolve(preset: IzhikevichParams | str) -> IzhikevichParams:
+    if isinstance(preset, IzhikevichParams):
+        return preset
+    try:
+        return PRESETS[preset]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"preset must be an IzhikevichParams or one of {sorted(PRESETS)}, got {preset!r}"
+        ) from None
+
+
+def izhikevich_equations(extra_current: str = "", *, clamp_when_refractory: bool = False) -> str:
+    """Brian2 equations of the Izhikevich model, with units.
+
+    Parameters
+    ----------
+    extra_current : str
+        An expression (in volt/second) added to the input, e.g. ``"+ I_syn"``; the names it
+        uses must be defined by further equations or namespaces.
+    clamp_when_refractory : bool
+        Hold v during a refractory period (Brian2's ``(unless refractory)`` flag).
+
+    Returns
+    -------
+    str
+        Equations with per-neuron parameters ``a, b, c, d, p0, p1, p2, I_bias`` and the
+        external input ``I`` (volt/second, i.e. mV/ms), so one group can hold mixed types.
+    """
+    flag = " (unless refractory)" if clamp_when_refractory else ""
+    return f"""
+    dv/dt = p2*v**2 + p1*v + p0 - u + I + I_bias {extra_current} : volt{flag}
+    du/dt = a*(b*v - u) : volt/second
+    I : volt/second
+    I_bias : volt/second
+    a : 1/second (constant)
+    b : 1/second (constant)
+    c : volt (constant)
+    d : volt/second (constant)
+    p0 : volt/second (constant)
+    p1 : 1/second (constant)
+    p2 : 1/second/volt (constant)
+    v_peak : volt (constant)
+    """
+
+
+def set_izhikevich_params(group: b2.NeuronGroup, params: IzhikevichParams) -> None:
+    """Write ``params`` into a group built from :func:`izhikevich_equations`, and reset it."""
+    mV, ms = b2.mV, b2.ms
+    group.a = params.a / ms
+    group.b = params.b / ms
+    group.c = params.c_mV * mV
+    group.d = params.d * mV / ms
+    group.p0 = params.p0 * mV / ms
+    group.p1 = params.p1 / ms
+    group.p2 = params.p2 / ms / mV
+    group.v_peak = params.v_peak_mV * mV
+    group.I_bias = params.bias * mV / ms
+    group.v = params.v0_mV * mV
+    group.u = params.u0 * mV / ms
+
+
+def make_izhikevich_group(
+    n: int,
+    preset: IzhikevichParams | str = "class_2",
+    *,
+    extra_equations: str = "",
+    extra_current: str = "",
+    name: str | None = None,
+    method: str = "euler",
+    clock: b2.Clock | None = None,
+    refractory: b2.Quantity | None = None,
+    codeobj_class: type | None = None,
+) -> b2.NeuronGroup:
+    """Build a NeuronGroup of ``n`` Izhikevich neurons.
+
+    Parameters
+    ----------
+    n : int, >= 1
+        Number of neurons.
+    preset : IzhikevichParams or {"class_1", "class_2"}
+        Neuron type.
+    extra_equations : str
+        Further equations (e.g. synaptic currents) appended to the model.
+    extra_current : str
+        Expression added to dv/dt, e.g. ``"+ I_syn"``.
+    name : str, optional
+        Brian2 name of the group.
+    method : str
+        Integration method; the published protocols use forward Euler.
+    clock : brian2.Clock, optional
+        The group's clock; default Brian2's default clock. Give a named clock shared by
+        the whole network: Brian2's compiled code carries the clock's name, so a fixed
+        name lets the compiled code be reused from Brian2's cache.
+    refractory : Quantity, optional
+        Refractory period during which v is held (None: no refractoriness).
+    codeobj_class : type, optional
+        Brian2 code-object class, from :func:`cx_bodysize.engine.codeobj_class`.
+
+    Returns
+    -------
+    brian2.NeuronGroup
+        With state variables ``v`` (mV) and ``u`` (mV/ms) initialised to the preset.
+    """
+    if not isinstance(n, int | np.integer) or n < 1:
+        raise ValueError(f"n must be a positive integer, got n={n!r}")
+    params = _resolve(preset)
+    kwargs: dict = {} if clock is None else {"clock": clock}
+    if name is not None:
+        kwargs["name"] = name
+    if refractory is not None:
+        kwargs["refractory"] = refractory
+    if codeobj_class is not None:
+        kwargs["codeobj_class"] = codeobj_class
+    group = b2.NeuronGroup(
+        int(n),
+        izhikevich_equations(extra_current, clamp_when_refractory=refractory is not None)
+        + extra_equations,
+        threshold="v >= v_peak",
+        reset="v = c; u = u + d",
+        method=method,
+        **kwargs,
+    )
+    set_izhikevich_params(group, params)
+    return group
+
+
+def current_clamp(
+    preset: IzhikevichParams | str,
+    current: Callable[[np.ndarray], np.ndarray | float],
+    duration_ms: float,
+    dt_ms: float = 0.25,
+    *,
+    engine: str | None = "numpy",
+) -> np.ndarray:
+    """Inject a current into one neuron and return its spike times.
+
+    Parameters
+    ----------
+    preset : IzhikevichParams or {"class_1", "class_2"}
+        Neuron type; its ``bias`` is added to the injected current.
+    current : callable
+        ``current(t_ms)`` gives the input in mV/ms for an array of times in ms.
+    duration_ms : float, ms, > 0
+        Length of the recording.
+    dt_ms : float, ms, > 0
+        Euler step (the published protocols use 0.25 ms).
+    engine : {"auto", "numpy", "cython"}
+        How Brian2 runs it (:mod:`cx_bodysize.engine`); numpy needs no compiler and is
+        fast enough for one neuron.
+
+    Returns
+    -------
+    ndarray of float, ms
+        Spike times.
+    """
+    for nm, val in (("duration_ms", duration_ms), ("dt_ms", dt_ms)):
+        if not isinstance(val, int | float) or not math.isfinite(val) or val <= 0:
+            raise ValueError(f"{nm} must be a positive finite number of ms, got {nm}={val!r}")
+    if dt_ms > duration_ms:
+        raise ValueError(f"dt_ms={dt_ms!r} exceeds duration_ms={duration_ms!r}")
+    if not callable(current):
+        raise ValueError(f"current must be a callable of t in ms, got current={current!r}")
+    params = _resolve(preset)
+    n_steps = int(round(duration_ms / dt_ms))
+    t = np.arange(n_steps) * dt_ms
+    values = np.broadcast_to(np.asarray(current(t), dtype=float), t.shape).copy()
+    if not np.all(np.isfinite(values)):
+        raise ValueError("current(t) returned non-finite values")
+    dt = dt_ms * b2.ms
+    stim = b2.TimedArray(values * b2.mV / b2.ms, dt=dt)
+    cls = _engine.codeobj_class(engine)
+    clock = b2.Clock(dt, name="clamp_clock")
+    group = make_izhikevich_group(
+        1, params, extra_current="+ stim(t)", clock=clock, codeobj_class=cls, name="clamp"
+    )
+    mon = b2.SpikeMonitor(group, codeobj_class=cls, name="clamp_spikes")
+    net = b2.Network(group, mon)
+    net.run(n_steps * dt, namespace={"stim": stim})
+    return np.asarray(mon.t / b2.ms, dtype=float)
+
+
+def published_protocol(preset: IzhikevichParams | str) -> Callable[[np.ndarray], np.ndarray]:
+    """The ramp of Izhikevich (2004) for a preset, as a callable of t in ms.
+
+    Class 2 (Fig. 1H): the bias of -0.5 mV/ms until 30 ms, then ramping by 0.015 mV/ms
+    per ms (the bias is already in the preset, so the callable gives only the ramp).
+    Class 1 (Fig. 1G): 0.075 (t - 30) mV/ms after 30 ms.
+    """
+    params = _resolve(preset)
+    slope = {"class_1": 0.075, "class_2": 0.015}.get(params.name)
+    if slope is None:
+        raise ValueError(f"no published protocol for preset {params.name!r}")
+    return lambda t: slope * np.clip(np.asarray(t, dtype=float) - 30.0, 0.0, None)

@@ -1,0 +1,485 @@
+"""Protocerebral bridge: the parallax distance network (Section III of the paper).
+
+Two layers of N class-2 Izhikevich neurons turn a pair of parallax angles (alpha at t1,
+beta at t2) into the index of one winning layer-2 neuron, whose gain G_i brackets the
+distance k = D/E of Eq. 1.
+
+Layer 1
+    At t1 the visual afferent inhibits every layer-1 neuron with gain sin(alpha); at t2 it
+    excites neuron i with gain G_i sin(beta - alpha), where G_i = 0.05 (i - 1) + 1 (Eq. 2).
+    Neuron i is driven past threshold exactly when G_i sin(beta - alpha) > sin(alpha),
+    that is when G_i > k: the array splits into a silent low part and a firing high part.
+Layer 2
+    Neuron j gets W_exc = 2 from layer-1 neuron j and W_inh = -1 from layer-1 neurons
+    j - 1 and j + 1, so only the neuron at the boundary of layer-1 activity has a net
+    positive drive (2 - 1); inside the firing part the drive cancels (2 - 1 - 1) and in
+    the silent part it is absent. The last neuron has no neighbour j + 1, so the paper
+    gives it W_inh = -3 from layer-1 neuron N - 1 (2 - 3 < 0). Adjacent layer-2 neurons
+    also inhibit each other with -1, which makes the first to fire the only one.
+Decoding
+    The winner w (1-based) marks G_{w-1} < k < G_w, so k is decoded as G_w - step/2.
+    w = 1 means k < G_1 and no winner means k > G_N: both are out of range, k = NaN.
+
+See ``docs/model.md`` for how the paper's relative weights map onto currents, and why.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
+
+import brian2 as b2
+import numpy as np
+
+from cx_bodysize import engine as _engine
+from cx_bodysize.geometry import parallax_ratio, validate_angles
+from cx_bodysize.neurons import IzhikevichParams, class_2, make_izhikevich_group
+
+__all__ = [
+    "ParallaxParams",
+    "ParallaxEstimate",
+    "ParallaxBatch",
+    "ParallaxNetwork",
+    "validate_angle_arrays",
+]
+
+
+@dataclass(frozen=True)
+class ParallaxParams:
+    """Parameters of the parallax distance network.
+
+    The paper fixes N, the gains and the relative weights; the current scales are ours,
+    chosen by measured decoding accuracy (``docs/model.md``, "From weights to currents").
+
+    Attributes
+    ----------
+    n : int
+        N, neurons per layer (paper: 90).
+    gain_offset : float
+        G_1, the first neuron's gain (Eq. 2: 1).
+    gain_step : float
+        Increment of G_i per neuron (Eq. 2: 0.05). The network resolves k from G_1 to G_N.
+    w_exc : float
+        W_exc, layer-1 neuron j -> layer-2 neuron j (paper: 2).
+    w_inh : float
+        W_inh, layer-1 neurons j -+ 1 -> layer-2 neuron j (paper: -1).
+    w_inh_last : float
+        Layer-1 neuron N - 1 -> layer-2 neuron N (paper: -3).
+    w_lateral : float
+        Adjacent layer-2 neurons, both ways (paper: "the same weights", -1).
+    input_scale : float, mV/ms
+        Current of the visual afferent per unit of gain: the inhibition at t1 is
+        ``input_scale * sin(alpha)``, the excitation at t2 ``input_scale * G_i sin(beta-alpha)``.
+    layer1_offset : float, mV/ms
+        Added to the class-2 bias (-0.5 mV/ms) of layer 1.
+    weight_unit : float, mV/ms
+        Synaptic current per unit of weight (one spike through W_exc = 2 adds 2 units).
+    tau_syn_ms : float, ms
+        Decay of the layer-2 synaptic current.
+    tau_in_ms : float, ms
+        Rise time of each visual afferent current after its onset.
+    t1_ms, t2_ms : float, ms
+        Onsets of the inhibitory (alpha) and excitatory (beta) afferents.
+    window_ms : float, ms
+        Length of one decision; layer-1 neurons fire at most once in it.
+    dt_ms : float, ms
+        Euler time step.
+    neuron : IzhikevichParams
+        Neuron type of both layers (the paper: Izhikevich class II).
+    """
+
+    n: int = 90  # N
+    gain_offset: float = 1.0  # G_1
+    gain_step: float = 0.05  # G_{i+1} - G_i
+    w_exc: float = 2.0  # W_exc
+    w_inh: float = -1.0  # W_inh
+    w_inh_last: float = -3.0  # W_inh on the last layer-2 neuron
+    w_lateral: float = -1.0  # layer-2 mutual inhibition
+    input_scale: float = 100.0  # mV/ms per unit gain
+    layer1_offset: float = 0.25  # mV/ms
+    weight_unit: float = 1.0  # mV/ms per unit weight
+    tau_syn_ms: float = 100.0  # ms
+    tau_in_ms: float = 1.0  # ms
+    t1_ms: float = 2.0  # ms
+    t2_ms: float = 4.0  # ms
+    window_ms: float = 50.0  # ms
+    dt_ms: float = 0.1  # ms
+    neuron: IzhikevichParams = field(default=class_2)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n, bool) or not isinstance(self.n, int | np.integer) or self.n < 3:
+            raise ValueError(f"ParallaxParams.n must be an integer >= 3, got n={self.n!r}")
+        for f in fields(self):
+            if f.name in ("n", "neuron"):
+                continue
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise ValueError(f"ParallaxParams.{f.name} must be a finite number, got {value!r}")
+        for name in ("gain_offset", "gain_step", "input_scale", "weight_unit", "tau_syn_ms",
+                     "tau_in_ms", "window_ms", "dt_ms"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"ParallaxParams.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.w_exc <= 0:
+            raise ValueError(f"ParallaxParams.w_exc must be > 0 (excitatory), got {self.w_exc!r}")
+        for name in ("w_inh", "w_inh_last", "w_lateral"):
+            if getattr(self, name) > 0:
+                raise ValueError(f"ParallaxParams.{name} must be <= 0 (inhibitory), got {getattr(self, name)!r}")
+        if not 0 <= self.t1_ms <= self.t2_ms < self.window_ms:
+            raise ValueError(
+                "ParallaxParams needs 0 <= t1_ms <= t2_ms < window_ms, got "
+                f"t1_ms={self.t1_ms!r}, t2_ms={self.t2_ms!r}, window_ms={self.window_ms!r}"
+            )
+        if self.dt_ms > self.tau_in_ms:
+            raise ValueError(f"ParallaxParams.dt_ms={self.dt_ms!r} exceeds tau_in_ms={self.tau_in_ms!r}")
+        if not isinstance(self.neuron, IzhikevichParams):
+            raise ValueError(f"ParallaxParams.neuron must be IzhikevichParams, got {self.neuron!r}")
+
+    @property
+    def gains(self) -> np.ndarray:
+        """G_i for i = 1..N (Eq. 2), shape (N,)."""
+        return self.gain_offset + self.gain_step * np.arange(self.n)
+
+    @property
+    def k_min(self) -> float:
+        """Smallest resolvable k, G_1."""
+        return float(self.gain_offset)
+
+    @property
+    def k_max(self) -> float:
+        """Largest resolvable k, G_N."""
+        return float(self.gains[-1])
+
+    def decode(self, winner: np.ndarray | int | None) -> np.ndarray | float:
+        """k from a 0-based layer-2 winner index (-1 or None: no winner).
+
+        Winner index w (0-based) means G_{w-1} < k < G_w, decoded as the midpoint
+        G_w - step/2; w = 0 (k < G_1) and no winner (k > G_N) give NaN.
+        """
+        if winner is None:
+            return math.nan
+        w = np.asarray(winner)
+        g = self.gains
+        out = np.where(w >= 1, g[np.clip(w, 0, self.n - 1)] - self.gain_step / 2, np.nan)
+        return float(out) if out.ndim == 0 else out
+
+
+def connectivity(params: ParallaxParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Layer-1 -> layer-2 synapses of one network: (pre, post, weight), 0-based."""
+    n = params.n
+    j = np.arange(n)
+    pre = [j, j[1:] - 1, j[:-1] + 1]
+    post = [j, j[1:], j[:-1]]
+    w = [np.full(n, params.w_exc), np.full(n - 1, params.w_inh), np.full(n - 1, params.w_inh)]
+    pre, post, w = np.concatenate(pre), np.concatenate(post), np.concatenate(w)
+    # The last layer-2 neuron has no neighbour N+1; its inhibition from N-1 is -3.
+    w[(pre == n - 2) & (post == n - 1)] = params.w_inh_last
+    return pre, post, w
+
+
+@dataclass(frozen=True)
+class ParallaxEstimate:
+    """One distance estimate.
+
+    Attributes
+    ----------
+    alpha, beta : float, rad
+        The inputs.
+    k : float
+        Decoded D/E, NaN when out of range.
+    k_eq1 : float
+        Eq. 1's exact value, for comparison.
+    winner : int or None
+        0-based index of the winning layer-2 neuron (the first to fire), None if none fired.
+    in_range : bool
+        Whether k was resolved (G_1 < k < G_N).
+    n_winners : int
+        Number of distinct layer-2 neurons that fired (1 for a clean winner-takes-all).
+    layer1_spikes, layer2_spikes : tuple of ndarray
+        (neuron indices, spike times in ms) of each layer.
+    """
+
+    alpha: float
+    beta: float
+    k: float
+    k_eq1: float
+    winner: int | None
+    in_range: bool
+    n_winners: int
+    layer1_spikes: tuple[np.ndarray, np.ndarray]
+    layer2_spikes: tuple[np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True)
+class ParallaxBatch:
+    """Many estimates from one network run; arrays of shape (n,).
+
+    Attributes
+    ----------
+    k : ndarray of float
+        Decoded D/E, NaN where out of range.
+    winner : ndarray of int
+        0-based winner index, -1 where no layer-2 neuron fired.
+    n_winners : ndarray of int
+        Distinct layer-2 neurons that fired.
+    winner_time_ms : ndarray of float, ms
+        Time of the winner's first spike, NaN where none.
+    """
+
+    k: np.ndarray
+    winner: np.ndarray
+    n_winners: np.ndarray
+    winner_time_ms: np.ndarray
+
+    @property
+    def in_range(self) -> np.ndarray:
+        """Whether each k was resolved."""
+        return np.isfinite(self.k)
+
+
+def validate_angle_arrays(alphas: Sequence[float], betas: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Check arrays of parallax angles; ValueError names the first bad element."""
+    a = np.asarray(alphas, dtype=float).ravel()
+    b = np.asarray(betas, dtype=float).ravel()
+    if a.shape != b.shape:
+        raise ValueError(f"alphas and betas must have one length, got {a.size} and {b.size}")
+    if a.size == 0:
+        raise ValueError("alphas and betas are empty")
+    bad = ~(np.isfinite(a) & np.isfinite(b) & (a > 0) & (a < np.pi) & (b > 0) & (b < np.pi) & (b > a))
+    if bad.any():
+        i = int(np.argmax(bad))
+        try:
+            validate_angles(a[i], b[i])
+        except ValueError as exc:
+            raise ValueError(f"element {i}: {exc}") from None
+    return a, b
+
+
+class _Built:
+    """One built Brian2 network for a batch of ``batch`` estimates."""
+
+    def __init__(self, params: ParallaxParams, batch: int, cls: type) -> None:
+        p, n = params, params.n
+        ms, mV = b2.ms, b2.mV
+        # One clock with a fixed name: Brian2's generated code names the clock, so fixed
+        # names let every network of this shape reuse the compiled code from the cache.
+        clock = b2.Clock(p.dt_ms * ms, name="pb_clock")
+        self.batch = batch
+        namespace = {
+            "t1": p.t1_ms * ms,
+            "t2": p.t2_ms * ms,
+            "tau_in": p.tau_in_ms * ms,
+            "input_scale": p.input_scale * mV / ms,
+            "tau_syn": p.tau_syn_ms * ms,
+            "weight_unit": p.weight_unit * mV / ms,
+        }
+        # Visual afferents: inhibition from t1 with gain sin(alpha), excitation from t2
+        # with gain G_i sin(beta - alpha); each current rises with time constant tau_in.
+        l1_eqs = """
+        I_vis = input_scale*(g_exc*on_exc - g_inh*on_inh) : volt/second
+        on_inh = int(t >= t1)*(1 - exp(-(t - t1)/tau_in)) : 1 (shared)
+        on_exc = int(t >= t2)*(1 - exp(-(t - t2)/tau_in)) : 1 (shared)
+        g_inh : 1
+        g_exc : 1
+        """
+        # Layer 1 fires at most once per decision: it reports a binary code, above or
+        # below the boundary, which layer 2 compares between neighbours.
+        self.l1 = make_izhikevich_group(
+            n * batch, p.neuron, extra_equations=l1_eqs, extra_current="+ I_vis",
+            clock=clock, refractory=2 * p.window_ms * ms, codeobj_class=cls, name="pb_layer1",
+        )
+        self.l1.namespace.update(namespace)
+        self.l1.I_bias = (p.neuron.bias + p.layer1_offset) * mV / ms
+        l2_eqs = "dI_syn/dt = -I_syn/tau_syn : volt/second\n"
+        self.l2 = make_izhikevich_group(
+            n * batch, p.neuron, extra_equations=l2_eqs, extra_current="+ I_syn",
+            clock=clock, codeobj_class=cls, name="pb_layer2",
+        )
+        self.l2.namespace.update(namespace)
+        offsets = (np.arange(batch) * n)[:, None]
+        pre, post, w = connectivity(p)
+        self.s12 = b2.Synapses(
+            self.l1, self.l2, model="w : 1", on_pre="I_syn_post += w*weight_unit",
+            clock=clock, codeobj_class=cls, namespace=namespace, name="pb_l1_l2",
+        )
+        self.s12.connect(i=(offsets + pre).ravel(), j=(offsets + post).ravel())
+        self.s12.w = np.tile(w, batch)
+        j = np.arange(n - 1)
+        lat_pre = np.concatenate([j, j + 1])
+        lat_post = np.concatenate([j + 1, j])
+        self.s22 = b2.Synapses(
+            self.l2, self.l2, model="w : 1", on_pre="I_syn_post += w*weight_unit",
+            clock=clock, codeobj_class=cls, namespace=namespace, name="pb_l2_l2",
+        )
+        self.s22.connect(i=(offsets + lat_pre).ravel(), j=(offsets + lat_post).ravel())
+        self.s22.w = p.w_lateral
+        self.m1 = b2.SpikeMonitor(self.l1, codeobj_class=cls, name="pb_spikes1")
+        self.m2 = b2.SpikeMonitor(self.l2, codeobj_class=cls, name="pb_spikes2")
+        self.net = b2.Network(self.l1, self.l2, self.s12, self.s22, self.m1, self.m2)
+        self.duration = p.window_ms * ms
+        self.net.store("init")
+        self.gains = p.gains
+
+    def run(self, alphas: np.ndarray, betas: np.ndarray) -> None:
+        """Reset and run one decision window for ``batch`` estimates (already validated)."""
+        self.net.restore("init")
+        self.l1.g_inh = np.repeat(np.sin(alphas), len(self.gains))
+        self.l1.g_exc = (np.sin(betas - alphas)[:, None] * self.gains[None, :]).ravel()
+        self.net.run(self.duration)
+
+
+def _first_spikes(indices: np.ndarray, times_ms: np.ndarray, n: int, batch: int):
+    """Per estimate: the first layer-2 spike's local index and time, and distinct firers."""
+    winner = np.full(batch, -1, dtype=int)
+    t_win = np.full(batch, np.nan)
+    n_win = np.zeros(batch, dtype=int)
+    if indices.size:
+        block, local = np.divmod(indices, n)
+        order = np.lexsort((local, times_ms, block))  # by block, then time, then index
+        block_s = block[order]
+        first = np.ones(order.size, dtype=bool)
+        first[1:] = block_s[1:] != block_s[:-1]
+        winner[block_s[first]] = local[order][first]
+        t_win[block_s[first]] = times_ms[order][first]
+        pairs = np.unique(indices)
+        n_win[:] = np.bincount(pairs // n, minlength=batch)
+    return winner, t_win, n_win
+
+
+class ParallaxNetwork:
+    """The PB parallax distance network (Eq. 1, 2) as a Brian2 network.
+
+    Parameters
+    ----------
+    params : ParallaxParams
+        Network parameters; the defaults are the paper's (N = 90, G_i = 0.05 (i-1) + 1).
+    engine : {"auto", "numpy", "cython"}, optional
+        How Brian2 runs it (:mod:`cx_bodysize.engine`).
+    max_chunk : int
+        Largest number of estimates simulated in one network run by :meth:`estimate_batch`.
+
+    Notes
+    -----
+    Networks are built once per batch size and reused with ``store()``/``restore()``;
+    Brian2's global preferences and clock are never changed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> net = ParallaxNetwork()
+    >>> est = net.estimate(np.radians(40), np.radians(52))
+    >>> round(est.k, 2), round(est.k_eq1, 2)  # doctest: +SKIP
+    (3.08, 3.09)
+    """
+
+    _CACHE_SIZE = 4
+
+    def __init__(
+        self, params: ParallaxParams | None = None, *, engine: str | None = None, max_chunk: int = 2000
+    ) -> None:
+        self.params = ParallaxParams() if params is None else params
+        if not isinstance(self.params, ParallaxParams):
+            raise ValueError(f"params must be ParallaxParams, got {params!r}")
+        if not isinstance(max_chunk, int) or max_chunk < 1:
+            raise ValueError(f"max_chunk must be a positive integer, got max_chunk={max_chunk!r}")
+        self.engine = _engine.resolve_engine(engine)
+        self.max_chunk = max_chunk
+        self._cls = _engine.codeobj_class(self.engine)
+        self._built: OrderedDict[int, _Built] = OrderedDict()
+
+    def __repr__(self) -> str:
+        p = self.params
+        return f"ParallaxNetwork(N={p.n}, k in [{p.k_min:g}, {p.k_max:g}], engine={self.engine!r})"
+
+    def _network(self, batch: int) -> _Built:
+        built = self._built.get(batch)
+        if built is None:
+            built = _Built(self.params, batch, self._cls)
+            self._built[batch] = built
+            while len(self._built) > self._CACHE_SIZE:
+                self._built.popitem(last=False)
+        else:
+            self._built.move_to_end(batch)
+        return built
+
+    def estimate(self, alpha: float, beta: float) -> ParallaxEstimate:
+        """Estimate k = D/E from one pair of angles.
+
+        Parameters
+        ----------
+        alpha : float, rad, in (0, pi)
+            Angle at t1 from the displacement direction.
+        beta : float, rad, in (alpha, pi)
+            Angle at t2 from the displacement direction.
+
+        Returns
+        -------
+        ParallaxEstimate
+            The decoded k (NaN when out of range), the winner and both layers' spikes.
+        """
+        a, b = validate_angles(alpha, beta)
+        built = self._network(1)
+        built.run(np.array([a]), np.array([b]))
+        n = self.params.n
+        i2, t2 = np.asarray(built.m2.i[:], dtype=int), np.asarray(built.m2.t[:] / b2.ms)
+        winner, _, n_win = _first_spikes(i2, t2, n, 1)
+        w = None if winner[0] < 0 else int(winner[0])
+        k = self.params.decode(w)
+        return ParallaxEstimate(
+            alpha=a,
+            beta=b,
+            k=float(k),
+            k_eq1=parallax_ratio(a, b),
+            winner=w,
+            in_range=bool(np.isfinite(k)),
+            n_winners=int(n_win[0]),
+            layer1_spikes=(np.asarray(built.m1.i[:], dtype=int), np.asarray(built.m1.t[:] / b2.ms)),
+            layer2_spikes=(i2, t2),
+        )
+
+    def run_batch(self, alphas: Sequence[float], betas: Sequence[float]) -> ParallaxBatch:
+        """Evaluate many estimates, each in its own copy of the network, in few runs.
+
+        The estimates are split into equal chunks of at most ``max_chunk``; each chunk is
+        one Brian2 run of a network holding a copy of both layers per estimate.
+
+        Parameters
+        ----------
+        alphas, betas : array_like of float, rad, shape (n,)
+            Angle pairs, each valid as for :meth:`estimate`.
+        """
+        a, b = validate_angle_arrays(alphas, betas)
+        total = a.size
+        n_chunks = -(-total // self.max_chunk)
+        size = -(-total // n_chunks)
+        n = self.params.n
+        winner = np.empty(total, dtype=int)
+        t_win = np.empty(total)
+        n_win = np.empty(total, dtype=int)
+        built = self._network(size)
+        for c in range(n_chunks):
+            lo, hi = c * size, min((c + 1) * size, total)
+            ca, cb = a[lo:hi], b[lo:hi]
+            if hi - lo < size:  # pad the last chunk with copies of its first element
+                pad = size - (hi - lo)
+                ca = np.concatenate([ca, np.repeat(ca[:1], pad)])
+                cb = np.concatenate([cb, np.repeat(cb[:1], pad)])
+            built.run(ca, cb)
+            w, t, m = _first_spikes(
+                np.asarray(built.m2.i[:], dtype=int), np.asarray(built.m2.t[:] / b2.ms), n, size
+            )
+            winner[lo:hi], t_win[lo:hi], n_win[lo:hi] = w[: hi - lo], t[: hi - lo], m[: hi - lo]
+        return ParallaxBatch(
+            k=np.asarray(self.params.decode(winner), dtype=float),
+            winner=winner,
+            n_winners=n_win,
+            winner_time_ms=t_win,
+        )
+
+    def estimate_batch(self, alphas: Sequence[float], betas: Sequence[float]) -> np.ndarray:
+        """Decoded k for many angle pairs (NaN where out of range), shape (n,).
+
+        See :meth:`run_batch` for the winners and their timing.
+        """
+        return self.run_batch(alphas, betas).k

@@ -1,0 +1,123 @@
+"""Plot helpers in the style of brian2tools: ``ax=None``, return the Axes, never mutate inputs.
+
+Only matplotlib's object API is used; the caller chooses the backend (tests use Agg).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = [
+    "new_figure",
+    "save_figure",
+    "plot_raster",
+    "plot_parallax_raster",
+    "plot_parallax_accuracy",
+]
+
+
+def new_figure(**kw):
+    """A new (figure, axes) pair that is not registered with pyplot's global state.
+
+    Works under any backend, so experiments can draw from scripts, tests and notebooks
+    without selecting a backend themselves.
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(**kw)
+    return fig, fig.add_subplot()
+
+
+def save_figure(fig, path, *, dpi: int = 110):
+    """Save a figure as PNG atomically (a temporary file, then a rename)."""
+    import io
+
+    from cx_bodysize.io import atomic_write_bytes
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+def _axes(ax):
+    if ax is None:
+        import matplotlib.pyplot as plt
+
+        _, ax = plt.subplots()
+    return ax
+
+
+def plot_raster(indices: Sequence[int], times: Sequence[float], *, ax=None, **kw):
+    """Spike raster: one dot per spike.
+
+    Parameters
+    ----------
+    indices : array_like of int, shape (n_spikes,)
+        Neuron index of each spike.
+    times : array_like of float, ms, shape (n_spikes,)
+        Spike times in ms.
+    ax : matplotlib Axes, optional
+        Where to draw; a new figure if None.
+    **kw
+        Passed to ``ax.scatter`` (default: small black dots).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
+    i = np.asarray(indices)
+    t = np.asarray(times, dtype=float)
+    if i.shape != t.shape:
+        raise ValueError(f"indices and times must have one shape, got {i.shape} and {t.shape}")
+    ax = _axes(ax)
+    style = {"s": 4, "c": "k", "marker": "|" if i.size < 2000 else "."} | kw
+    ax.scatter(t, i, **style)
+    ax.set_xlabel("time (ms)")
+    ax.set_ylabel("neuron index")
+    return ax
+
+
+def plot_parallax_raster(estimate, *, params=None, ax=None):
+    """Rasters of both PB layers for one :class:`~cx_bodysize.pb.ParallaxEstimate`.
+
+    Layer 1 is drawn in grey, layer 2 in red; the expected boundary (the first neuron with
+    G_i > k from Eq. 1) is a dashed line and the onsets t1, t2 are dotted.
+    """
+    from cx_bodysize.pb import ParallaxParams
+
+    p = ParallaxParams() if params is None else params
+    ax = _axes(ax)
+    (i1, t1), (i2, t2) = estimate.layer1_spikes, estimate.layer2_spikes
+    plot_raster(i1, t1, ax=ax, c="0.6", label="layer 1")
+    plot_raster(i2, t2, ax=ax, c="tab:red", s=30, marker="o", label="layer 2")
+    boundary = int(np.searchsorted(p.gains, estimate.k_eq1))
+    if 0 <= boundary < p.n:
+        ax.axhline(boundary, ls="--", c="tab:blue", lw=0.8, label=f"Eq. 1 boundary (k={estimate.k_eq1:.2f})")
+    for t, name in ((p.t1_ms, "t1"), (p.t2_ms, "t2")):
+        ax.axvline(t, ls=":", c="k", lw=0.8)
+        ax.text(t, p.n, name, ha="center", va="bottom", fontsize=8)
+    ax.set_xlim(0, p.window_ms)
+    ax.set_ylim(-1, p.n + 3)
+    title = f"decoded k = {estimate.k:.3f}" if estimate.in_range else "out of range"
+    ax.set_title(title)
+    ax.legend(loc="lower right", fontsize=8)
+    return ax
+
+
+def plot_parallax_accuracy(k_true, k_est, *, k_range=None, ax=None):
+    """Decoded k against Eq. 1's k, with the identity line and the resolvable range."""
+    kt = np.asarray(k_true, dtype=float)
+    ke = np.asarray(k_est, dtype=float)
+    ax = _axes(ax)
+    ok = np.isfinite(ke)
+    ax.plot(kt[ok], ke[ok], ".", ms=4, label="network")
+    if (~ok).any():
+        ax.plot(kt[~ok], np.zeros((~ok).sum()), "x", c="tab:red", ms=4, label="out of range")
+    lo, hi = (np.nanmin(kt), np.nanmax(kt)) if k_range is None else k_range
+    ax.plot([lo, hi], [lo, hi], "k--", lw=0.8, label="Eq. 1")
+    ax.set_xlabel("k from Eq. 1 (D/E)")
+    ax.set_ylabel("decoded k")
+    ax.legend(fontsize=8)
+    return ax

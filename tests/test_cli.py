@@ -1,0 +1,74 @@
+import json
+import os
+
+import pytest
+
+from cx_bodysize.cli import main
+
+
+def test_parallax_prints_network_and_eq1(capsys, tmp_path):
+    png = tmp_path / "sub" / "raster.png"
+    assert main(["parallax", "--alpha", "40", "--beta", "52", "--deg", "--plot", str(png)]) == 0
+    out = capsys.readouterr().out
+    lines = dict(line.split(" = ", 1) for line in out.splitlines() if " k = " in line)
+    k_net, k_eq1 = float(lines["network k"]), float(lines["Eq. 1   k"])
+    assert k_eq1 == pytest.approx(3.0916, abs=1e-3)
+    assert abs(k_net - k_eq1) <= 0.1
+    assert png.stat().st_size > 1000
+
+
+def test_parallax_out_of_range_is_reported(capsys):
+    assert main(["parallax", "--alpha", "0.3", "--beta", "0.33"]) == 0
+    assert "out of range" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["parallax", "--alpha", "40", "--beta", "30", "--deg"], "beta must exceed alpha"),
+        (["parallax", "--alpha", "x", "--beta", "1"], "--alpha"),
+        (["parallax", "--alpha", "nan", "--beta", "1"], "finite"),
+        (["parallax", "--alpha", "0.5"], "--alpha and --beta"),
+        (["parallax", "--sweep"], "--out"),
+        (["frobnicate"], "invalid choice"),
+        (["reproduce", "--seed", "-1"], "seed"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(capsys, argv, match):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert match in err
+
+
+def test_unwritable_out_exits_2(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["parallax", "--sweep", "--out", str(blocker / "deeper")]) == 2
+    assert "cannot create" in capsys.readouterr().err
+    if os.geteuid() != 0:  # root can write anywhere
+        ro = tmp_path / "ro"
+        ro.mkdir(mode=0o500)
+        assert main(["parallax", "--sweep", "--out", str(ro)]) == 2
+
+
+def test_sweep_writes_summary_last_and_consistent(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert main(["parallax", "--sweep", "--cases", "60", "--seed", "3", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["kind"] == "parallax_sweep" and summary["seed"] == 3
+    rows = (out / "trials.csv").read_text().splitlines()
+    assert len(rows) == 61
+    assert summary["accuracy"] >= 0.95
+    for name in ("accuracy.png", "raster.png"):
+        assert (out / name).stat().st_size > 1000
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_reproduce_runs_what_exists_and_says_so(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr().out
+    assert "Not built yet" in out
+    report = (tmp_path / "r" / "report.md").read_text()
+    assert "parallax/accuracy.png" in report
+    assert (tmp_path / "r" / "parallax" / "summary.json").exists()

@@ -1,0 +1,89 @@
+import brian2 as b2
+import numpy as np
+import pytest
+
+from cx_bodysize.neurons import (
+    IzhikevichParams,
+    class_1,
+    class_2,
+    current_clamp,
+    make_izhikevich_group,
+    published_protocol,
+)
+
+
+@pytest.fixture(scope="module")
+def class2_spikes():
+    return current_clamp(class_2, published_protocol(class_2), 300.0, 0.25)
+
+
+def test_class2_silent_until_ramp_passes_threshold(class2_spikes):
+    # Before the ramp (t < 30 ms) and through its early part, no spike at all.
+    assert class2_spikes.size > 0
+    assert class2_spikes.min() > 30.0 + 50.0
+
+
+def test_class2_first_spike_near_105_ms(class2_spikes):
+    assert abs(class2_spikes[0] - 105.0) <= 3.0
+
+
+def test_class2_spike_count_by_300_ms(class2_spikes):
+    assert 13 <= class2_spikes.size <= 17
+
+
+def test_class2_starts_at_nonzero_rate(class2_spikes):
+    # Class 2: the first inter-spike interval is already short (a frequency jump).
+    assert np.diff(class2_spikes)[0] < 30.0
+
+
+def test_class1_starts_slower_than_class2(class2_spikes):
+    s1 = current_clamp(class_1, published_protocol(class_1), 300.0, 0.25)
+    assert s1.size >= 3
+    assert np.diff(s1)[0] > np.diff(class2_spikes)[0]
+
+
+def test_class1_rate_grows_from_low_values():
+    # Class 1: the rate can be arbitrarily low near threshold, so the ISIs shrink
+    # steadily from a long first one as the ramp grows.
+    s1 = current_clamp(class_1, published_protocol(class_1), 300.0, 0.25)
+    isi = np.diff(s1)
+    assert np.all(np.diff(isi) < 0)
+
+
+def test_constant_current_below_rheobase_is_silent():
+    assert current_clamp("class_2", lambda t: np.zeros_like(t), 200.0, 0.25).size == 0
+    assert current_clamp("class_2", lambda t: np.full_like(t, 2.0), 200.0, 0.25).size > 3
+
+
+def test_group_has_units():
+    g = make_izhikevich_group(3, "class_2")
+    assert b2.have_same_dimensions(g.v[:], b2.mV)
+    assert b2.have_same_dimensions(g.u[:], b2.mV / b2.ms)
+    assert np.allclose(g.v[:] / b2.mV, -64.0)
+    assert np.allclose(g.u[:] / (b2.mV / b2.ms), 0.26 * -64.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"a": -0.1}, "a"),
+        ({"a": float("nan")}, "a"),
+        ({"c_mV": 40.0}, "c_mV"),
+        ({"p2": 0.0}, "p2"),
+    ],
+)
+def test_bad_params_raise(kwargs, match):
+    base = {"a": 0.2, "b": 0.26, "c_mV": -65.0, "d": 0.0, "v0_mV": -64.0}
+    with pytest.raises(ValueError, match=match):
+        IzhikevichParams(**(base | kwargs))
+
+
+def test_current_clamp_rejects_bad_arguments():
+    with pytest.raises(ValueError, match="duration_ms"):
+        current_clamp(class_2, lambda t: t * 0, -5.0)
+    with pytest.raises(ValueError, match="dt_ms"):
+        current_clamp(class_2, lambda t: t * 0, 10.0, 0.0)
+    with pytest.raises(ValueError, match="preset"):
+        current_clamp("class_9", lambda t: t * 0, 10.0)
+    with pytest.raises(ValueError, match="current"):
+        current_clamp(class_2, 3.0, 10.0)
