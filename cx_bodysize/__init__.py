@@ -1,22 +1,47 @@
 """cx_bodysize: an insect-inspired body-size learning model on Brian2.
 
-The brain half of the project: the central complex as Brian2 networks of Izhikevich
-neurons. ``robot_bridge`` is the body. See the README and ``docs/``.
+The brain half of the project: the central complex of the fly as Brian2 networks of
+Izhikevich neurons. ``robot_bridge`` is the body. See the README and ``docs/``.
+
+The public names are imported lazily, so ``import cx_bodysize.geometry`` does not load
+Brian2.
 """
 
-from cx_bodysize.geometry import parallax_angles, parallax_ratio
-from cx_bodysize.neurons import IzhikevichParams, class_1, class_2, current_clamp
-from cx_bodysize.pb import ParallaxEstimate, ParallaxNetwork, ParallaxParams
+from __future__ import annotations
 
-__all__ = [
-    "IzhikevichParams",
-    "ParallaxEstimate",
-    "ParallaxNetwork",
-    "ParallaxParams",
-    "class_1",
-    "class_2",
-    "current_clamp",
-    "parallax_angles",
-    "parallax_ratio",
-]
+import importlib
+
 __version__ = "0.1.0"
+
+_LAZY = {
+    "parallax_angles": "cx_bodysize.geometry",
+    "parallax_ratio": "cx_bodysize.geometry",
+    "IzhikevichParams": "cx_bodysize.neurons",
+    "class_1": "cx_bodysize.neurons",
+    "class_2": "cx_bodysize.neurons",
+    "current_clamp": "cx_bodysize.neurons",
+    "ParallaxEstimate": "cx_bodysize.pb",
+    "ParallaxNetwork": "cx_bodysize.pb",
+    "ParallaxParams": "cx_bodysize.pb",
+    "DecisionParams": "cx_bodysize.output",
+    "DecisionNeuron": "cx_bodysize.output",
+    "PlasticityParams": "cx_bodysize.plasticity",
+    "Outcome": "cx_bodysize.plasticity",
+    "BodySizeModel": "cx_bodysize.model",
+    "Decision": "cx_bodysize.model",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'cx_bodysize' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

@@ -18,12 +18,14 @@ Engines
 from __future__ import annotations
 
 import functools
+import gc
 import logging
 import os
 
 import brian2 as b2
+import brian2.core.network as _brian_network
 
-__all__ = ["ENGINES", "resolve_engine", "codeobj_class", "default_engine"]
+__all__ = ["ENGINES", "resolve_engine", "codeobj_class", "default_engine", "run_network"]
 
 ENGINES = ("auto", "numpy", "cython")
 _log = logging.getLogger(__name__)
@@ -74,3 +76,33 @@ def codeobj_class(engine: str | None = None) -> type:
 
         return CythonCodeObject
     return b2.NumpyCodeObject
+
+
+class _YoungGenerationGC:
+    """Stands in for the ``gc`` module inside ``brian2.core.network`` during a run.
+
+    ``Network.run`` calls ``gc.collect()`` on every call, to warn about Brian objects that
+    were created but not added to a network. A full collection walks the whole heap: with
+    a few networks built it cost about 60 of the 100 ms of one PB decision here. A
+    collection of the youngest generation still finds such fresh objects and costs well
+    under a millisecond.
+    """
+
+    def collect(self, generation: int = 2) -> int:
+        return gc.collect(0)
+
+    def __getattr__(self, name: str):
+        return getattr(gc, name)
+
+
+_YOUNG_GC = _YoungGenerationGC()
+
+
+def run_network(net: b2.Network, duration: b2.Quantity) -> None:
+    """Run a Brian2 network for ``duration``, without a full garbage collection per run."""
+    original = _brian_network.gc
+    _brian_network.gc = _YOUNG_GC
+    try:
+        net.run(duration)
+    finally:
+        _brian_network.gc = original

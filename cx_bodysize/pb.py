@@ -198,6 +198,8 @@ class ParallaxEstimate:
         Number of distinct layer-2 neurons that fired (1 for a clean winner-takes-all).
     layer1_spikes, layer2_spikes : tuple of ndarray
         (neuron indices, spike times in ms) of each layer.
+    readout : dict
+        What the readout circuit reported for this estimate (empty without one).
     """
 
     alpha: float
@@ -209,6 +211,7 @@ class ParallaxEstimate:
     n_winners: int
     layer1_spikes: tuple[np.ndarray, np.ndarray]
     layer2_spikes: tuple[np.ndarray, np.ndarray]
+    readout: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -225,12 +228,15 @@ class ParallaxBatch:
         Distinct layer-2 neurons that fired.
     winner_time_ms : ndarray of float, ms
         Time of the winner's first spike, NaN where none.
+    readout : dict of ndarray
+        The readout circuit's per-estimate arrays (empty without one).
     """
 
     k: np.ndarray
     winner: np.ndarray
     n_winners: np.ndarray
     winner_time_ms: np.ndarray
+    readout: dict = field(default_factory=dict)
 
     @property
     def in_range(self) -> np.ndarray:
@@ -259,7 +265,7 @@ def validate_angle_arrays(alphas: Sequence[float], betas: Sequence[float]) -> tu
 class _Built:
     """One built Brian2 network for a batch of ``batch`` estimates."""
 
-    def __init__(self, params: ParallaxParams, batch: int, cls: type) -> None:
+    def __init__(self, params: ParallaxParams, batch: int, cls: type, readout=None) -> None:
         p, n = params, params.n
         ms, mV = b2.ms, b2.mV
         # One clock with a fixed name: Brian2's generated code names the clock, so fixed
@@ -317,16 +323,29 @@ class _Built:
         self.m1 = b2.SpikeMonitor(self.l1, codeobj_class=cls, name="pb_spikes1")
         self.m2 = b2.SpikeMonitor(self.l2, codeobj_class=cls, name="pb_spikes2")
         self.net = b2.Network(self.l1, self.l2, self.s12, self.s22, self.m1, self.m2)
+        self.readout = readout
+        self.readout_state = None
+        if readout is not None:
+            self.readout_state = readout.build(p, self.l2, clock, cls, batch)
+            self.net.add(*self.readout_state.objects)
         self.duration = p.window_ms * ms
         self.net.store("init")
         self.gains = p.gains
 
-    def run(self, alphas: np.ndarray, betas: np.ndarray) -> None:
+    def run(self, alphas: np.ndarray, betas: np.ndarray, readout_inputs: dict | None = None) -> None:
         """Reset and run one decision window for ``batch`` estimates (already validated)."""
         self.net.restore("init")
         self.l1.g_inh = np.repeat(np.sin(alphas), len(self.gains))
         self.l1.g_exc = (np.sin(betas - alphas)[:, None] * self.gains[None, :]).ravel()
-        self.net.run(self.duration)
+        if self.readout is not None:
+            self.readout.prepare(self.readout_state, **(readout_inputs or {}))
+        _engine.run_network(self.net, self.duration)
+
+    def collect_readout(self) -> dict:
+        """The readout's per-estimate results of the last run (empty without a readout)."""
+        if self.readout is None:
+            return {}
+        return self.readout.collect(self.readout_state, self.batch)
 
 
 def _first_spikes(indices: np.ndarray, times_ms: np.ndarray, n: int, batch: int):
@@ -358,6 +377,11 @@ class ParallaxNetwork:
         How Brian2 runs it (:mod:`cx_bodysize.engine`).
     max_chunk : int
         Largest number of estimates simulated in one network run by :meth:`estimate_batch`.
+    readout : object, optional
+        A circuit driven by layer 2 and simulated in the same run, such as the decision
+        neuron of :mod:`cx_bodysize.output`. It provides ``build(params, layer2, clock,
+        codeobj_class, batch)`` returning a state with ``objects``, ``prepare(state,
+        **inputs)`` and ``collect(state, batch) -> dict`` of per-estimate arrays.
 
     Notes
     -----
@@ -376,7 +400,12 @@ class ParallaxNetwork:
     _CACHE_SIZE = 4
 
     def __init__(
-        self, params: ParallaxParams | None = None, *, engine: str | None = None, max_chunk: int = 2000
+        self,
+        params: ParallaxParams | None = None,
+        *,
+        engine: str | None = None,
+        max_chunk: int = 2000,
+        readout=None,
     ) -> None:
         self.params = ParallaxParams() if params is None else params
         if not isinstance(self.params, ParallaxParams):
@@ -385,6 +414,7 @@ class ParallaxNetwork:
             raise ValueError(f"max_chunk must be a positive integer, got max_chunk={max_chunk!r}")
         self.engine = _engine.resolve_engine(engine)
         self.max_chunk = max_chunk
+        self.readout = readout
         self._cls = _engine.codeobj_class(self.engine)
         self._built: OrderedDict[int, _Built] = OrderedDict()
 
@@ -395,7 +425,7 @@ class ParallaxNetwork:
     def _network(self, batch: int) -> _Built:
         built = self._built.get(batch)
         if built is None:
-            built = _Built(self.params, batch, self._cls)
+            built = _Built(self.params, batch, self._cls, self.readout)
             self._built[batch] = built
             while len(self._built) > self._CACHE_SIZE:
                 self._built.popitem(last=False)
@@ -403,7 +433,7 @@ class ParallaxNetwork:
             self._built.move_to_end(batch)
         return built
 
-    def estimate(self, alpha: float, beta: float) -> ParallaxEstimate:
+    def estimate(self, alpha: float, beta: float, **readout_inputs) -> ParallaxEstimate:
         """Estimate k = D/E from one pair of angles.
 
         Parameters
@@ -412,6 +442,8 @@ class ParallaxNetwork:
             Angle at t1 from the displacement direction.
         beta : float, rad, in (alpha, pi)
             Angle at t2 from the displacement direction.
+        **readout_inputs
+            Per-run inputs of the readout circuit, if any (scalars).
 
         Returns
         -------
@@ -420,7 +452,7 @@ class ParallaxNetwork:
         """
         a, b = validate_angles(alpha, beta)
         built = self._network(1)
-        built.run(np.array([a]), np.array([b]))
+        built.run(np.array([a]), np.array([b]), {k: np.atleast_1d(v) for k, v in readout_inputs.items()})
         n = self.params.n
         i2, t2 = np.asarray(built.m2.i[:], dtype=int), np.asarray(built.m2.t[:] / b2.ms)
         winner, _, n_win = _first_spikes(i2, t2, n, 1)
@@ -436,9 +468,12 @@ class ParallaxNetwork:
             n_winners=int(n_win[0]),
             layer1_spikes=(np.asarray(built.m1.i[:], dtype=int), np.asarray(built.m1.t[:] / b2.ms)),
             layer2_spikes=(i2, t2),
+            readout=built.collect_readout(),
         )
 
-    def run_batch(self, alphas: Sequence[float], betas: Sequence[float]) -> ParallaxBatch:
+    def run_batch(
+        self, alphas: Sequence[float], betas: Sequence[float], **readout_inputs
+    ) -> ParallaxBatch:
         """Evaluate many estimates, each in its own copy of the network, in few runs.
 
         The estimates are split into equal chunks of at most ``max_chunk``; each chunk is
@@ -448,9 +483,16 @@ class ParallaxNetwork:
         ----------
         alphas, betas : array_like of float, rad, shape (n,)
             Angle pairs, each valid as for :meth:`estimate`.
+        **readout_inputs
+            Per-estimate inputs of the readout circuit: scalars or arrays of shape (n,).
         """
         a, b = validate_angle_arrays(alphas, betas)
         total = a.size
+        extra = {}
+        for key, value in readout_inputs.items():
+            arr = np.broadcast_to(np.asarray(value, dtype=float), a.shape)
+            extra[key] = arr
+        collected: dict[str, list] = {}
         n_chunks = -(-total // self.max_chunk)
         size = -(-total // n_chunks)
         n = self.params.n
@@ -460,12 +502,14 @@ class ParallaxNetwork:
         built = self._network(size)
         for c in range(n_chunks):
             lo, hi = c * size, min((c + 1) * size, total)
-            ca, cb = a[lo:hi], b[lo:hi]
-            if hi - lo < size:  # pad the last chunk with copies of its first element
-                pad = size - (hi - lo)
-                ca = np.concatenate([ca, np.repeat(ca[:1], pad)])
-                cb = np.concatenate([cb, np.repeat(cb[:1], pad)])
-            built.run(ca, cb)
+            pad = size - (hi - lo)  # the last chunk is padded with copies of its first element
+
+            def chunk(x, lo=lo, hi=hi, pad=pad):
+                return np.concatenate([x[lo:hi], np.repeat(x[lo:lo + 1], pad)])
+
+            built.run(chunk(a), chunk(b), {key: chunk(v) for key, v in extra.items()})
+            for key, v in built.collect_readout().items():
+                collected.setdefault(key, []).append(np.asarray(v)[: hi - lo])
             w, t, m = _first_spikes(
                 np.asarray(built.m2.i[:], dtype=int), np.asarray(built.m2.t[:] / b2.ms), n, size
             )
@@ -475,6 +519,7 @@ class ParallaxNetwork:
             winner=winner,
             n_winners=n_win,
             winner_time_ms=t_win,
+            readout={key: np.concatenate(v) for key, v in collected.items()},
         )
 
     def estimate_batch(self, alphas: Sequence[float], betas: Sequence[float]) -> np.ndarray:

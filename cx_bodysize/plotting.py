@@ -15,6 +15,9 @@ __all__ = [
     "plot_raster",
     "plot_parallax_raster",
     "plot_parallax_accuracy",
+    "plot_threshold",
+    "plot_catch_events",
+    "plot_decision_raster",
 ]
 
 
@@ -120,4 +123,88 @@ def plot_parallax_accuracy(k_true, k_est, *, k_range=None, ax=None):
     ax.set_xlabel("k from Eq. 1 (D/E)")
     ax.set_ylabel("decoded k")
     ax.legend(fontsize=8)
+    return ax
+
+
+def plot_threshold(v_th_trace, *, ax=None, v_th_start: float | None = 0.0, paper_v_th=None, **kw):
+    """V_th after each trial (the paper's Fig. 5b and 8b).
+
+    Parameters
+    ----------
+    v_th_trace : array_like of float, mV
+        V_th after trial 1, 2, ...
+    v_th_start : float, mV, optional
+        V_th before the first trial, drawn at trial 0.
+    paper_v_th : float, optional
+        The paper's settled value, drawn as a dotted line.
+    """
+    v = np.asarray(v_th_trace, dtype=float)
+    ax = _axes(ax)
+    x = np.arange(1, v.size + 1)
+    if v_th_start is not None:
+        x, v = np.concatenate([[0], x]), np.concatenate([[v_th_start], v])
+    ax.step(x, v, where="post", **({"color": "tab:blue"} | kw))
+    if paper_v_th is not None:
+        ax.axhline(paper_v_th, ls=":", c="0.4", lw=0.8, label=f"paper: {paper_v_th}")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("trial")
+    ax.set_ylabel("V_th (mV)")
+    return ax
+
+
+_EVENT_STYLE = {
+    "approach": ("o", "0.6", "approach (silent)"),
+    "incorrect_attempt": ("x", "tab:red", "fired and not taken"),
+    "correct_attempt": ("*", "tab:green", "taken"),
+    "incorrect_give_up": ("*", "tab:olive", "taken while exploring"),
+    "correct_give_up": ("s", "tab:purple", "explored, not taken"),
+}
+
+
+def plot_catch_events(rows, *, ax=None):
+    """Events of a catch run along the sagittal line (the paper's Fig. 5a and 8a, in 1-D).
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Trial rows with ``trial``, ``ball``, ``robot_x_m``, ``ball_x_m`` and ``outcome``.
+        The robot's toe position is drawn per trial, marked by what happened; each ball is
+        a red circle at its position, labelled with its order of appearance.
+    """
+    ax = _axes(ax)
+    seen = set()
+    for r in rows:
+        outcome = r.get("outcome")
+        key = "approach" if outcome in (None, "untested_give_up", "no_parallax") else outcome
+        marker, color, label = _EVENT_STYLE.get(key, ("o", "k", str(key)))
+        ax.plot(r["robot_x_m"], r["trial"], marker, color=color, ms=6,
+                label=None if key in seen else label)
+        seen.add(key)
+    balls = {}
+    for r in rows:
+        balls.setdefault(r["ball"], (r["ball_x_m"], r["trial"]))
+    for b, (x, t) in balls.items():
+        ax.plot(x, t, "o", mfc="none", mec="red", ms=10)
+        ax.annotate(str(b + 1), (x, t), textcoords="offset points", xytext=(6, -3), color="red", fontsize=8)
+    ax.set_xlabel("position along the sagittal line (m)")
+    ax.set_ylabel("trial")
+    ax.legend(fontsize=7, loc="lower right")
+    return ax
+
+
+def plot_decision_raster(decision, *, ax=None):
+    """Spikes of every layer in one decision: PB layer 1, layer 2 and the decision neuron."""
+    ax = _axes(ax)
+    est = decision.estimate
+    (i1, t1), (i2, t2) = est.layer1_spikes, est.layer2_spikes
+    n = int(max(np.max(i1, initial=0), np.max(i2, initial=0))) + 1
+    plot_raster(i1, t1, ax=ax, c="0.6", label="PB layer 1")
+    plot_raster(i2, t2, ax=ax, c="tab:red", s=30, marker="o", label="PB layer 2")
+    out = np.asarray(decision.output_spikes, dtype=float)
+    plot_raster(np.full(out.size, n + 6), out, ax=ax, c="tab:blue", s=60, marker="|", label="decision neuron")
+    ax.set_title(
+        f"k = {decision.k:.2f}, V_th = {decision.v_th:.2f} mV: "
+        + ("fires (reach)" if decision.fired else "silent (approach)")
+    )
+    ax.legend(fontsize=7, loc="lower right")
     return ax

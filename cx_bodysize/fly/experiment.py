@@ -1,0 +1,395 @@
+"""The gap-climbing experiment of Pick & Strauss (2005), run on the body-size circuit.
+
+Five populations of flies (light-reared small and large, dark-reared small and large, and
+light-reared flies with PB plasticity blocked) develop, then each fly walks up to gaps of
+1.0 to 6.0 mm (0.5 mm steps) several times. At each approach the PB network estimates the
+far edge's distance from the parallax of the last E of walking and the decision neuron,
+with the fly's V_th, decides whether to initiate climbing. An attempt succeeds with the
+fly's crossing probability. An experiment in this package's sense: a function of (config,
+seed) that returns a summary and writes ``attempts.csv``, ``development.csv``, figures and,
+last, ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cx_bodysize.fly.arena import GapArena
+from cx_bodysize.fly.brain import FlyBrain
+from cx_bodysize.fly.fly import FlyParams, crossing_probability
+from cx_bodysize.fly.rearing import DevelopmentParams, Rearing, approach_speeds, develop
+from cx_bodysize.io import ensure_out_dir, write_csv, write_json
+
+__all__ = ["GapConfig", "CONDITIONS", "run_gap", "boundary_from_trials"]
+
+#: Condition name -> (rearing, body-size group). "pb" takes ``GapConfig.pb_blocked_size``.
+CONDITIONS: dict[str, tuple[Rearing, str]] = {
+    "light_small": (Rearing.LIGHT, "small"),
+    "light_large": (Rearing.LIGHT, "large"),
+    "dark_small": (Rearing.DARK, "small"),
+    "dark_large": (Rearing.DARK, "large"),
+    "pb_blocked": (Rearing.PB_BLOCKED, "pb"),
+}
+
+_DEFAULT_GAPS = tuple(round(1.0 + 0.5 * i, 1) for i in range(11))
+
+ATTEMPT_COLUMNS = [
+    "condition", "fly", "rearing", "body_length_mm", "limit_mm", "v_th_mV", "gap_mm", "trial",
+    "baseline_mm", "k_eq1", "k_est", "attempt", "success",
+]
+DEVELOPMENT_COLUMNS = [
+    "condition", "fly", "round", "gap_mm", "baseline_mm", "k_est", "fired", "explored",
+    "success", "outcome", "v_th_mV",
+]
+
+
+def _is_int(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, int | np.integer)
+
+
+def _is_num(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, int | float | np.integer | np.floating) and math.isfinite(v)
+
+
+@dataclass(frozen=True)
+class GapConfig:
+    """What the gap experiment runs.
+
+    Attributes
+    ----------
+    flies : int, >= 1
+        Flies per condition, each with its own seed.
+    test_trials : int, >= 1
+        Approaches per fly and gap in the test.
+    gaps_mm : tuple of float, mm
+        Tested gap widths, strictly increasing (Pick & Strauss 2005: 1.0 to 6.0 in 0.5 steps).
+    small_body_mm, large_body_mm : float, mm
+        Mean body length of small and large flies (about 15% apart, around 2.5 mm).
+    body_sd_mm : float, mm, >= 0
+        Spread of body length within a group (normal, truncated at half the mean).
+    pb_blocked_size : {"small", "large"}
+        Body-size group of the PB-blocked flies (small: compare with light_small, which
+        differs only in PB plasticity).
+    fly : FlyParams
+        Everything of the fly but its body length (walking speed, integration time, limit).
+    arena : GapArena
+        Where the fixated far-edge corner lies.
+    development : DevelopmentParams
+        Development rounds, gaps met, Eq. 3 and the innate V_th.
+    """
+
+    flies: int = 40
+    test_trials: int = 3
+    gaps_mm: tuple = _DEFAULT_GAPS  # mm
+    small_body_mm: float = 2.33  # mm
+    large_body_mm: float = 2.67  # mm
+    body_sd_mm: float = 0.04  # mm
+    pb_blocked_size: str = "small"
+    fly: FlyParams = field(default_factory=FlyParams)
+    arena: GapArena = field(default_factory=GapArena)
+    development: DevelopmentParams = field(default_factory=DevelopmentParams)
+
+    def __post_init__(self) -> None:
+        for name in ("flies", "test_trials"):
+            v = getattr(self, name)
+            if not _is_int(v) or v < 1:
+                raise ValueError(f"GapConfig.{name} must be an integer >= 1, got {name}={v!r}")
+        try:
+            gaps = tuple(float(g) for g in self.gaps_mm)
+        except (TypeError, ValueError):
+            raise ValueError(f"GapConfig.gaps_mm must be a sequence of numbers (mm), got {self.gaps_mm!r}") from None
+        if not gaps:
+            raise ValueError("GapConfig.gaps_mm is empty")
+        if not all(math.isfinite(g) and g > 0 for g in gaps):
+            raise ValueError(f"GapConfig.gaps_mm must be finite and > 0 mm, got {self.gaps_mm!r}")
+        if any(b <= a for a, b in zip(gaps, gaps[1:], strict=False)):
+            raise ValueError(f"GapConfig.gaps_mm must be strictly increasing, got {self.gaps_mm!r}")
+        object.__setattr__(self, "gaps_mm", gaps)
+        for name in ("small_body_mm", "large_body_mm"):
+            v = getattr(self, name)
+            if not _is_num(v) or v <= 0:
+                raise ValueError(f"GapConfig.{name} must be a finite number > 0 mm, got {name}={v!r}")
+        if not self.small_body_mm < self.large_body_mm:
+            raise ValueError(
+                "GapConfig needs small_body_mm < large_body_mm, got "
+                f"small_body_mm={self.small_body_mm!r}, large_body_mm={self.large_body_mm!r}"
+            )
+        if not _is_num(self.body_sd_mm) or not 0 <= self.body_sd_mm <= 0.2 * self.small_body_mm:
+            raise ValueError(
+                f"GapConfig.body_sd_mm must be in [0, 0.2 small_body_mm] mm, got body_sd_mm={self.body_sd_mm!r}"
+            )
+        if self.pb_blocked_size not in ("small", "large"):
+            raise ValueError(f"GapConfig.pb_blocked_size must be 'small' or 'large', got {self.pb_blocked_size!r}")
+        for name, cls in (("fly", FlyParams), ("arena", GapArena), ("development", DevelopmentParams)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"GapConfig.{name} must be {cls.__name__}, got {getattr(self, name)!r}")
+
+    def body_mm(self, group: str) -> float:
+        """Mean body length (mm) of group "small", "large" or "pb" (the PB-blocked flies)."""
+        if group == "pb":
+            group = self.pb_blocked_size
+        return {"small": self.small_body_mm, "large": self.large_body_mm}[group]
+
+
+def boundary_from_trials(gap_mm, attempt, *, ridge: float = 1e-3, iterations: int = 50) -> float:
+    """The 50% decision boundary (mm): a logistic fit of attempt against gap width.
+
+    Parameters
+    ----------
+    gap_mm : array_like of float, mm, shape (n,)
+    attempt : array_like of bool, shape (n,)
+    ridge : float
+        A weak penalty on the coefficients (keeps the fit finite when attempts and
+        give-ups are perfectly separated).
+
+    Returns
+    -------
+    float, mm
+        The gap at which the fitted attempt probability is 0.5; NaN if the fitted rate
+        does not fall with the gap or all decisions are alike.
+    """
+    g = np.asarray(gap_mm, dtype=float).ravel()
+    y = np.asarray(attempt, dtype=float).ravel()
+    if g.shape != y.shape or g.size == 0:
+        raise ValueError(f"gap_mm and attempt must have one non-zero length, got {g.size} and {y.size}")
+    if y.min() == y.max():
+        return math.nan
+    centre, scale = g.mean(), g.std() or 1.0
+    x = np.column_stack([np.ones_like(g), (g - centre) / scale])
+    b = np.zeros(2)
+    for _ in range(iterations):  # Newton's method (IRLS) on the penalised log-likelihood
+        p = 0.5 * (1 + np.tanh(0.5 * (x @ b)))
+        grad = x.T @ (y - p) - ridge * y.size * b
+        hess = (x * (p * (1 - p))[:, None]).T @ x + ridge * y.size * np.eye(2)
+        step = np.linalg.solve(hess, grad)
+        b += step
+        if np.max(np.abs(step)) < 1e-10:
+            break
+    if not b[1] < 0:
+        return math.nan
+    return float(centre - scale * b[0] / b[1])
+
+
+def _population(config: GapConfig, seed: int):
+    """Flies, rearings, generators and condition names, condition by condition."""
+    root = np.random.SeedSequence(seed)
+    flies, rearings, rngs, names = [], [], [], []
+    for cond_seq, (name, (rearing, group)) in zip(root.spawn(len(CONDITIONS)), CONDITIONS.items(), strict=True):
+        mean = config.body_mm(group)
+        for fly_seq in cond_seq.spawn(config.flies):
+            rng = np.random.default_rng(fly_seq)
+            body = max(rng.normal(mean, config.body_sd_mm), 0.5 * mean)
+            flies.append(config.fly.with_body_length(body))
+            rearings.append(rearing)
+            rngs.append(rng)
+            names.append(name)
+    return flies, rearings, rngs, names
+
+
+def run_gap(
+    config: GapConfig | None = None,
+    seed: int = 0,
+    out_dir: str | Path | None = None,
+    *,
+    engine: str | None = None,
+    progress: bool = False,
+    figures: bool = True,
+) -> dict:
+    """Develop the five populations of flies and test them on the gaps.
+
+    Parameters
+    ----------
+    config : GapConfig, optional
+        Default ``GapConfig()``.
+    seed : int, >= 0
+        Root of a SeedSequence: one child per condition, one grandchild per fly. A fly's
+        generator draws its body length, the gaps and speeds of its approaches, its
+        explorations and its crossing outcomes.
+    out_dir : path-like, optional
+        Where to write ``attempts.csv`` (one row per test approach), ``development.csv``
+        (one row per development decision), ``attempt_rate.png``, ``failures.png``,
+        ``development.png`` and, last, ``summary.json``. Nothing is written if None.
+    engine : str, optional
+        See :mod:`cx_bodysize.engine`.
+    progress : bool
+        Show a progress bar over development rounds.
+    figures : bool
+        Whether to draw the PNG figures.
+
+    Returns
+    -------
+    dict
+        ``conditions.<name>`` for light_small, light_large, dark_small, dark_large and
+        pb_blocked, each with ``gaps_mm``, ``attempt_rate`` (attempts per approach),
+        ``success_rate`` (successful crossings per approach), ``failures`` (unsuccessful
+        attempts, counted over the population) per gap, and ``boundary_mm`` (50% decision
+        boundary, mm); also ``approaches``, ``crossing_probability`` (mean over the flies),
+        ``widest_crossable_mm``, ``limit_mm``, ``body_length_mm`` and V_th statistics.
+    """
+    config = GapConfig() if config is None else config
+    if not isinstance(config, GapConfig):
+        raise ValueError(f"config must be GapConfig, got {config!r}")
+    if not _is_int(seed) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got seed={seed!r}")
+    out = None if out_dir is None else ensure_out_dir(out_dir)
+    t0 = time.perf_counter()
+    brain = FlyBrain(engine=engine)
+    flies, rearings, rngs, names = _population(config, seed)
+    dev = develop(brain, config.arena, flies, rearings, rngs, config.development, progress=progress)
+    t_dev = time.perf_counter() - t0
+
+    # The test: every fly approaches every gap test_trials times; one batched run for all.
+    gaps = np.asarray(config.gaps_mm)
+    n, n_g, n_t = len(flies), gaps.size, config.test_trials
+    baseline = np.empty((n, n_g, n_t))
+    u_success = np.empty((n, n_g, n_t))
+    for i, (fly, rng) in enumerate(zip(flies, rngs, strict=True)):
+        baseline[i] = approach_speeds(fly, rng.standard_normal((n_g, n_t))) * fly.integration_time_s
+        u_success[i] = rng.random((n_g, n_t))
+    gap_b = np.broadcast_to(gaps[None, :, None], baseline.shape)
+    alpha, beta = config.arena.angles(gap_b, baseline)
+    v_th_b = np.broadcast_to(dev.v_th[:, None, None], baseline.shape)
+    fired, k_est = brain.decide(alpha.ravel(), beta.ravel(), v_th_b.ravel())
+    attempt = fired.reshape(baseline.shape)
+    k_est = k_est.reshape(baseline.shape)
+    limits = np.array([f.limit_mm for f in flies])
+    widths = np.array([f.limit_width_body_lengths * f.body_length_mm for f in flies])
+    p_cross = crossing_probability(gaps[None, :], limits[:, None], widths[:, None])  # (n, n_g)
+    success = attempt & (u_success < p_cross[:, :, None])
+    wall = time.perf_counter() - t0
+
+    names_a = np.asarray(names)
+    conditions = {}
+    for name, (rearing, group) in CONDITIONS.items():
+        m = names_a == name
+        a, s = attempt[m], success[m]
+        approaches = a.shape[0] * n_t
+        fly_nominal = config.fly.with_body_length(config.body_mm(group))
+        mean_p = p_cross[m].mean(axis=0)
+        crossable = gaps[mean_p >= 0.5]
+        conditions[name] = {
+            "rearing": rearing.value,
+            "body_length_mm": fly_nominal.body_length_mm,
+            "limit_mm": fly_nominal.limit_mm,
+            "gaps_mm": gaps,
+            "attempt_rate": a.sum(axis=(0, 2)) / approaches,
+            "success_rate": s.sum(axis=(0, 2)) / approaches,
+            "failures": (a & ~s).sum(axis=(0, 2)),
+            "approaches": np.full(n_g, approaches),
+            "crossing_probability": mean_p,
+            "widest_crossable_mm": float(crossable.max()) if crossable.size else math.nan,
+            "boundary_mm": boundary_from_trials(np.broadcast_to(gap_b[m], a.shape), a),
+            "v_th_mV_mean": float(dev.v_th[m].mean()),
+            "v_th_mV_sd": float(dev.v_th[m].std()),
+        }
+    mean_e = config.fly.baseline_mm
+    k_lo, k_hi = config.arena.k(gaps[[0, -1]], mean_e)
+    summary = {
+        "experiment": "gap",
+        "seed": seed,
+        "config": asdict(config),
+        "engine": brain.engine,
+        "baseline_mm": mean_e,
+        "k_tested": [float(k_lo), float(k_hi)],
+        "innate_v_th_mV": config.development.innate_v_th_mV,
+        "n_flies": n,
+        "n_decisions": int(attempt.size + np.isfinite(dev.gap_mm).sum()),
+        "development_s": t_dev,
+        "wall_s": wall,
+        "conditions": conditions,
+    }
+    if out is not None:
+        _write_rows(out, names, flies, rearings, dev, gaps, baseline, config, k_est, attempt, success)
+        if figures:
+            _figures(conditions, dev, names_a, config, out)
+        write_json(out / "summary.json", summary, kind="gap")
+    return summary
+
+
+def _write_rows(out, names, flies, rearings, dev, gaps, baseline, config, k_est, attempt, success) -> None:
+    arena = config.arena
+
+    def test_rows():
+        for i, (name, fly, rearing) in enumerate(zip(names, flies, rearings, strict=True)):
+            k_eq1 = arena.k(gaps[:, None], baseline[i])
+            for gi, gap in enumerate(gaps):
+                for t in range(config.test_trials):
+                    yield {
+                        "condition": name, "fly": i, "rearing": rearing.value,
+                        "body_length_mm": fly.body_length_mm, "limit_mm": fly.limit_mm,
+                        "v_th_mV": dev.v_th[i], "gap_mm": gap, "trial": t,
+                        "baseline_mm": baseline[i, gi, t], "k_eq1": k_eq1[gi, t],
+                        "k_est": k_est[i, gi, t], "attempt": attempt[i, gi, t],
+                        "success": success[i, gi, t] if attempt[i, gi, t] else None,
+                    }
+
+    write_csv(out / "attempts.csv", test_rows(), ATTEMPT_COLUMNS)
+
+    def dev_rows():
+        for r in range(dev.gap_mm.shape[0]):
+            for i in np.flatnonzero(np.isfinite(dev.gap_mm[r])):
+                attempted = dev.fired[r, i] or dev.explored[r, i]
+                yield {
+                    "condition": names[i], "fly": int(i), "round": r + 1, "gap_mm": dev.gap_mm[r, i],
+                    "baseline_mm": dev.baseline_mm[r, i], "k_est": dev.k[r, i],
+                    "fired": dev.fired[r, i], "explored": dev.explored[r, i],
+                    "success": dev.success[r, i] if attempted else None,
+                    "outcome": dev.outcome[r, i], "v_th_mV": dev.v_th_history[r + 1, i],
+                }
+
+    write_csv(out / "development.csv", dev_rows(), DEVELOPMENT_COLUMNS)
+
+
+_STYLE = {
+    "light_small": ("tab:blue", "-", "o"),
+    "light_large": ("tab:red", "-", "s"),
+    "dark_small": ("tab:blue", "--", "o"),
+    "dark_large": ("tab:red", "--", "s"),
+    "pb_blocked": ("tab:green", ":", "^"),
+}
+
+
+def _figures(conditions: dict, dev, names_a, config: GapConfig, out: Path) -> None:
+    from cx_bodysize.plotting import new_figure, save_figure
+
+    for key, ylabel, fname in (
+        ("attempt_rate", "attempts per approach", "attempt_rate.png"),
+        ("failures", "unsuccessful attempts per approach", "failures.png"),
+    ):
+        fig, ax = new_figure(figsize=(6, 4))
+        for name, c in conditions.items():
+            color, ls, marker = _STYLE[name]
+            y = np.asarray(c[key], dtype=float)
+            if key == "failures":
+                y = y / np.asarray(c["approaches"], dtype=float)
+            ax.plot(c["gaps_mm"], y, ls=ls, marker=marker, color=color, ms=4, label=name)
+        for group, color in (("small", "tab:blue"), ("large", "tab:red")):
+            limit = config.fly.with_body_length(config.body_mm(group)).limit_mm
+            ax.axvline(limit, color=color, lw=0.8, alpha=0.5)
+            ax.text(limit, 1.0, f" {group} limit", color=color, fontsize=7, va="top",
+                    transform=ax.get_xaxis_transform())
+        ax.set_xlabel("gap width (mm)")
+        ax.set_ylabel(ylabel)
+        ax.set_ylim(bottom=0)
+        ax.legend(fontsize=7)
+        ax.set_title("Drosophila gap climbing on the body-size circuit")
+        save_figure(fig, out / fname)
+    fig, ax = new_figure(figsize=(6, 4))
+    for name in ("light_small", "light_large"):
+        m = names_a == name
+        h = dev.v_th_history[:, m]
+        color = _STYLE[name][0]
+        x = np.arange(h.shape[0])
+        ax.plot(x, h.mean(axis=1), color=color, label=f"{name} (mean)")
+        ax.fill_between(x, np.percentile(h, 10, axis=1), np.percentile(h, 90, axis=1), color=color, alpha=0.2)
+    ax.axhline(config.development.innate_v_th_mV, color="k", ls="--", lw=0.8,
+               label="innate (dark, PB blocked)")
+    ax.set_xlabel("development round")
+    ax.set_ylabel("V_th (mV)")
+    ax.legend(fontsize=7)
+    save_figure(fig, out / "development.png")

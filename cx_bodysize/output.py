@@ -1,0 +1,164 @@
+"""The decision (output) neuron: fire means "reachable, try to catch" (Section III).
+
+One Izhikevich class-2 neuron per estimate, driven by the PB layer-2 winner and by the
+threshold current of the paper, I_A = -g_A V_th::
+
+    dv/dt = 0.04 v^2 + 5 v + 140 - u + I_bias + I_D + I_A
+    I_A   = -g_A V_th
+    I_D   = drive_offset + g_D (N - 1 - w) / (N - 1)     once layer-2 neuron w has fired
+
+Why the drive falls with the index. The paper says the output neuron "will receive an
+input current proportional to the index of the firing neurons", yet the neuron must fire
+for *near* objects (small k, small index w) and raising V_th (hyperpolarising it) must
+shrink the set of distances it fires for. A drive growing with w would make the neuron fire
+for far objects first. So the winner's synapse carries a current proportional to the
+winner's index counted from the far end of the array, N - 1 - w: equivalently, a constant
+excitation from any winner minus a part proportional to the index itself. The neuron then
+fires exactly for the winners with ``drive_offset + g_D (N-1-w)/(N-1) - g_A V_th`` above its
+threshold, a set of near distances that shrinks as V_th grows. ``docs/model.md`` has more.
+
+With V_th = 0 (the paper's initial value) the farthest winner still gets
+``drive_offset`` = 1 mV/ms over the class-2 bias, above the neuron's step threshold
+(about 0.74 mV/ms over the bias), so the untrained neuron fires for every distance.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field, fields
+
+import brian2 as b2
+import numpy as np
+
+from cx_bodysize.neurons import IzhikevichParams, class_2, make_izhikevich_group
+
+__all__ = ["DecisionParams", "DecisionNeuron"]
+
+_DRIVE_CODE = "I_D_post = clip(w_drive, I_D_post, inf*mV/ms)"
+
+
+class _MaxIsOrderFree(logging.Filter):
+    """Drop Brian2's order-of-execution warning for the drive synapse only.
+
+    The drive is the maximum of the arriving weights, which does not depend on the order in
+    which simultaneous spikes are applied; Brian2 cannot see that and warns.
+    """
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "I_D_post = clip(w_drive, I_D_post" not in record.getMessage()
+
+
+logging.getLogger("brian2.codegen.generators.base").addFilter(_MaxIsOrderFree())
+
+
+@dataclass(frozen=True)
+class DecisionParams:
+    """Parameters of the decision neuron.
+
+    Attributes
+    ----------
+    g_A : float, 1/ms
+        Gain of the threshold current, I_A = -g_A V_th (paper: g_A = 1).
+    g_D : float, mV/ms
+        Span of the winner's drive over the array: the nearest winner gets ``g_D`` more
+        than the farthest.
+    drive_offset : float, mV/ms
+        Drive from the farthest winner (w = N - 1).
+    neuron : IzhikevichParams
+        The neuron type (class 2, as the PB layers).
+    """
+
+    g_A: float = 1.0  # 1/ms, the paper's g_A
+    g_D: float = 4.0  # mV/ms
+    drive_offset: float = 1.0  # mV/ms
+    neuron: IzhikevichParams = field(default=class_2)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            if f.name == "neuron":
+                continue
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"DecisionParams.{f.name} must be a finite number > 0, got {v!r}")
+        if not isinstance(self.neuron, IzhikevichParams):
+            raise ValueError(f"DecisionParams.neuron must be IzhikevichParams, got {self.neuron!r}")
+
+    def drive(self, winner: np.ndarray | int, n: int) -> np.ndarray:
+        """I_D in mV/ms for 0-based winner indices of an N-neuron layer 2."""
+        w = np.asarray(winner, dtype=float)
+        return self.drive_offset + self.g_D * (n - 1 - w) / (n - 1)
+
+
+@dataclass
+class _State:
+    objects: list
+    group: b2.NeuronGroup
+    monitor: b2.SpikeMonitor
+
+
+class DecisionNeuron:
+    """A readout for :class:`~cx_bodysize.pb.ParallaxNetwork`: one decision neuron per estimate.
+
+    Its per-run input is ``v_th`` (mV), scalar or one value per estimate. It reports
+    ``fired`` (bool), ``n_spikes`` and ``first_spike_ms`` per estimate, and for small
+    batches (under 64) each estimate's spike times in ms (``spike_times_ms``, else None).
+    """
+
+    def __init__(self, params: DecisionParams | None = None) -> None:
+        self.params = DecisionParams() if params is None else params
+        if not isinstance(self.params, DecisionParams):
+            raise ValueError(f"params must be DecisionParams, got {params!r}")
+
+    def build(self, pb_params, layer2, clock, codeobj_class, batch: int) -> _State:
+        p, n = self.params, pb_params.n
+        mV, ms = b2.mV, b2.ms
+        eqs = """
+        I_A = -g_A*V_th : volt/second
+        I_D : volt/second
+        V_th : volt
+        """
+        group = make_izhikevich_group(
+            batch, p.neuron, extra_equations=eqs, extra_current="+ I_D + I_A",
+            clock=clock, codeobj_class=codeobj_class, name="decision",
+        )
+        group.namespace["g_A"] = p.g_A / ms
+        # Each layer-2 neuron of an estimate projects to that estimate's decision neuron;
+        # the winner's spike sets the drive (a latched current, as the paper's "input
+        # current proportional to the index"). The larger drive wins if two layer-2 neurons
+        # fire in one step, whatever the order of execution.
+        syn = b2.Synapses(
+            layer2, group, model="w_drive : volt/second", on_pre=_DRIVE_CODE,
+            clock=clock, codeobj_class=codeobj_class, name="pb_to_decision",
+        )
+        pre = np.arange(n * batch)
+        syn.connect(i=pre, j=pre // n)
+        syn.w_drive = np.tile(p.drive(np.arange(n), n), batch) * mV / ms
+        mon = b2.SpikeMonitor(group, codeobj_class=codeobj_class, name="decision_spikes")
+        return _State([group, syn, mon], group, mon)
+
+    def prepare(self, state: _State, v_th=0.0) -> None:
+        v = np.asarray(v_th, dtype=float)
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"v_th must be finite, got v_th={v_th!r}")
+        state.group.V_th = v * b2.mV
+
+    def collect(self, state: _State, batch: int) -> dict:
+        i = np.asarray(state.monitor.i[:], dtype=int)
+        t = np.asarray(state.monitor.t[:] / b2.ms)
+        n_spikes = np.bincount(i, minlength=batch)
+        first = np.full(batch, np.nan)
+        per = np.empty(batch, dtype=object)
+        for b in range(batch):
+            per[b] = t[i == b] if batch < 64 else None
+        if i.size:
+            order = np.lexsort((t, i))
+            keep = np.ones(order.size, dtype=bool)
+            keep[1:] = i[order][1:] != i[order][:-1]
+            first[i[order][keep]] = t[order][keep]
+        return {
+            "fired": n_spikes > 0,
+            "n_spikes": n_spikes,
+            "first_spike_ms": first,
+            "spike_times_ms": per,
+        }

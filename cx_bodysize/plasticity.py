@@ -1,0 +1,104 @@
+"""Operant conditioning of the decision neuron's threshold (Eq. 3 of the paper).
+
+::
+
+    V_th <- V_th + dV_th   for an incorrect attempt (fired, but the ball was not taken)
+    V_th <- V_th           for a correct prediction
+    V_th <- V_th - dV_th   for an incorrect give-up (silent, but the ball was reachable)
+
+How an incorrect give-up is discovered. A silent neuron means the robot approaches, so it
+never learns whether it could have reached the ball from where it stood. The paper does not
+say how its robot found out; ground truth must not be used. So, with a small probability
+``explore_prob``, a silent decision is followed by an exploratory attempt anyway (operant
+conditioning needs the animal to act to get feedback). A successful exploratory attempt is
+an incorrect give-up and lowers V_th; a failed one confirms the give-up. A silent decision
+with no attempt gives no feedback (``Outcome.UNTESTED_GIVE_UP``) and changes nothing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+__all__ = ["Outcome", "PlasticityParams", "classify", "update_threshold"]
+
+
+class Outcome(Enum):
+    """What one trial taught the decision neuron."""
+
+    #: Fired (or explored) and the ball was taken: reward, V_th unchanged.
+    CORRECT_ATTEMPT = "correct_attempt"
+    #: Silent, and an exploratory attempt failed: the give-up was right, V_th unchanged.
+    CORRECT_GIVE_UP = "correct_give_up"
+    #: Fired but the ball was not taken ("firing and not taken"): V_th += dV_th.
+    INCORRECT_ATTEMPT = "incorrect_attempt"
+    #: Silent, but an exploratory attempt took the ball: V_th -= dV_th.
+    INCORRECT_GIVE_UP = "incorrect_give_up"
+    #: Silent and no attempt made: no feedback, V_th unchanged.
+    UNTESTED_GIVE_UP = "untested_give_up"
+
+    @property
+    def delta_sign(self) -> int:
+        """+1, 0 or -1: the direction of the V_th change by Eq. 3."""
+        return {Outcome.INCORRECT_ATTEMPT: 1, Outcome.INCORRECT_GIVE_UP: -1}.get(self, 0)
+
+
+@dataclass(frozen=True)
+class PlasticityParams:
+    """Parameters of the threshold rule.
+
+    Attributes
+    ----------
+    delta_v_th : float, mV
+        dV_th of Eq. 3 (the paper gives no value).
+    v_th_init : float, mV
+        Initial V_th; the paper starts at 0, so the untrained neuron fires for every
+        distance and the robot tries everything.
+    explore_prob : float, in [0, 1]
+        Probability of an exploratory attempt after a silent decision.
+    """
+
+    delta_v_th: float = 0.1  # mV, dV_th
+    v_th_init: float = 0.0  # mV
+    explore_prob: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("delta_v_th", "v_th_init", "explore_prob"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"PlasticityParams.{name} must be a finite number, got {v!r}")
+        if self.delta_v_th <= 0:
+            raise ValueError(f"PlasticityParams.delta_v_th must be > 0 mV, got {self.delta_v_th!r}")
+        if not 0.0 <= self.explore_prob <= 1.0:
+            raise ValueError(f"PlasticityParams.explore_prob must be in [0, 1], got {self.explore_prob!r}")
+
+
+def classify(fired: bool, attempted: bool, success: bool | None) -> Outcome:
+    """The outcome of a trial from what the robot itself saw.
+
+    Parameters
+    ----------
+    fired : bool
+        Whether the decision neuron fired.
+    attempted : bool
+        Whether a catch was attempted (always when fired; sometimes, to explore, when not).
+    success : bool or None
+        Whether the attempt took the ball (judged by the camera); None when not attempted.
+    """
+    if fired and not attempted:
+        raise ValueError("a fired decision is always followed by an attempt (attempted=False given)")
+    if attempted and success is None:
+        raise ValueError("an attempted trial needs success=True or False, got None")
+    if not attempted:
+        return Outcome.UNTESTED_GIVE_UP
+    if fired:
+        return Outcome.CORRECT_ATTEMPT if success else Outcome.INCORRECT_ATTEMPT
+    return Outcome.INCORRECT_GIVE_UP if success else Outcome.CORRECT_GIVE_UP
+
+
+def update_threshold(v_th: float, outcome: Outcome, params: PlasticityParams) -> float:
+    """Eq. 3 of the paper: the new V_th (mV) after ``outcome``."""
+    if not isinstance(outcome, Outcome):
+        raise ValueError(f"outcome must be an Outcome, got {outcome!r}")
+    return float(v_th) + outcome.delta_sign * params.delta_v_th

@@ -1,0 +1,261 @@
+"""A pinhole camera in the sagittal plane: a one-column image and a red-blob detector.
+
+The camera sits on the robot's head and looks along the head's axis. In the side view its
+image is one vertical column of ``height_px`` pixels spanning ``vfov_deg``; row 0 is the
+top. A ray at angle ``psi`` above the optical axis lands on row
+``v = cy - f * tan(psi)`` with ``cy = height_px / 2`` and ``f = cy / tan(vfov / 2)``.
+
+Rendering is analytic: each row is coloured by the fraction of it covered by the ball
+(red), the rest by the background (achromatic ground below the horizon, achromatic sky
+above). Because the background is grey, the red chroma ``R - (G + B) / 2`` of a row equals
+the ball's coverage of that row, and the detector recovers the ball's edges to sub-pixel
+precision. The limbs are off the camera's midline plane (shoulders 82 mm, hips 37 mm to the
+side) and are not drawn: only the ground and the ball are.
+
+The elevation of the ball is the head pitch plus the angle of the blob's centre row. The
+centre row is the row whose ray bisects the two edge rays; for a sphere that is exactly
+the ray to its centre (the two tangent rays are symmetric about it), so the measured angle
+has no perspective bias.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["CameraParams", "Detection", "PinholeCamera"]
+
+_SKY = 0.85  # grey level of the sky, achromatic
+_GROUND = 0.45  # grey level of the ground, achromatic
+_RED = np.array([0.9, 0.05, 0.05])  # the ball's colour; chroma R - (G + B)/2 = 0.85
+
+
+@dataclass(frozen=True)
+class CameraParams:
+    """Optics of the Darwin-OP head camera.
+
+    Parameters
+    ----------
+    width_px : int, px, > 0
+        Horizontal resolution (320), kept for the top view; the side view uses one column.
+    height_px : int, px, > 1
+        Vertical resolution (240).
+    hfov_deg : float, deg, in (0, 180)
+        Horizontal field of view (58).
+    vfov_deg : float, deg, in (0, 180)
+        Vertical field of view (46).
+    min_chroma : float, in (0, 1)
+        A row belongs to the blob if its red coverage exceeds this fraction.
+    """
+
+    width_px: int = 320
+    height_px: int = 240
+    hfov_deg: float = 58.0
+    vfov_deg: float = 46.0
+    min_chroma: float = 1e-3
+
+    def __post_init__(self) -> None:
+        for name in ("width_px", "height_px"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {name}={value!r}")
+        if self.height_px < 2:
+            raise ValueError(f"height_px must be at least 2, got height_px={self.height_px!r}")
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (int, float, np.integer, np.floating)) or not math.isfinite(value):
+                raise ValueError(f"{f.name} must be a finite number, got {f.name}={value!r}")
+        for name in ("hfov_deg", "vfov_deg"):
+            value = getattr(self, name)
+            if not 0.0 < value < 180.0:
+                raise ValueError(f"{name} must lie in (0, 180) deg, got {name}={value!r}")
+        if not 0.0 < self.min_chroma < 1.0:
+            raise ValueError(f"min_chroma must lie in (0, 1), got min_chroma={self.min_chroma!r}")
+
+    @property
+    def focal_px(self) -> float:
+        """Vertical focal length, px."""
+        return (self.height_px / 2) / math.tan(math.radians(self.vfov_deg) / 2)
+
+
+class Detection(NamedTuple):
+    """What the red-blob detector found in one image.
+
+    Attributes
+    ----------
+    visible : bool
+        False if there is no red blob (the fields below are then NaN).
+    centroid_px : float, px
+        Sub-pixel row of the blob's centre (0 = top edge of the image), noise included.
+    size_px : float, px
+        Apparent size: the blob's vertical extent (sum of row coverages).
+    elevation_rad : float, rad
+        Angle of the ray to the ball's centre above horizontal: head pitch + pixel angle.
+    clipped : bool
+        True if the blob touches the image border (the centre is then unreliable).
+    """
+
+    visible: bool
+    centroid_px: float
+    size_px: float
+    elevation_rad: float
+    clipped: bool
+
+    @classmethod
+    def not_visible(cls) -> Detection:
+        """The result for an image without a ball."""
+        nan = float("nan")
+        return cls(False, nan, nan, nan, False)
+
+
+class PinholeCamera:
+    """Renders the sagittal scene into a pixel column and detects the red ball in it.
+
+    Parameters
+    ----------
+    params : CameraParams, optional
+    centroid_noise_px : float, px, >= 0
+        Standard deviation of Gaussian noise added to the detected centre row.
+    rng : numpy.random.Generator or int or None
+        Source of the noise (or its seed). Required for reproducible noise.
+    """
+
+    def __init__(
+        self,
+        params: CameraParams | None = None,
+        centroid_noise_px: float = 0.0,
+        rng: np.random.Generator | int | None = None,
+    ) -> None:
+        self.params = params if params is not None else CameraParams()
+        if not math.isfinite(centroid_noise_px) or centroid_noise_px < 0:
+            raise ValueError(
+                f"centroid_noise_px must be >= 0, got centroid_noise_px={centroid_noise_px!r}"
+            )
+        self.centroid_noise_px = float(centroid_noise_px)
+        self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        h = self.params.height_px
+        self._cy = h / 2
+        self._f = self.params.focal_px
+        # Row boundaries 0..h and the ray angles through them (above the axis, rad).
+        self._edges_px = np.arange(h + 1, dtype=float)
+        self._row_centres = np.arange(h, dtype=float) + 0.5
+
+    # --- projection ----------------------------------------------------------------------
+    def angle_to_row(self, psi_rad: float | np.ndarray) -> float | np.ndarray:
+        """Image row (px, sub-pixel) of a ray ``psi_rad`` above the optical axis."""
+        return self._cy - self._f * np.tan(psi_rad)
+
+    def row_to_angle(self, row_px: float | np.ndarray) -> float | np.ndarray:
+        """Angle above the optical axis (rad) of the ray through image row ``row_px``."""
+        return np.arctan((self._cy - np.asarray(row_px, dtype=float)) / self._f)
+
+    # --- rendering -------------------------------------------------------------------------
+    def render(
+        self,
+        camera_xy: np.ndarray,
+        pitch_rad: float,
+        ball_xy: np.ndarray | None,
+        ball_radius_m: float,
+    ) -> np.ndarray:
+        """Render the image column seen from ``camera_xy`` looking at ``pitch_rad``.
+
+        Parameters
+        ----------
+        camera_xy : array, shape (2,), m
+            Camera position.
+        pitch_rad : float, rad
+            Optical axis above horizontal.
+        ball_xy : array, shape (2,), m, or None
+            Ball centre, or None for no ball.
+        ball_radius_m : float, m
+
+        Returns
+        -------
+        ndarray, shape (height_px, 3), float in [0, 1]
+            RGB of each row, row 0 at the top.
+        """
+        cam = np.asarray(camera_xy, dtype=float)
+        psi = self.row_to_angle(self._row_centres)
+        elev = pitch_rad + psi
+        grey = np.where((elev < 0) & (cam[1] > 0), _GROUND, _SKY)
+        img = np.repeat(grey[:, None], 3, axis=1)
+        if ball_xy is None:
+            return img
+        cover = self._ball_coverage(cam, pitch_rad, np.asarray(ball_xy, dtype=float), ball_radius_m)
+        return img * (1.0 - cover[:, None]) + _RED[None, :] * cover[:, None]
+
+    def _ball_coverage(
+        self, cam: np.ndarray, pitch: float, ball: np.ndarray, radius: float
+    ) -> np.ndarray:
+        h = self.params.height_px
+        rel = ball - cam
+        dist = float(np.hypot(*rel))
+        if dist <= radius:
+            return np.ones(h)  # the camera is inside the ball: all red
+        centre = math.atan2(rel[1], rel[0]) - pitch
+        centre = (centre + math.pi) % (2 * math.pi) - math.pi
+        half = math.asin(radius / dist)
+        lo, hi = centre - half, centre + half  # angles above the axis
+        limit = math.pi / 2 - 1e-9
+        if hi <= -limit or lo >= limit or abs(centre) >= math.pi / 2:
+            return np.zeros(h)  # behind the camera
+        top = float(self.angle_to_row(min(hi, limit)))  # smaller row number
+        bottom = float(self.angle_to_row(max(lo, -limit)))
+        edges = self._edges_px
+        return np.clip(np.minimum(edges[1:], bottom) - np.maximum(edges[:-1], top), 0.0, 1.0)
+
+    # --- detection -------------------------------------------------------------------------
+    def detect(self, image: np.ndarray, pitch_rad: float) -> Detection:
+        """Find the red blob in an image column.
+
+        Parameters
+        ----------
+        image : ndarray, shape (height_px, 3)
+            RGB from `render`.
+        pitch_rad : float, rad
+            Head pitch when the image was taken (proprioception).
+
+        Returns
+        -------
+        Detection
+            ``Detection.not_visible()`` if there is no blob.
+        """
+        img = np.asarray(image, dtype=float)
+        chroma = (img[:, 0] - 0.5 * (img[:, 1] + img[:, 2])) / (_RED[0] - 0.5 * (_RED[1] + _RED[2]))
+        cover = np.clip(chroma, 0.0, 1.0)
+        rows = np.flatnonzero(cover > self.params.min_chroma)
+        if rows.size == 0:
+            return Detection.not_visible()
+        # The largest contiguous run is the ball.
+        breaks = np.flatnonzero(np.diff(rows) > 1)
+        starts = np.r_[rows[0], rows[breaks + 1]]
+        ends = np.r_[rows[breaks], rows[-1]]
+        k = int(np.argmax(ends - starts))
+        a, b = int(starts[k]), int(ends[k])
+        size = float(cover[a : b + 1].sum())
+        if a == b:
+            top = a + 0.5 - 0.5 * cover[a]
+            bottom = a + 0.5 + 0.5 * cover[a]
+        else:
+            top = a + 1.0 - cover[a]
+            bottom = b + cover[b]
+        clipped = a == 0 or b == self.params.height_px - 1
+        psi = 0.5 * (float(self.row_to_angle(top)) + float(self.row_to_angle(bottom)))
+        centre = float(self.angle_to_row(psi))
+        if self.centroid_noise_px > 0:
+            centre += float(self.rng.normal(0.0, self.centroid_noise_px))
+        elevation = pitch_rad + float(self.row_to_angle(centre))
+        return Detection(True, centre, size, elevation, bool(clipped))
+
+    def look(
+        self,
+        camera_xy: np.ndarray,
+        pitch_rad: float,
+        ball_xy: np.ndarray | None,
+        ball_radius_m: float,
+    ) -> Detection:
+        """Render and detect in one call; see `render` and `detect`."""
+        return self.detect(self.render(camera_xy, pitch_rad, ball_xy, ball_radius_m), pitch_rad)

@@ -1,0 +1,1 @@
+"""Experiments on the simulated robot: catch trials (paper Fig. 5, 7, 8)."""

@@ -1,0 +1,410 @@
+"""`CatchScene`: the robot, the ground, one red ball and the camera, for catch trials.
+
+One scene owns one pymunk space with a fixed physics step, one `DarwinOP`, one `World`
+and one `PinholeCamera`. What the brain may use comes through the camera and the robot's
+proprioception (`acquire_parallax`, `attempt_catch`, `detect`); the ground truth
+(`ball_distance_m`, `true_reach_m`, `camera_to_ball_m`) is for evaluation only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+
+import numpy as np
+import pymunk
+
+from robot_bridge import behaviours
+from robot_bridge.behaviours import BehaviourParams
+from robot_bridge.camera import CameraParams, Detection, PinholeCamera
+from robot_bridge.darwin import STAND, DarwinOP, DarwinOPParams, RobotFellError
+from robot_bridge.world import BallParams, World
+
+__all__ = ["CatchScene", "ParallaxAcquisition", "RobotFellError", "bench_attempt_catch"]
+
+GRAVITY_M_S2 = 9.81  # m/s^2
+
+
+@dataclasses.dataclass(frozen=True)
+class ParallaxAcquisition:
+    """The record of one `CatchScene.acquire_parallax` (positions for evaluation and drawing).
+
+    Attributes
+    ----------
+    alpha, beta : float, rad
+        Angles from the displacement direction at t1 (standing) and t2 (crouched).
+    E_m : float, m
+        Camera displacement, measured from the simulated camera positions.
+    p1, p2 : tuple of float, m
+        Camera positions standing and crouched.
+    elevation1, elevation2 : float, rad
+        The camera's elevation angles of the ball.
+    ball : tuple of float, m
+        Ball centre at t2 (ground truth, for evaluation).
+    """
+
+    alpha: float
+    beta: float
+    E_m: float
+    p1: tuple[float, float]
+    p2: tuple[float, float]
+    elevation1: float
+    elevation2: float
+    ball: tuple[float, float]
+
+    @property
+    def true_distance_m(self) -> float:
+        """Distance from the crouched camera to the ball centre, m (ground truth)."""
+        return math.dist(self.p2, self.ball)
+
+
+class CatchScene:
+    """A Darwin-OP facing a red ball, with the catch-trial procedure of the paper.
+
+    Parameters
+    ----------
+    tool_length_m : float, m, in [0, 0.5]
+        Length of the stick on the forearm; 0 without tool, 0.12 in the paper.
+    ball_distance_m : float, m, >= ball radius
+        Horizontal distance from the toes to the ball centre.
+    seed : int, numpy.random.SeedSequence or None
+        Seeds the step-length noise and the camera noise (independent streams).
+    centroid_noise_px : float, px, >= 0
+        Gaussian noise on the detected ball centre row.
+    step_noise : float, >= 0
+        Relative standard deviation of the step length (0.10 = 10 %).
+    motion_threshold_px : float, px, > 0
+        The camera judges the ball touched if its centre row moved by more than this.
+    dt_s : float, s, > 0
+        Fixed physics step.
+    params : DarwinOPParams, optional
+        Robot parameters; ``tool_length_m`` overrides its tool.
+    camera_params : CameraParams, optional
+    ball_params : BallParams, optional
+    behaviour : BehaviourParams, optional
+
+    Notes
+    -----
+    The robot faces +x, its ankle starts at x = 0, the ground is y = 0. The procedure is
+    the paper's Section III and Fig. 6: stand and look (alpha), crouch and look (beta),
+    then reach, and let the camera tell whether the ball moved.
+    """
+
+    def __init__(
+        self,
+        tool_length_m: float = 0.0,
+        ball_distance_m: float = 0.3,
+        seed: int | np.random.SeedSequence | None = None,
+        *,
+        centroid_noise_px: float = 0.0,
+        step_noise: float = 0.10,
+        motion_threshold_px: float = 3.0,
+        dt_s: float = 1.0 / 500.0,
+        params: DarwinOPParams | None = None,
+        camera_params: CameraParams | None = None,
+        ball_params: BallParams | None = None,
+        behaviour: BehaviourParams | None = None,
+    ) -> None:
+        base = params if params is not None else DarwinOPParams()
+        self.params = dataclasses.replace(base, tool_length_m=tool_length_m)
+        self.camera_params = camera_params if camera_params is not None else CameraParams()
+        self.ball_params = ball_params if ball_params is not None else BallParams()
+        self.behaviour = behaviour if behaviour is not None else BehaviourParams()
+        for name, value, lo in (
+            ("step_noise", step_noise, 0.0),
+            ("centroid_noise_px", centroid_noise_px, 0.0),
+        ):
+            if not math.isfinite(value) or value < lo:
+                raise ValueError(f"{name} must be a finite number >= 0, got {name}={value!r}")
+        for name, value in (("motion_threshold_px", motion_threshold_px), ("dt_s", dt_s)):
+            if not math.isfinite(value) or value <= 0:
+                raise ValueError(f"{name} must be a finite number > 0, got {name}={value!r}")
+        if dt_s > 0.01:
+            raise ValueError(f"dt_s must be at most 0.01 s for stable servos, got dt_s={dt_s!r}")
+        self._check_ball_distance(ball_distance_m)
+        self.step_noise = float(step_noise)
+        self.centroid_noise_px = float(centroid_noise_px)
+        self.motion_threshold_px = float(motion_threshold_px)
+        self.dt_s = float(dt_s)
+        self.seed = seed
+        self.initial_ball_distance_m = float(ball_distance_m)
+        self.camera = PinholeCamera(self.camera_params, self.centroid_noise_px)
+        self.time_s = 0.0
+        self.last_acquisition: ParallaxAcquisition | None = None
+        self.reset()
+
+    # --- set-up ----------------------------------------------------------------------------
+    def _check_ball_distance(self, d: float) -> None:
+        r = self.ball_params.radius_m
+        if not isinstance(d, (int, float, np.floating)) or not math.isfinite(d):
+            raise ValueError(f"ball_distance_m must be a finite number, got ball_distance_m={d!r}")
+        if d < r:
+            raise ValueError(
+                f"ball_distance_m must be at least the ball radius ({r} m) so the ball is not "
+                f"inside the robot's foot, got ball_distance_m={d!r}"
+            )
+
+    def reset(self) -> None:
+        """Back to the start: standing at x = 0, the first ball, fresh random streams.
+
+        The pymunk space is rebuilt (only here), so that no contact or constraint cache
+        survives and a reset scene repeats itself exactly.
+        """
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, -GRAVITY_M_S2)
+        self.space.iterations = 20
+        # pymunk's default slop (0.1) assumes pixels; in metres it would allow 10 cm overlap.
+        self.space.collision_slop = 5e-4
+        self.robot = DarwinOP(self.space, self.params, STAND, 0.0)
+        self.world = World(self.space, self.ball_params, self.robot.toe_x() + self.initial_ball_distance_m)
+        ss = self.seed if isinstance(self.seed, np.random.SeedSequence) else np.random.SeedSequence(self.seed)
+        step_ss, cam_ss = ss.spawn(2)
+        self.step_rng = np.random.default_rng(step_ss)
+        self.camera.rng = np.random.default_rng(cam_ss)
+        self.posture_name = "stand"
+        self.time_s = 0.0
+        self.last_acquisition = None
+        self.step(int(round(0.2 / self.dt_s)))
+
+    def place_ball(self, distance_m: float) -> None:
+        """Put a new ball at rest ``distance_m`` (m) from the toes (a caught ball is replaced)."""
+        self._check_ball_distance(distance_m)
+        self.world.place_ball(self.robot.toe_x() + distance_m)
+
+    # --- physics ---------------------------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        """Advance the physics by ``n`` fixed steps of ``dt_s``, servos and rolling included."""
+        for _ in range(int(n)):
+            self.robot.update_servos()
+            self.space.step(self.dt_s)
+            self.world.damp_ball(self.dt_s)
+        self.time_s += n * self.dt_s
+
+    # --- ground truth (evaluation only) ----------------------------------------------------
+    @property
+    def ball_distance_m(self) -> float:
+        """Horizontal distance from the toes to the ball centre, m (ground truth)."""
+        return float(self.world.ball.position.x) - self.robot.toe_x()
+
+    def camera_to_ball_m(self) -> float:
+        """Distance from the camera, where it is now, to the ball centre, m (ground truth).
+
+        After `acquire_parallax` the robot is crouched, so this is the D of Eq. 1.
+        """
+        return float(np.linalg.norm(self.world.ball_position() - self.robot.camera_position()))
+
+    def true_reach_m(self) -> float:
+        """The largest toe-to-ball distance (m) at which the reach touches the ball.
+
+        Found by a sweep (2 cm grid) and bisection (0.5 mm) on fresh throw-away scenes with
+        the same parameters, judging contact from the physics (the ball moved by more than
+        1 mm). Cached per parameter
+        set. For evaluation only: never feed it to learning.
+        """
+        return _true_reach(self.params, self.ball_params, self.behaviour, self.dt_s)
+
+    # --- sensing -----------------------------------------------------------------------------
+    def detect(self) -> Detection:
+        """Image the scene from the camera where it is now and detect the ball."""
+        return self.camera.look(
+            self.robot.camera_position(),
+            self.robot.head_pitch(),
+            self.world.ball_position(),
+            self.world.radius_m,
+        )
+
+    def image(self) -> np.ndarray:
+        """The camera's current image column, shape (height_px, 3), RGB in [0, 1]."""
+        return self.camera.render(
+            self.robot.camera_position(),
+            self.robot.head_pitch(),
+            self.world.ball_position(),
+            self.world.radius_m,
+        )
+
+    @property
+    def ball_visible(self) -> bool:
+        """Whether the camera sees the ball now."""
+        return self.detect().visible
+
+    @property
+    def ball_size_px(self) -> float:
+        """Apparent size of the ball in the current image, px (NaN if not visible)."""
+        return self.detect().size_px
+
+    # --- the procedure -----------------------------------------------------------------------
+    def acquire_parallax(self) -> tuple[float, float, float]:
+        """Stand and look, crouch and look: the inputs of Eq. 1 measured by the camera.
+
+        Returns
+        -------
+        alpha : float, rad
+            Angle to the ball standing (t1), from the camera's displacement direction.
+        beta : float, rad
+            Angle to the ball crouched (t2), from the same direction.
+        E_m : float, m
+            Camera displacement between the two views.
+
+        Notes
+        -----
+        The displacement direction and E come from the robot's own simulated camera
+        positions (proprioception); the elevations from the image. If the ball is not
+        visible in either view, alpha and beta are NaN (the trial should approach or
+        search instead); nothing is raised. The robot ends crouched.
+        """
+        behaviours.stand(self)
+        d1 = behaviours.look(self)
+        p1 = self.robot.camera_position()
+        behaviours.crouch(self)
+        d2 = behaviours.look(self)
+        p2 = self.robot.camera_position()
+        disp = p2 - p1
+        E = float(np.linalg.norm(disp))
+        direction = math.atan2(disp[1], disp[0])
+
+        def from_displacement(elevation: float) -> float:
+            return (elevation - direction + math.pi) % (2.0 * math.pi) - math.pi
+
+        nan = float("nan")
+        alpha = from_displacement(d1.elevation_rad) if d1.visible else nan
+        beta = from_displacement(d2.elevation_rad) if d2.visible else nan
+        self.last_acquisition = ParallaxAcquisition(
+            alpha,
+            beta,
+            E,
+            (float(p1[0]), float(p1[1])),
+            (float(p2[0]), float(p2[1])),
+            d1.elevation_rad,
+            d2.elevation_rad,
+            tuple(float(v) for v in self.world.ball_position()),
+        )
+        return alpha, beta, E
+
+    def attempt_catch(self) -> bool:
+        """Reach for the ball and tell from the camera whether it was touched.
+
+        The camera images the ball in the crouch, the robot reaches and returns to the same
+        crouch, and the camera images again. Success means the ball's image centre moved by
+        more than `motion_threshold_px`, or the ball left the view: the paper's reward
+        signal (Section IV, Fig. 6d). The physics state is never consulted.
+
+        Returns
+        -------
+        bool
+            False also if the ball was not visible before the reach.
+
+        Raises
+        ------
+        RobotFellError
+            If the robot is not upright before or after the reach.
+        """
+        if self.posture_name != "crouch":
+            behaviours.crouch(self)
+            behaviours.look(self)
+        before = self.detect()
+        behaviours.reach(self)
+        after = self.detect()
+        if not before.visible:
+            return False
+        if not after.visible:
+            return True
+        return abs(after.centroid_px - before.centroid_px) > self.motion_threshold_px
+
+    def approach(self, steps: int) -> float:
+        """Walk ``steps`` steps towards +x; return the distance walked, m. See `behaviours`."""
+        return behaviours.approach(self, steps)
+
+    def stand(self) -> None:
+        """Stand up (keeps the head tilt)."""
+        behaviours.stand(self)
+
+    def crouch(self) -> None:
+        """Crouch (keeps the head tilt)."""
+        behaviours.crouch(self)
+
+    def reach(self) -> None:
+        """Run the reach motor program without judging it (see `behaviours.reach`)."""
+        behaviours.reach(self)
+
+    def is_upright(self) -> bool:
+        """Cheap health check of the robot (a few microseconds; see `DarwinOP.is_upright`).
+
+        The motor programs check it before and after they run and raise `RobotFellError`
+        when it fails, so a fallen robot never silently goes on; `reset` stands it up.
+        """
+        return self.robot.is_upright()
+
+    @property
+    def fallen(self) -> bool:
+        """True if the robot is not upright (tipped over, or its state is not finite)."""
+        return not self.robot.is_upright()
+
+
+def _touches(params: DarwinOPParams, ball_params: BallParams, behaviour: BehaviourParams, dt_s: float, d: float) -> bool:
+    scene = CatchScene(
+        params.tool_length_m,
+        d,
+        seed=0,
+        step_noise=0.0,
+        dt_s=dt_s,
+        params=params,
+        ball_params=ball_params,
+        behaviour=behaviour,
+    )
+    behaviours.crouch(scene)
+    start = scene.world.ball_position()
+    try:
+        behaviours.reach(scene)
+    except RobotFellError:  # long tools only (docs/robot.md); judge the ball all the same
+        pass
+    return float(np.linalg.norm(scene.world.ball_position() - start)) > 1e-3
+
+
+@functools.lru_cache(maxsize=64)
+def _true_reach(params: DarwinOPParams, ball_params: BallParams, behaviour: BehaviourParams, dt_s: float) -> float:
+    # A coarse sweep finds the farthest touched ball (the zone right at the toes may be out
+    # of reach for a long tool), then bisection refines the boundary beyond it.
+    grid = np.arange(max(ball_params.radius_m, 0.04), params.arm_length_m + 0.3, 0.02)
+    touched = [_touches(params, ball_params, behaviour, dt_s, float(d)) for d in grid]
+    if not any(touched):
+        return float("nan")
+    i = max(j for j, t in enumerate(touched) if t)
+    lo, hi = float(grid[i]), float(grid[i]) + 0.02
+    while hi - lo > 5e-4:
+        mid = 0.5 * (lo + hi)
+        if _touches(params, ball_params, behaviour, dt_s, mid):
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def bench_attempt_catch(n: int = 20, tool_length_m: float = 0.0, seed: int = 0) -> dict[str, float]:
+    """Wall time of `CatchScene.attempt_catch`, for benchmarks/bench.py.
+
+    Parameters
+    ----------
+    n : int
+        Number of timed attempts (half on a ball inside the reach, half beyond it).
+    tool_length_m : float, m
+    seed : int
+
+    Returns
+    -------
+    dict
+        ``mean_ms``, ``max_ms``, ``min_ms`` (wall time per attempt, ms), ``n``.
+    """
+    scene = CatchScene(tool_length_m, 0.2, seed=seed)
+    reach = scene.true_reach_m()
+    scene.crouch()
+    times = []
+    for i in range(n):
+        scene.place_ball(reach - 0.03 if i % 2 == 0 else reach + 0.03)
+        scene.step(10)
+        t0 = time.perf_counter()
+        scene.attempt_catch()
+        times.append(time.perf_counter() - t0)
+    ms = np.array(times) * 1e3
+    return {"mean_ms": float(ms.mean()), "max_ms": float(ms.max()), "min_ms": float(ms.min()), "n": int(n)}

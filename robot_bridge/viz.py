@@ -1,0 +1,104 @@
+"""Side-view drawing of a `CatchScene`: robot, ball, ground and camera rays (matplotlib).
+
+This is the only module of robot_bridge that imports a renderer.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: tests and CI draw to files
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pymunk  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.patches import Circle, Polygon  # noqa: E402
+
+if TYPE_CHECKING:  # pragma: no cover
+    from robot_bridge.scene import CatchScene
+
+__all__ = ["draw"]
+
+
+def draw(scene: CatchScene, ax: Axes | None = None, *, rays: bool = True) -> Axes:
+    """Draw the scene as seen from the side, in metres.
+
+    Parameters
+    ----------
+    scene : CatchScene
+        Drawn as it is now; not modified.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure is made if None.
+    rays : bool
+        Draw the camera rays to the ball: of the last `acquire_parallax` (standing and
+        crouched camera, and the baseline E) if there was one, else from the camera now.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.0, 3.6))
+    robot = scene.robot
+    toe = robot.toe_x()
+    ball = scene.world.ball_position()
+    x_max = max(ball[0] + 0.1, toe + 0.5)
+    ax.axhspan(-0.05, 0.0, color="0.8", zorder=0)
+    ax.axhline(0.0, color="0.4", lw=1.0, zorder=1)
+    for shape in robot.all_shapes():
+        body = shape.body
+        if isinstance(shape, pymunk.Segment):
+            a = body.local_to_world(shape.a)
+            b = body.local_to_world(shape.b)
+            width_pt = 2 * shape.radius * 72 / 0.0254 * _points_per_metre(ax)
+            color = "tab:orange" if shape.radius < robot.params.limb_radius_m else "0.25"
+            ax.plot([a.x, b.x], [a.y, b.y], color=color, lw=max(width_pt, 1.5), solid_capstyle="round", zorder=3)
+        elif isinstance(shape, pymunk.Poly):
+            pts = [body.local_to_world(v) for v in shape.get_vertices()]
+            ax.add_patch(Polygon([(p.x, p.y) for p in pts], closed=True, fc="0.55", ec="0.2", zorder=2))
+    ax.add_patch(Circle(tuple(ball), scene.world.radius_m, fc="red", ec="darkred", zorder=4))
+    cam = robot.camera_position()
+    ax.plot(*cam, "o", color="tab:blue", ms=4, zorder=5)
+    acq = scene.last_acquisition
+    if rays:
+        if acq is not None:
+            for p, label in ((acq.p1, "t1 (stand)"), (acq.p2, "t2 (crouch)")):
+                ax.plot([p[0], acq.ball[0]], [p[1], acq.ball[1]], "--", color="tab:blue", lw=0.8, zorder=1)
+                ax.plot(*p, "o", mfc="none", color="tab:blue", ms=5)
+                ax.annotate(label, p, textcoords="offset points", xytext=(-55, 4), fontsize=7)
+            ax.plot([acq.p1[0], acq.p2[0]], [acq.p1[1], acq.p2[1]], color="tab:green", lw=1.5)
+            mid = 0.5 * (np.array(acq.p1) + np.array(acq.p2))
+            ax.annotate(f"E = {acq.E_m * 100:.1f} cm", mid, textcoords="offset points", xytext=(-62, 0), fontsize=7, color="tab:green")
+        else:
+            ax.plot([cam[0], ball[0]], [cam[1], ball[1]], "--", color="tab:blue", lw=0.8)
+        pitch = robot.head_pitch()
+        half = math.radians(scene.camera_params.vfov_deg) / 2
+        for a in (pitch - half, pitch + half):
+            ax.plot([cam[0], cam[0] + 0.12 * math.cos(a)], [cam[1], cam[1] + 0.12 * math.sin(a)], color="tab:blue", lw=0.5, alpha=0.6)
+    ax.annotate(
+        f"ball {scene.ball_distance_m * 100:.1f} cm from the toes",
+        (ball[0], 2 * scene.world.radius_m),
+        textcoords="offset points",
+        xytext=(-40, 10),
+        fontsize=7,
+    )
+    ax.set_xlim(toe - 0.25, x_max)
+    ax.set_ylim(-0.05, 0.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    tool = robot.params.tool_length_m
+    ax.set_title(f"Darwin-OP side view, tool {tool * 100:.0f} cm", fontsize=9)
+    return ax
+
+
+def _points_per_metre(ax: Axes) -> float:
+    """Rough scale (inches of figure per metre of data) for line widths of capsules."""
+    fig = ax.figure
+    width_in = fig.get_figwidth() * ax.get_position().width
+    x0, x1 = ax.get_xlim()
+    span = abs(x1 - x0) if x1 != x0 else 1.0
+    return 0.0254 * width_in / max(span, 0.75)

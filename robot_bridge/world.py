@@ -1,0 +1,121 @@
+"""The world around the robot: the ground and a red ball, in SI units with y up.
+
+The ground is a thick static box whose top face is the line y = 0, so nothing can tunnel
+through it. The ball is a dynamic disc (a sphere seen from the side) with the moment of
+inertia of a solid sphere. pymunk has no rolling resistance, so `World.damp_ball` applies
+one while the ball is on the ground; without it a touched ball would roll for ever.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+import pymunk
+
+__all__ = ["BallParams", "World"]
+
+#: Collision categories (bit masks) of the ground and the ball.
+GROUND_CATEGORY = 0b0010
+BALL_CATEGORY = 0b0100
+
+
+@dataclass(frozen=True)
+class BallParams:
+    """The red ball and the ground it rests on.
+
+    Parameters
+    ----------
+    radius_m : float, m, > 0
+        Ball radius (3.5 cm).
+    mass_kg : float, kg, > 0
+        Ball mass (50 g).
+    friction : float, >= 0
+        Ball friction coefficient (pymunk multiplies it with the other shape's).
+    elasticity : float, in [0, 1]
+        Coefficient of restitution of the ball.
+    rolling_decay_per_s : float, 1/s, >= 0
+        Exponential decay rate of the ball's speed while it touches the ground.
+    ground_friction : float, >= 0
+        Friction coefficient of the ground.
+    """
+
+    radius_m: float = 0.035  # m
+    mass_kg: float = 0.05  # kg
+    friction: float = 0.5
+    elasticity: float = 0.2
+    rolling_decay_per_s: float = 1.5  # 1/s
+    ground_friction: float = 1.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"{f.name} must be a finite number, got {f.name}={value!r}")
+        for name in ("radius_m", "mass_kg"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {name}={getattr(self, name)!r}")
+        for name in ("friction", "rolling_decay_per_s", "ground_friction"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {name}={getattr(self, name)!r}")
+        if not 0.0 <= self.elasticity <= 1.0:
+            raise ValueError(f"elasticity must lie in [0, 1], got elasticity={self.elasticity!r}")
+
+
+class World:
+    """Ground and one ball in a pymunk space.
+
+    The space should use a collision slop suited to metres (`CatchScene` sets 0.5 mm).
+
+    Parameters
+    ----------
+    space : pymunk.Space
+    params : BallParams, optional
+    ball_x_m : float, m
+        Initial horizontal position of the ball's centre; it rests on the ground.
+    """
+
+    def __init__(self, space: pymunk.Space, params: BallParams | None = None, ball_x_m: float = 0.5):
+        self.space = space
+        self.params = params if params is not None else BallParams()
+        p = self.params
+        ground = pymunk.Poly(space.static_body, [(-1e3, -1.0), (1e3, -1.0), (1e3, 0.0), (-1e3, 0.0)])
+        ground.friction = p.ground_friction
+        ground.elasticity = 0.0
+        ground.filter = pymunk.ShapeFilter(categories=GROUND_CATEGORY)
+        self.ground = ground
+        moment = 0.4 * p.mass_kg * p.radius_m**2  # solid sphere
+        self.ball = pymunk.Body(p.mass_kg, moment)
+        self.ball_shape = pymunk.Circle(self.ball, p.radius_m)
+        self.ball_shape.friction = p.friction
+        self.ball_shape.elasticity = p.elasticity
+        self.ball_shape.filter = pymunk.ShapeFilter(categories=BALL_CATEGORY)
+        space.add(ground, self.ball, self.ball_shape)
+        self.place_ball(ball_x_m)
+
+    @property
+    def radius_m(self) -> float:
+        """Ball radius, m."""
+        return self.params.radius_m
+
+    def place_ball(self, x_m: float) -> None:
+        """Put the ball at rest on the ground with its centre at ``x_m`` (m)."""
+        if not math.isfinite(x_m):
+            raise ValueError(f"x_m must be finite, got x_m={x_m!r}")
+        self.ball.position = (float(x_m), self.params.radius_m)
+        self.ball.angle = 0.0
+        self.ball.velocity = (0.0, 0.0)
+        self.ball.angular_velocity = 0.0
+        self.space.reindex_shapes_for_body(self.ball)
+
+    def ball_position(self) -> np.ndarray:
+        """Ball centre, shape (2,), m."""
+        return np.array(self.ball.position, dtype=float)
+
+    def damp_ball(self, dt_s: float) -> None:
+        """Rolling resistance: decay the ball's speed while it rests on the ground."""
+        if self.ball.position.y < self.params.radius_m + 2e-3:
+            f = math.exp(-self.params.rolling_decay_per_s * dt_s)
+            self.ball.velocity = (self.ball.velocity.x * f, self.ball.velocity.y)
+            self.ball.angular_velocity *= f

@@ -1,0 +1,98 @@
+"""Tests of robot_bridge.camera: projection, rendering, red-blob detection."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from robot_bridge.camera import CameraParams, Detection, PinholeCamera
+
+R = 0.035
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    x=st.floats(0.3, 2.0),
+    cam_y=st.floats(0.15, 0.45),
+    pitch_off=st.floats(-0.2, 0.2),
+)
+def test_elevation_matches_scene_geometry(x, cam_y, pitch_off):
+    cam = PinholeCamera()
+    c = np.array([0.0, cam_y])
+    ball = np.array([x, R])
+    true = math.atan2(ball[1] - c[1], ball[0] - c[0])
+    det = cam.look(c, true + pitch_off, ball, R)
+    assert det.visible and not det.clipped
+    assert det.elevation_rad == pytest.approx(true, abs=1e-6)
+
+
+def test_ball_is_a_run_of_red_pixels_and_size_shrinks_with_distance():
+    cam = PinholeCamera()
+    sizes = []
+    for x in (0.3, 0.6, 1.2):
+        img = cam.render(np.array([0.0, 0.3]), math.atan2(R - 0.3, x), np.array([x, R]), R)
+        red = np.flatnonzero(img[:, 0] - 0.5 * (img[:, 1] + img[:, 2]) > 0.5)
+        assert red.size > 0 and np.all(np.diff(red) == 1)  # one contiguous run
+        sizes.append(cam.detect(img, 0.0).size_px)
+    assert sizes[0] > sizes[1] > sizes[2]
+    # apparent size of a sphere: 2 f tan(asin(r / d)) at the image centre
+    d = math.hypot(1.2, 0.3 - R)
+    assert sizes[2] == pytest.approx(2 * cam.params.focal_px * math.tan(math.asin(R / d)), rel=0.02)
+
+
+def test_sub_pixel_centroid_moves_smoothly():
+    cam = PinholeCamera()
+    c = np.array([0.0, 0.3])
+    rows = [cam.look(c, -0.2, np.array([0.8 + dx, R]), R).centroid_px for dx in np.linspace(0, 0.01, 6)]
+    steps = np.diff(rows)
+    assert np.all(steps < 0)  # farther ball -> higher in the image (smaller row)
+    assert np.all(np.abs(steps) < 1.0)  # less than a pixel per 2 mm, not quantised to whole rows
+    assert np.ptp(steps) < 0.2 * np.abs(steps).mean()
+
+
+@pytest.mark.parametrize("pitch", [0.6, -1.5])
+def test_ball_out_of_view_is_not_visible_without_error(pitch):
+    cam = PinholeCamera()
+    det = cam.look(np.array([0.0, 0.3]), pitch, np.array([0.5, R]), R)
+    assert det == Detection.not_visible() or (not det.visible)
+    assert math.isnan(det.elevation_rad)
+
+
+def test_ball_behind_camera_is_not_visible():
+    det = PinholeCamera().look(np.array([0.0, 0.3]), 0.0, np.array([-0.5, R]), R)
+    assert not det.visible
+
+
+def test_noise_is_seeded_and_has_the_requested_spread():
+    c, ball = np.array([0.0, 0.3]), np.array([0.6, R])
+    a = [PinholeCamera(centroid_noise_px=0.5, rng=7).look(c, -0.4, ball, R).centroid_px for _ in range(1)]
+    b = [PinholeCamera(centroid_noise_px=0.5, rng=7).look(c, -0.4, ball, R).centroid_px for _ in range(1)]
+    assert a == b
+    cam = PinholeCamera(centroid_noise_px=0.5, rng=1)
+    exact = PinholeCamera().look(c, -0.4, ball, R).centroid_px
+    rows = np.array([cam.look(c, -0.4, ball, R).centroid_px for _ in range(400)])
+    assert np.std(rows - exact) == pytest.approx(0.5, rel=0.15)
+
+
+def test_resolution_and_field_of_view_defaults_follow_the_robot():
+    p = CameraParams()
+    assert (p.width_px, p.height_px, p.hfov_deg, p.vfov_deg) == (320, 240, 58.0, 46.0)
+    cam = PinholeCamera(p)
+    # the top and bottom image edges are +-23 deg off the axis
+    assert math.degrees(float(cam.row_to_angle(0.0))) == pytest.approx(23.0)
+    assert math.degrees(float(cam.row_to_angle(240.0))) == pytest.approx(-23.0)
+
+
+@pytest.mark.parametrize(
+    "field, value", [("height_px", 0), ("width_px", -3), ("vfov_deg", 0.0), ("hfov_deg", 200.0)]
+)
+def test_bad_camera_parameters_name_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        CameraParams(**{field: value})
+
+
+def test_negative_noise_is_rejected():
+    with pytest.raises(ValueError, match="centroid_noise_px"):
+        PinholeCamera(centroid_noise_px=-1.0)

@@ -1,0 +1,97 @@
+import json
+import math
+
+import numpy as np
+import pytest
+
+from cx_bodysize import BodySizeModel, Outcome
+
+
+def angles_for(k, alpha_deg=40.0):
+    a = math.radians(alpha_deg)
+    return a, a + math.asin(math.sin(a) / k)
+
+
+@pytest.fixture(scope="module")
+def shared_model():
+    return BodySizeModel(seed=0)
+
+
+def test_untrained_model_tries_everything(shared_model):
+    m = BodySizeModel(seed=0)
+    m._net = shared_model.network  # reuse the built network
+    for k in (1.5, 3.0, 5.2):
+        d = m.decide(*angles_for(k))
+        assert d.fired and d.reach
+        assert abs(d.k - k) <= 0.1
+        assert d.output_spikes.size > 0
+
+
+def test_failed_attempts_raise_threshold_until_silent(shared_model):
+    m = BodySizeModel(seed=0)
+    m._net = shared_model.network
+    a, b = angles_for(4.0)
+    for _ in range(60):
+        d = m.decide(a, b, explore=False)
+        if not d.fired:
+            break
+        assert m.learn(d, success=False) is Outcome.INCORRECT_ATTEMPT
+    assert not d.fired
+    assert m.v_th > 0
+    # A nearer object still makes it fire: the boundary sits between.
+    assert m.decide(*angles_for(2.0), explore=False).fired
+    assert 3.5 < m.boundary_k() <= 4.1
+
+
+def test_exploration_is_seeded_and_rare():
+    draws = []
+    for _ in range(2):
+        m = BodySizeModel(seed=7)
+        m.v_th = 10.0  # silent everywhere: pure exploration draws
+        rng_draws = [m.rng.random() < m.plasticity.explore_prob for _ in range(200)]
+        draws.append(rng_draws)
+    assert draws[0] == draws[1]
+    assert 0.03 < np.mean(draws[0]) < 0.2
+
+
+def test_learn_checks_its_inputs(shared_model):
+    m = BodySizeModel(seed=0)
+    m._net = shared_model.network
+    d = m.decide(*angles_for(3.0))
+    with pytest.raises(ValueError, match="success"):
+        m.learn(d, None)
+    with pytest.raises(ValueError, match="success"):
+        m.learn(d, "yes")
+
+
+def test_save_load_round_trip(tmp_path, shared_model):
+    m = BodySizeModel(seed=3)
+    m.v_th = 1.7
+    m.trials = 12
+    m.rng.random()
+    p = m.save(tmp_path / "model.json")
+    m2 = BodySizeModel.load(p)
+    assert m2.v_th == 1.7 and m2.trials == 12
+    assert m2.pb_params == m.pb_params and m2.decision_params == m.decision_params
+    assert m2.rng.random() == m.rng.random()
+
+
+def test_load_rejects_corrupt_and_foreign_files(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        BodySizeModel.load(bad)
+    foreign = tmp_path / "foreign.json"
+    foreign.write_text(json.dumps({"schema": 1, "kind": "parallax_sweep"}))
+    with pytest.raises(ValueError, match="parallax_sweep"):
+        BodySizeModel.load(foreign)
+    p = BodySizeModel(seed=0).save(tmp_path / "m.json")
+    data = json.loads(p.read_text())
+    data["v_th"] = "high"
+    p.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="v_th"):
+        BodySizeModel.load(p)
+    del data["pb_params"]
+    p.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="pb_params"):
+        BodySizeModel.load(p)

@@ -1,0 +1,72 @@
+import math
+
+import numpy as np
+import pytest
+
+from cx_bodysize.model import DEFAULT_PB_PARAMS
+from cx_bodysize.output import DecisionNeuron, DecisionParams
+from cx_bodysize.pb import ParallaxNetwork
+
+
+@pytest.fixture(scope="module")
+def dec_net():
+    return ParallaxNetwork(DEFAULT_PB_PARAMS, readout=DecisionNeuron())
+
+
+@pytest.fixture(scope="module")
+def k_grid():
+    ks = np.linspace(1.05, 5.4, 60)
+    a = np.full(ks.size, math.radians(40))
+    return ks, a, a + np.arcsin(np.sin(a) / ks)
+
+
+def fired_for(dec_net, k_grid, v_th):
+    _, a, b = k_grid
+    return np.asarray(dec_net.run_batch(a, b, v_th=v_th).readout["fired"])
+
+
+def test_untrained_neuron_fires_for_every_distance(dec_net, k_grid):
+    assert fired_for(dec_net, k_grid, 0.0).all()
+
+
+def test_fires_for_near_objects_only_and_boundary_falls_with_v_th(dec_net, k_grid):
+    ks = k_grid[0]
+    boundaries = []
+    for v_th in (1.0, 2.0, 3.0, 4.0):
+        fired = fired_for(dec_net, k_grid, v_th)
+        assert fired.any() and not fired.all()
+        # Near objects fire, far ones do not: one switch from firing to silent.
+        assert np.all(np.diff(fired.astype(int)) <= 0)
+        boundaries.append(ks[fired].max())
+    assert np.all(np.diff(boundaries) < 0)
+
+
+def test_threshold_current_is_minus_g_a_v_th():
+    p = DecisionParams()
+    # The drive falls with the winner's index: nearest winner strongest.
+    d = p.drive(np.arange(90), 90)
+    assert d[0] == pytest.approx(p.drive_offset + p.g_D)
+    assert d[-1] == pytest.approx(p.drive_offset)
+    assert np.all(np.diff(d) < 0)
+
+
+def test_no_winner_no_decision(dec_net):
+    # k far beyond the range: no layer-2 winner, so no drive and no spike.
+    a = math.radians(30)
+    b = a + math.asin(math.sin(a) / 8.0)
+    r = dec_net.run_batch([a], [b], v_th=0.0)
+    assert not r.readout["fired"][0]
+
+
+def test_per_estimate_thresholds_in_one_run(dec_net):
+    a = math.radians(40)
+    b = a + math.asin(math.sin(a) / 3.0)
+    r = dec_net.run_batch([a, a], [b, b], v_th=[0.0, 5.0])
+    assert list(r.readout["fired"]) == [True, False]
+
+
+def test_bad_params_and_inputs():
+    with pytest.raises(ValueError, match="g_A"):
+        DecisionParams(g_A=0.0)
+    with pytest.raises(ValueError, match="v_th"):
+        ParallaxNetwork(DEFAULT_PB_PARAMS, readout=DecisionNeuron()).estimate(0.7, 0.9, v_th=math.nan)
