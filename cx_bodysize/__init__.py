@@ -29,6 +29,11 @@ _LAZY = {
     "Outcome": "cx_bodysize.plasticity",
     "BodySizeModel": "cx_bodysize.model",
     "Decision": "cx_bodysize.model",
+    "EllipsoidBody": "cx_bodysize.eb",
+    "EBParams": "cx_bodysize.eb",
+    "FanShapedBody": "cx_bodysize.fb",
+    "FBParams": "cx_bodysize.fb",
+    "CentralComplex": "cx_bodysize.cx",
 }
 
 __all__ = sorted(_LAZY)

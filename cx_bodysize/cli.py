@@ -15,9 +15,7 @@ from pathlib import Path
 __all__ = ["main", "build_parser"]
 
 #: What ``reproduce`` cannot run yet, and the issue that builds it.
-NOT_YET_BUILT = (
-    ("the top-view arena with EB and FB (paper Fig. 5a, 7 and 8a in 2-D)", "the central-complex issue"),
-)
+NOT_YET_BUILT: tuple[tuple[str, str], ...] = ()
 
 
 class UsageError(Exception):
@@ -96,6 +94,15 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--flies", type=_positive_int, default=40, help="flies per condition")
     g.add_argument("--seed", type=_seed, default=0)
     g.add_argument("--out", type=Path, required=True)
+
+    a = sub.add_parser("arena", help="top-view arena: EB memory, FB steering, catches (Fig. 5a, 7, 8a)")
+    atool = a.add_mutually_exclusive_group()
+    atool.add_argument("--tool", dest="tool", action="store_true", default=True,
+                       help="with the 12 cm tool (default)")
+    atool.add_argument("--no-tool", dest="tool", action="store_false", help="without the tool")
+    a.add_argument("--balls", type=_positive_int, default=10)
+    a.add_argument("--seed", type=_seed, default=0)
+    a.add_argument("--out", type=Path, required=True)
 
     r = sub.add_parser("reproduce", help="run every experiment that exists and write report.md")
     r.add_argument("--out", type=Path, default=Path("results"), help="default: ./results")
@@ -223,6 +230,32 @@ def _cmd_gap(args) -> int:
     return 0
 
 
+def _run_arena(tool: bool, balls: int, seed: int, out: Path, engine: str | None) -> dict:
+    from robot_bridge.experiments.arena import ArenaConfig, run_arena
+
+    s = run_arena(ArenaConfig(tool_length_m=0.12 if tool else 0.0, balls=balls), seed, out,
+                  engine=engine, progress=sys.stderr.isatty())
+    _print_arena(s)
+    return s
+
+
+def _print_arena(s: dict) -> None:
+    print(f"arena: {s['balls_caught']}/{s['balls']} balls in {s['trials']} trials, "
+          f"V_th {s['v_th_final']:.2f} mV")
+
+
+def _cmd_arena(args) -> int:
+    from cx_bodysize.io import ensure_out_dir
+
+    try:
+        out = ensure_out_dir(args.out)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    _run_arena(args.tool, args.balls, args.seed, out, args.engine)
+    print(f"written to {out}")
+    return 0
+
+
 def _complete(path: Path, seed: int, kind: str) -> dict | None:
     """A finished experiment's summary, if ``path`` holds one for ``seed``."""
     from cx_bodysize.io import read_json
@@ -247,9 +280,11 @@ def _cmd_reproduce(args) -> int:
     print("  - the PB parallax accuracy sweep (Eq. 1, 2)")
     print("  - catch trials with and without the 12 cm tool (Fig. 5b, 8b; Fig. 5a, 8a along the sagittal line)")
     print("  - Drosophila gap climbing: light- and dark-reared, small and large, PB blocked (Section II)")
-    print("Not built yet, so not run (nothing is faked):")
-    for what, where in NOT_YET_BUILT:
-        print(f"  - {what}: waits for {where}")
+    print("  - the top-view arena with EB memory and FB steering (Fig. 5a, 7, 8a)")
+    if NOT_YET_BUILT:
+        print("Not built yet, so not run (nothing is faked):")
+        for what, where in NOT_YET_BUILT:
+            print(f"  - {what}: waits for {where}")
     t0 = time.perf_counter()
     s = (_complete(out / "parallax", args.seed, "parallax_sweep") if args.resume else None) or \
         run_parallax_sweep(SweepConfig(), args.seed, out / "parallax", engine=args.engine)
@@ -272,8 +307,13 @@ def _cmd_reproduce(args) -> int:
         gap = _run_gap(40, args.seed, out / "gap", args.engine)
     else:
         _print_gap(gap)
+    arena = _complete(out / "arena", args.seed, "arena") if args.resume else None
+    if arena is None:
+        arena = _run_arena(True, 10, args.seed, out / "arena", args.engine)
+    else:
+        _print_arena(arena)
     wall = time.perf_counter() - t0
-    lines = _report(args.seed, s, catches, gap, wall)
+    lines = _report(args.seed, s, catches, gap, arena, wall)
     atomic_write_text(out / "report.md", "\n".join(lines))
     print(f"report written to {out / 'report.md'} ({wall:.0f} s)")
     return 0
@@ -310,7 +350,23 @@ def _gap_report(gap: dict) -> list[str]:
     return lines
 
 
-def _report(seed: int, s: dict, catches: dict, gap: dict, wall: float) -> list[str]:
+def _arena_report(arena: dict) -> list[str]:
+    return [
+        "## The arena: EB spatial memory and FB steering (Fig. 1, 5a, 7)",
+        "",
+        f"With the 12 cm tool: {arena['balls_caught']}/{arena['balls']} balls caught in "
+        f"{arena['trials']} trials, V_th {arena['v_th_final']:.2f} mV.",
+        "",
+        "![trajectory (Fig. 5a)](arena/trajectory.png)",
+        "",
+        "![one target from three starts (Fig. 7)](arena/fig7.png)",
+        "",
+        "![EB raster and decoded bearing](arena/eb_raster.png)",
+        "",
+    ]
+
+
+def _report(seed: int, s: dict, catches: dict, gap: dict, arena: dict, wall: float) -> list[str]:
     t, n = catches["tool"], catches["no_tool"]
 
     def row(name, key, fmt, paper_t, paper_n):
@@ -362,9 +418,9 @@ def _report(seed: int, s: dict, catches: dict, gap: dict, wall: float) -> list[s
         "| one decision, all layers | ![](catch_tool/decision_raster.png) | ![](catch_no_tool/decision_raster.png) |",
         "",
         *_gap_report(gap),
-        "## Not yet reproduced",
-        "",
-        *[f"- {what}: waits for {where}." for what, where in NOT_YET_BUILT],
+        *_arena_report(arena),
+        *(["## Not yet reproduced", ""] + [f"- {what}: waits for {where}." for what, where in NOT_YET_BUILT]
+          if NOT_YET_BUILT else []),
         "",
     ]
 
@@ -380,6 +436,8 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_catch(args)
         if args.command == "gap":
             return _cmd_gap(args)
+        if args.command == "arena":
+            return _cmd_arena(args)
         if args.command == "reproduce":
             return _cmd_reproduce(args)
         raise UsageError(f"unknown command {args.command!r}")  # pragma: no cover

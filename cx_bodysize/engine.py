@@ -17,6 +17,7 @@ Engines
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import gc
 import logging
@@ -25,8 +26,16 @@ import os
 import brian2 as b2
 import brian2.core.network as _brian_network
 
-__all__ = ["ENGINES", "resolve_engine", "codeobj_class", "default_engine", "run_network"]
+__all__ = [
+    "ENGINES",
+    "resolve_engine",
+    "codeobj_class",
+    "default_engine",
+    "run_network",
+    "plain_brian2_runs",
+]
 
+#: The engine settings: ``"auto"`` (the fastest that works here), ``"numpy"``, ``"cython"``.
 ENGINES = ("auto", "numpy", "cython")
 _log = logging.getLogger(__name__)
 
@@ -96,10 +105,28 @@ class _YoungGenerationGC:
 
 
 _YOUNG_GC = _YoungGenerationGC()
+_shortcuts = True
+
+
+@contextlib.contextmanager
+def plain_brian2_runs():
+    """Within this block, networks run exactly as a plain Brian2 script runs them.
+
+    Used by ``benchmarks/bench.py`` to measure Brian2's plain runtime loop as the baseline.
+    """
+    global _shortcuts
+    before, _shortcuts = _shortcuts, False
+    try:
+        yield
+    finally:
+        _shortcuts = before
 
 
 def run_network(net: b2.Network, duration: b2.Quantity) -> None:
     """Run a Brian2 network for ``duration``, without a full garbage collection per run."""
+    if not _shortcuts:
+        net.run(duration)
+        return
     original = _brian_network.gc
     _brian_network.gc = _YOUNG_GC
     try:

@@ -91,6 +91,9 @@ class BodySizeModel:
         Draws the exploratory attempts.
     engine : str, optional
         See :mod:`cx_bodysize.engine`.
+    network : ParallaxNetwork, optional
+        An already built network to share (e.g. another model's ``network``), so that many
+        models with their own V_th cost one build. Its parameters must be this model's.
 
     Examples
     --------
@@ -107,6 +110,7 @@ class BodySizeModel:
         *,
         seed: int | np.random.Generator | None = None,
         engine: str | None = None,
+        network: ParallaxNetwork | None = None,
     ) -> None:
         self.pb_params = DEFAULT_PB_PARAMS if pb_params is None else pb_params
         self.decision_params = DecisionParams() if decision_params is None else decision_params
@@ -121,6 +125,19 @@ class BodySizeModel:
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self._engine = engine
         self._net: ParallaxNetwork | None = None
+        if network is not None:
+            readout = getattr(network, "readout", None)
+            if (
+                not isinstance(network, ParallaxNetwork)
+                or network.params != self.pb_params
+                or not isinstance(readout, DecisionNeuron)
+                or readout.params != self.decision_params
+            ):
+                raise ValueError(
+                    "network must be a ParallaxNetwork with this model's pb_params and a "
+                    f"DecisionNeuron readout with its decision_params, got {network!r}"
+                )
+            self._net = network
         self.v_th = float(self.plasticity.v_th_init)
         self.trials = 0
 
@@ -190,12 +207,27 @@ class BodySizeModel:
         return outcome
 
     def fires_batch(self, alphas, betas, v_th: float | None = None) -> np.ndarray:
-        """Whether the decision neuron fires for many angle pairs (no exploration, no learning)."""
+        """Whether the decision neuron fires for many angle pairs (no exploration, no learning).
+
+        Parameters
+        ----------
+        alphas, betas : array_like of float, rad, shape (n,)
+            Parallax angle pairs.
+        v_th : float, mV, optional
+            The threshold to use (default: the model's V_th).
+
+        Returns
+        -------
+        ndarray of bool, shape (n,)
+        """
         v = self.v_th if v_th is None else float(v_th)
         return np.asarray(self.network.run_batch(alphas, betas, v_th=v).readout["fired"], dtype=bool)
 
     def boundary_k(self, v_th: float | None = None, alpha: float = math.radians(45.0)) -> float:
         """The decision boundary in k = D/E: midway between the last firing and first silent k.
+
+        ``v_th`` (mV) defaults to the model's; ``alpha`` (rad) is the angle the grid of k is
+        realised with.
 
         Evaluated on the network's own grid (one k between each pair of gains), with one
         batched run. NaN if it fires nowhere; the network's k_max if it fires everywhere.
@@ -214,10 +246,10 @@ class BodySizeModel:
 
     def copy(self) -> BodySizeModel:
         """An independent copy (V_th, trials, RNG state); the built network is shared."""
-        new = BodySizeModel(self.pb_params, self.decision_params, self.plasticity, engine=self._engine)
+        new = BodySizeModel(self.pb_params, self.decision_params, self.plasticity,
+                            engine=self._engine, network=self._net)
         new.v_th, new.trials = self.v_th, self.trials
         new.rng.bit_generator.state = self.rng.bit_generator.state
-        new._net = self._net
         return new
 
     # -- files ---------------------------------------------------------------------------

@@ -66,6 +66,8 @@ class IzhikevichParams:
         Constant coefficient (140 classic, 108 for class 1 of Izhikevich 2004).
     v_peak_mV : float, mV
         Spike cut-off.
+    name : str
+        The preset's name (``"class_1"``, ``"class_2"``), used to find its protocol.
     """
 
     a: float
@@ -110,6 +112,7 @@ class_1 = IzhikevichParams(
 class_2 = IzhikevichParams(
     a=0.2, b=0.26, c_mV=-65.0, d=0.0, v0_mV=-64.0, bias=-0.5, name="class_2"
 )
+#: The presets by name, for ``preset="class_1"`` or ``"class_2"``.
 PRESETS: dict[str, IzhikevichParams] = {"class_1": class_1, "class_2": class_2}
 
 

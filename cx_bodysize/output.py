@@ -111,6 +111,11 @@ class DecisionNeuron:
             raise ValueError(f"params must be DecisionParams, got {params!r}")
 
     def build(self, pb_params, layer2, clock, codeobj_class, batch: int) -> _State:
+        """Create one decision neuron per estimate and its synapses from layer 2.
+
+        Called by :class:`~cx_bodysize.pb.ParallaxNetwork` when it builds a network of
+        ``batch`` estimates on ``clock``; returns the state holding the Brian2 objects.
+        """
         p, n = self.params, pb_params.n
         mV, ms = b2.mV, b2.ms
         eqs = """
@@ -138,12 +143,22 @@ class DecisionNeuron:
         return _State([group, syn, mon], group, mon)
 
     def prepare(self, state: _State, v_th=0.0) -> None:
+        """Set the threshold before a run.
+
+        Parameters
+        ----------
+        state : object
+            From :meth:`build`.
+        v_th : float or array_like of float, mV
+            V_th of every estimate, or one value per estimate.
+        """
         v = np.asarray(v_th, dtype=float)
         if not np.all(np.isfinite(v)):
             raise ValueError(f"v_th must be finite, got v_th={v_th!r}")
         state.group.V_th = v * b2.mV
 
     def collect(self, state: _State, batch: int) -> dict:
+        """Per-estimate results of the last run: fired, n_spikes, first_spike_ms (ms), spike times."""
         i = np.asarray(state.monitor.i[:], dtype=int)
         t = np.asarray(state.monitor.t[:] / b2.ms)
         n_spikes = np.bincount(i, minlength=batch)

@@ -245,7 +245,11 @@ class ParallaxBatch:
 
 
 def validate_angle_arrays(alphas: Sequence[float], betas: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
-    """Check arrays of parallax angles; ValueError names the first bad element."""
+    """Check arrays of parallax angles; ValueError names the first bad element.
+
+    ``alphas`` and ``betas`` are array_like of float in rad, one length; returned as
+    flat float arrays.
+    """
     a = np.asarray(alphas, dtype=float).ravel()
     b = np.asarray(betas, dtype=float).ravel()
     if a.shape != b.shape:
@@ -524,6 +528,8 @@ class ParallaxNetwork:
 
     def estimate_batch(self, alphas: Sequence[float], betas: Sequence[float]) -> np.ndarray:
         """Decoded k for many angle pairs (NaN where out of range), shape (n,).
+
+        ``alphas`` and ``betas`` are array_like of float in rad, shape (n,).
 
         See :meth:`run_batch` for the winners and their timing.
         """

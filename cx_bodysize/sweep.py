@@ -32,7 +32,7 @@ class SweepConfig:
     alpha_lo_deg, alpha_hi_deg : float, deg
         Range of alpha; beta follows from k by Eq. 1.
     tolerance : float
-        |k_est - k| counted as correct.
+        Largest absolute error of the decoded k counted as correct.
     """
 
     n: int = 240

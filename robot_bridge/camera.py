@@ -257,5 +257,8 @@ class PinholeCamera:
         ball_xy: np.ndarray | None,
         ball_radius_m: float,
     ) -> Detection:
-        """Render and detect in one call; see `render` and `detect`."""
+        """Render and detect in one call; see `render` and `detect`.
+
+        ``camera_xy`` and ``ball_xy`` are in m, ``pitch_rad`` in rad, ``ball_radius_m`` in m.
+        """
         return self.detect(self.render(camera_xy, pitch_rad, ball_xy, ball_radius_m), pitch_rad)

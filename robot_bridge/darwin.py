@@ -658,7 +658,7 @@ class DarwinOP:
 
     # --- kinematic placement ---------------------------------------------------------------
     def place(self, posture: Posture, ankle_x_m: float) -> None:
-        """Teleport the robot into ``posture`` with the foot flat at ``ankle_x_m``, at rest.
+        """Teleport the robot into ``posture`` with the foot flat at ``ankle_x_m`` (m), at rest.
 
         Used by `reset`; motion during trials goes through the servos.
         """

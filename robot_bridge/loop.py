@@ -40,8 +40,8 @@ def network_angles(alpha: float, beta: float) -> tuple[float, float] | None:
     direction with a sign (which side of the displacement line the ball is on). For a ball
     close to the feet (under about 13 cm) it lies on the far side of that line and both
     angles are negative; the triangle of Eq. 1 is the same, mirrored, so the network takes
-    the unsigned angles. Angles of opposite sign, non-finite, or with |beta| <= |alpha|
-    give no parallax.
+    the unsigned angles. Angles of opposite sign, non-finite, or with abs(beta) <=
+    abs(alpha) give no parallax. All angles are in rad.
     """
     if not (math.isfinite(alpha) and math.isfinite(beta)) or alpha * beta <= 0:
         return None
@@ -65,9 +65,10 @@ class LoopParams:
     far_approach_steps : int
         Steps of the pre-filter approach (the paper: five).
     give_up_steps : int
-        Steps after a silent decision. Five steps (about 12.5 cm) are shorter than the band
-        of reachable distances (about 21 cm without the tool), so the robot cannot walk past
-        a reachable ball without a decision in between.
+        Steps after a silent decision. Six steps are 15 cm, +-1.8 cm at three standard
+        deviations of the 10% step noise: the largest count that cannot carry the robot
+        across the band of reachable distances without the tool (from the ball touching
+        the toes, 3.5 cm, to the reach, 21 cm) without a decision in between.
     after_failure_steps : int
         Steps after a failed attempt ("firing and not taken"). 0, the default, makes the
         robot decide again from where it stands, so V_th keeps rising while the neuron
@@ -80,7 +81,7 @@ class LoopParams:
 
     min_ball_px: float = 24.0  # px
     far_approach_steps: int = 5
-    give_up_steps: int = 5
+    give_up_steps: int = 6
     after_failure_steps: int = 0
     max_blind_moves: int = 5
 

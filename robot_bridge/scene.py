@@ -77,6 +77,11 @@ class CatchScene:
         Relative standard deviation of the step length (0.10 = 10 %).
     motion_threshold_px : float, px, > 0
         The camera judges the ball touched if its centre row moved by more than this.
+    frames_per_look : int, >= 1
+        Camera frames averaged for each elevation of `acquire_parallax`, taken while the
+        head holds still (4 frames are 0.13 s at the camera's 30 fps; the fly integrates
+        parallax over 0.5-2 s of walking). The centroid noise of the average falls as
+        1/sqrt(frames_per_look).
     dt_s : float, s, > 0
         Fixed physics step.
     params : DarwinOPParams, optional
@@ -101,6 +106,7 @@ class CatchScene:
         centroid_noise_px: float = 0.0,
         step_noise: float = 0.10,
         motion_threshold_px: float = 3.0,
+        frames_per_look: int = 4,
         dt_s: float = 1.0 / 500.0,
         params: DarwinOPParams | None = None,
         camera_params: CameraParams | None = None,
@@ -123,6 +129,9 @@ class CatchScene:
                 raise ValueError(f"{name} must be a finite number > 0, got {name}={value!r}")
         if dt_s > 0.01:
             raise ValueError(f"dt_s must be at most 0.01 s for stable servos, got dt_s={dt_s!r}")
+        if isinstance(frames_per_look, bool) or not isinstance(frames_per_look, int) or frames_per_look < 1:
+            raise ValueError(f"frames_per_look must be a positive integer, got frames_per_look={frames_per_look!r}")
+        self.frames_per_look = frames_per_look
         self._check_ball_distance(ball_distance_m)
         self.step_noise = float(step_noise)
         self.centroid_noise_px = float(centroid_noise_px)
@@ -255,10 +264,10 @@ class CatchScene:
         search instead); nothing is raised. The robot ends crouched.
         """
         behaviours.stand(self)
-        d1 = behaviours.look(self)
+        d1 = self._averaged(behaviours.look(self))
         p1 = self.robot.camera_position()
         behaviours.crouch(self)
-        d2 = behaviours.look(self)
+        d2 = self._averaged(behaviours.look(self))
         p2 = self.robot.camera_position()
         disp = p2 - p1
         E = float(np.linalg.norm(disp))
@@ -281,6 +290,18 @@ class CatchScene:
             tuple(float(v) for v in self.world.ball_position()),
         )
         return alpha, beta, E
+
+    def _averaged(self, first: Detection) -> Detection:
+        """``first`` and ``frames_per_look - 1`` more frames, their elevations averaged."""
+        if not first.visible or self.frames_per_look == 1:
+            return first
+        frames = [first] + [self.detect() for _ in range(self.frames_per_look - 1)]
+        if not all(f.visible for f in frames):
+            return first
+        return first._replace(
+            centroid_px=float(np.mean([f.centroid_px for f in frames])),
+            elevation_rad=float(np.mean([f.elevation_rad for f in frames])),
+        )
 
     def attempt_catch(self) -> bool:
         """Reach for the ball and tell from the camera whether it was touched.

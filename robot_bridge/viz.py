@@ -8,14 +8,13 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-import matplotlib
-
-matplotlib.use("Agg")  # headless: tests and CI draw to files
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pymunk  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.patches import Circle, Polygon  # noqa: E402
+# No backend is chosen here: in Jupyter the inline backend draws, on a headless machine
+# matplotlib falls back to Agg by itself, and the tests select Agg.
+import matplotlib.pyplot as plt
+import numpy as np
+import pymunk
+from matplotlib.axes import Axes
+from matplotlib.patches import Circle, Polygon
 
 if TYPE_CHECKING:  # pragma: no cover
     from robot_bridge.scene import CatchScene

@@ -65,10 +65,22 @@ def test_sweep_writes_summary_last_and_consistent(tmp_path, capsys):
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
 
 
-def test_reproduce_runs_what_exists_and_says_so(tmp_path, capsys):
-    assert main(["reproduce", "--out", str(tmp_path / "r")]) == 0
-    out = capsys.readouterr().out
-    assert "Not built yet" in out
-    report = (tmp_path / "r" / "report.md").read_text()
-    assert "parallax/accuracy.png" in report
-    assert (tmp_path / "r" / "parallax" / "summary.json").exists()
+@pytest.mark.slow
+def test_reproduce_writes_the_report_of_every_experiment(tmp_path, capsys):
+    import shutil
+    from pathlib import Path
+
+    out = tmp_path / "r"
+    done = Path(__file__).resolve().parents[1] / "results"
+    if (done / "report.md").exists():  # CI ran the README's reproduce: resume from it
+        shutil.copytree(done, out)
+    assert main(["reproduce", "--out", str(out), "--resume"]) == 0
+    report = (out / "report.md").read_text()
+    for figure in ("parallax/accuracy.png", "catch_tool/threshold.png",
+                   "catch_no_tool/threshold.png", "gap/attempt_rate.png", "arena/trajectory.png"):
+        assert figure in report
+        assert (out / figure).stat().st_size > 1000, figure
+    for kind, folder in (("parallax_sweep", "parallax"), ("catch", "catch_tool"),
+                         ("catch", "catch_no_tool"), ("gap", "gap"), ("arena", "arena")):
+        assert json.loads((out / folder / "summary.json").read_text())["kind"] == kind
+    assert "Not yet reproduced" not in report

@@ -18,8 +18,7 @@ def shared_model():
 
 
 def test_untrained_model_tries_everything(shared_model):
-    m = BodySizeModel(seed=0)
-    m._net = shared_model.network  # reuse the built network
+    m = BodySizeModel(seed=0, network=shared_model.network)  # reuse the built network
     for k in (1.5, 3.0, 5.2):
         d = m.decide(*angles_for(k))
         assert d.fired and d.reach
@@ -28,8 +27,7 @@ def test_untrained_model_tries_everything(shared_model):
 
 
 def test_failed_attempts_raise_threshold_until_silent(shared_model):
-    m = BodySizeModel(seed=0)
-    m._net = shared_model.network
+    m = BodySizeModel(seed=0, network=shared_model.network)
     a, b = angles_for(4.0)
     for _ in range(60):
         d = m.decide(a, b, explore=False)
@@ -55,8 +53,7 @@ def test_exploration_is_seeded_and_rare():
 
 
 def test_learn_checks_its_inputs(shared_model):
-    m = BodySizeModel(seed=0)
-    m._net = shared_model.network
+    m = BodySizeModel(seed=0, network=shared_model.network)
     d = m.decide(*angles_for(3.0))
     with pytest.raises(ValueError, match="success"):
         m.learn(d, None)
@@ -95,3 +92,10 @@ def test_load_rejects_corrupt_and_foreign_files(tmp_path):
     p.write_text(json.dumps(data))
     with pytest.raises(ValueError, match="pb_params"):
         BodySizeModel.load(p)
+
+
+def test_sharing_a_network_checks_its_parameters(shared_model):
+    from cx_bodysize.pb import ParallaxNetwork
+
+    with pytest.raises(ValueError, match="network must be"):
+        BodySizeModel(network=ParallaxNetwork())

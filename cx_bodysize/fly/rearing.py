@@ -102,9 +102,11 @@ class DevelopmentResult:
         V_th at the end of development.
     v_th_history : ndarray, mV, shape (trials + 1, n_flies)
         V_th before round 1, after round 1, ...
-    gap_mm, baseline_mm, k : ndarray, shape (trials, n_flies)
-        Gap met, parallax baseline E and the PB estimate of D/E; NaN for flies that do
-        not learn (no decision simulated).
+    gap_mm, baseline_mm : ndarray, mm, shape (trials, n_flies)
+        Gap met and parallax baseline E; NaN for flies that do not learn.
+    k : ndarray, shape (trials, n_flies)
+        The PB estimate of D/E (dimensionless); NaN for flies that do not learn (no
+        decision simulated).
     fired, explored, success : ndarray of bool, shape (trials, n_flies)
         Decision, exploratory attempt, and crossing success (False when not attempted).
     outcome : ndarray of str, shape (trials, n_flies)

@@ -1,0 +1,290 @@
+"""The documentation: it builds without warnings, covers the API, and stays true to the code.
+
+* ``python -m sphinx -W --keep-going -b html docs OUT`` succeeds (warnings are errors) and
+  its API reference holds every public name of ``cx_bodysize`` and ``robot_bridge``;
+* every public name has a docstring, and every physical argument or field a unit in it;
+* the parameter table of ``docs/model.md`` covers the paper's numbers and each row names a
+  field that holds the value it states;
+* ``docs/reproduction.md`` states the numbers ``cx-bodysize reproduce`` wrote (checked when
+  ``results/`` holds a run, as in CI).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import inspect
+import json
+import math
+import pkgutil
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+PACKAGES = ("cx_bodysize", "robot_bridge")
+
+# -- what counts as a unit, and which arguments carry physical quantities -------------------
+UNIT = re.compile(
+    r"(?<![\w.])(rad|radians?|deg|degrees?|m|mm|cm|ms|s|mV|mV/ms|1/ms|/ms|1/s|px|pixels?|kg|"
+    r"N m|Hz|m/s|mm/s|rad/s|metres?|seconds?|millimetres?)(?![\w])"
+)
+UNIT_SUFFIX = re.compile(r"_(m|mm|cm|ms|s|px|deg|rad|mV|hz|kg|nm|rad_s|mm_s|m_s2)$", re.IGNORECASE)
+PHYSICAL_NAMES = {"alpha", "beta", "alphas", "betas", "v_th", "current", "duration", "distance", "angle"}
+
+
+
+def _modules() -> list:
+    mods = []
+    for package in PACKAGES:
+        pkg = importlib.import_module(package)
+        mods.append(pkg)
+        mods += [importlib.import_module(m.name) for m in pkgutil.walk_packages(pkg.__path__, package + ".")]
+    return mods
+
+
+def _attr_docs(module) -> set[str]:
+    """Names of module-level assignments with a ``#:`` comment or a docstring (as autodoc)."""
+    from sphinx.pycode import ModuleAnalyzer
+
+    return {name for (scope, name) in ModuleAnalyzer.for_module(module.__name__).find_attr_docs() if not scope}
+
+
+def _public_objects():
+    """(qualified name, object, home module) for each public name, once, under its home module."""
+    modules = _modules()
+    docs = {m.__name__: _attr_docs(m) for m in modules}
+    seen, out = set(), []
+    for mod in modules:
+        for name in getattr(mod, "__all__", []):
+            obj = getattr(mod, name)
+            target = inspect.unwrap(obj) if callable(obj) else obj
+            if inspect.isclass(target) or inspect.isroutine(target):
+                home = target.__module__
+                key = f"{home}.{target.__qualname__}"
+            else:  # a constant: its home is the module that documents it
+                home = next((m.__name__ for m in modules if name in docs[m.__name__]
+                             and getattr(m, name, None) is obj), mod.__name__)
+                key = f"{home}.{name}"
+            if key not in seen:
+                seen.add(key)
+                out.append((key, obj, home, name in docs.get(home, set())))
+    return modules, out
+
+
+def _members(cls):
+    """Public methods and properties defined in ``cls`` itself."""
+    for name, member in vars(cls).items():
+        if name.startswith("_"):
+            continue
+        if isinstance(member, property):
+            yield name, member.fget
+        elif isinstance(member, staticmethod | classmethod):
+            yield name, member.__func__
+        elif inspect.isfunction(member):
+            yield name, member
+
+
+def _missing_docstrings() -> set[str]:
+    modules, objects = _public_objects()
+    missing = {m.__name__ for m in modules if not (m.__doc__ or "").strip()}
+    for key, obj, _home, attr_doc in objects:
+        target = inspect.unwrap(obj) if callable(obj) else obj
+        if inspect.isclass(target) or inspect.isroutine(target):
+            doc = inspect.getdoc(target)
+            if not doc:
+                missing.add(key)
+                continue
+            if inspect.isclass(target):
+                missing |= {f"{key}.{n}" for n, f in _members(target) if not inspect.getdoc(f)}
+                if dataclasses.is_dataclass(target):
+                    missing |= {f"{key}: field {f.name}" for f in dataclasses.fields(target)
+                                if not re.search(rf"\b{re.escape(f.name)}\b", doc)}
+        elif not attr_doc:
+            missing.add(key)
+    return missing
+
+
+def test_every_public_name_has_a_docstring():
+    """Modules, classes, functions, methods, dataclass fields, and constants (``#:``)."""
+    new = sorted(_missing_docstrings())
+    assert not new, "public names without a docstring (or a #: comment for constants):\n  " + "\n  ".join(new)
+
+
+def _entry(doc: str, name: str) -> str | None:
+    """The numpydoc entry ``a, name, b : type`` of ``name`` with its indented description."""
+    lines = doc.splitlines()
+    for i, line in enumerate(lines):
+        m = re.match(r"^(\s*)([\w*][\w*, ]*?)\s*(:.*)?$", line)
+        if not m or name not in [n.strip().lstrip("*") for n in m.group(2).split(",")]:
+            continue
+        indent = len(m.group(1))
+        block = [line]
+        for nxt in lines[i + 1:]:
+            if nxt.strip() and len(nxt) - len(nxt.lstrip()) <= indent:
+                break
+            block.append(nxt)
+        if m.group(3) or len(block) > 1:
+            return "\n".join(block)
+    return None
+
+
+def _physical(name: str, annotation) -> bool:
+    if "Quantity" in str(annotation):  # a Brian2 quantity carries (and checks) its unit
+        return False
+    return bool(UNIT_SUFFIX.search(name)) or name in PHYSICAL_NAMES or "v_th" in name
+
+
+def _unit_offenders() -> set[str]:
+    _, objects = _public_objects()
+    offenders = set()
+    for key, obj, _home, _ in objects:
+        target = inspect.unwrap(obj) if callable(obj) else obj
+        checks = []  # (qualified name, docstring, [(parameter, annotation)])
+        if inspect.isclass(target):
+            doc = inspect.getdoc(target) or ""
+            if dataclasses.is_dataclass(target):
+                checks.append((key, doc, [(f.name, f.type) for f in dataclasses.fields(target)]))
+            elif "__init__" in vars(target):
+                init = vars(target)["__init__"]
+                params = list(inspect.signature(init).parameters.values())[1:]
+                checks.append((key, doc + "\n" + (inspect.getdoc(init) or ""),
+                               [(p.name, p.annotation) for p in params]))
+            for name, f in _members(target):
+                params = list(inspect.signature(f).parameters.values())
+                checks.append((f"{key}.{name}", inspect.getdoc(f) or "", [(p.name, p.annotation) for p in params]))
+        elif inspect.isroutine(target):
+            params = inspect.signature(target).parameters.values()
+            checks.append((key, inspect.getdoc(target) or "", [(p.name, p.annotation) for p in params]))
+        for qual, doc, params in checks:
+            for name, annotation in params:
+                if not _physical(name, annotation):
+                    continue
+                entry = _entry(doc, name)
+                if entry is not None:
+                    ok = bool(UNIT.search(entry))
+                else:  # no numpydoc entry: a one-line docstring must still give the unit
+                    ok = bool(UNIT.search(doc))
+                if not ok:
+                    offenders.add(f"{qual}({name})")
+    return offenders
+
+
+def test_physical_arguments_state_their_unit():
+    """Each physical argument or field (``*_m``, ``*_ms``, ``alpha``, ``v_th``, ...) has a unit in its docstring."""
+    new = sorted(_unit_offenders())
+    assert not new, "physical arguments whose docstring gives no unit:\n  " + "\n  ".join(new)
+
+
+# -- the build ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def built_docs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("docs_html")
+    cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
+           "-d", str(out / ".doctrees"), str(DOCS), str(out)]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=False)
+    assert r.returncode == 0, f"docs build failed or warned:\n{r.stdout}\n{r.stderr}"
+    return out
+
+
+def test_docs_build_without_warnings(built_docs):
+    for page in ("index", "model", "robot", "fly", "reproduction", "contributing", "api"):
+        assert (built_docs / f"{page}.html").is_file(), f"{page}.md is not in the build"
+
+
+def test_api_reference_documents_every_public_name(built_docs):
+    html = (built_docs / "api.html").read_text(encoding="utf-8")
+    documented = set(re.findall(r'<dt class="sig sig-object py" id="([^"]+)"', html))
+    _, objects = _public_objects()
+    missing = sorted(key for key, obj, _home, attr_doc in objects
+                     if key not in documented and (inspect.getdoc(obj) if callable(obj) else attr_doc))
+    assert not missing, "public names missing from the API reference: " + ", ".join(missing)
+
+
+def test_index_example_runs():
+    code = re.findall(r"```python\n(.*?)```", (DOCS / "index.md").read_text(encoding="utf-8"), flags=re.S)[0]
+    namespace: dict = {}
+    exec(compile(code, "docs/index.md", "exec"), namespace)
+    est = namespace["est"]
+    assert abs(est.k - est.k_eq1) <= 0.1
+
+
+# -- the parameter table --------------------------------------------------------------------
+def _table(markdown: str, heading: str) -> list[list[str]]:
+    section = markdown.split(heading, 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith("|")]
+    return [[c.strip() for c in row.strip("|").split("|")] for row in rows[2:]]
+
+
+def _resolve(expr: str):
+    """``pkg.module.Class.field``, ``...["key"]`` or ``pkg.module.Class(argument)``."""
+    m = re.fullmatch(r"([\w.]+)(\(\w+\)|(?:\[\"\w+\"\])*)", expr)
+    assert m, f"cannot read {expr!r}"
+    dotted, rest = m.groups()
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        for attr in parts[i:]:
+            obj = getattr(obj, attr)
+        break
+    if rest.startswith("("):
+        return inspect.signature(obj).parameters[rest[1:-1]].default
+    for key in re.findall(r"\[\"(\w+)\"\]", rest):
+        obj = obj[key]
+    return obj
+
+
+def test_parameter_table_covers_the_papers_numbers_and_matches_the_code():
+    rows = _table((DOCS / "model.md").read_text(encoding="utf-8"), "## Parameters:")
+    symbols = " | ".join(r[0] for r in rows)
+    for needed in ("N", "G_i", "W_exc", "W_inh", "-3", "g_A", "initial V_th", "Delta V_th", "tool length", "reach"):
+        assert re.search(rf"(^|\| ){re.escape(needed)}", symbols) or needed in symbols, f"no row for {needed}"
+    checked = 0
+    for symbol, _paper, ours, _unit, _name, where in rows:
+        expr = where.strip("`").split("`")[0]
+        value = _resolve(expr)
+        if callable(value) and not isinstance(value, property):
+            continue  # measured by running the code (e.g. the true reach)
+        if isinstance(value, property):
+            value = value.fget(_resolve(expr.rsplit(".", 1)[0])())
+        try:
+            number = float(ours)
+        except ValueError:
+            assert getattr(value, "name", None) == ours.strip("`"), f"{symbol}: {where} is {value!r}, table says {ours}"
+        else:
+            assert math.isclose(float(value), number), f"{symbol}: {where} is {value!r}, table says {ours}"
+        checked += 1
+    assert checked >= 20
+
+
+# -- the reproduction page ------------------------------------------------------------------
+def test_reproduction_page_states_what_reproduce_wrote():
+    results = ROOT / "results"
+    needed = [results / d / "summary.json" for d in ("catch_tool", "catch_no_tool", "parallax")]
+    if not all(p.is_file() for p in needed):
+        pytest.skip("no `cx-bodysize reproduce --out results` run here (CI makes one before the tests)")
+    tool, no_tool, sweep = (json.loads(p.read_text()) for p in needed)
+    if not (tool["seed"] == no_tool["seed"] == sweep["seed"] == 0):
+        pytest.skip("results/ is not a seed-0 run")
+    rows = {r[0]: r for r in _table((DOCS / "reproduction.md").read_text(encoding="utf-8"), "## Catch trials")}
+    expect = {
+        "balls caught": (f"{tool['balls_caught']}", f"{no_tool['balls_caught']}"),
+        "trials": (f"{tool['trials']}", f"{no_tool['trials']}"),
+        "V_th at the end (mV)": (f"{tool['v_th_final']:.2f}", f"{no_tool['v_th_final']:.2f}"),
+        "true reach (m)": (f"{tool['true_reach_m']:.3f}", f"{no_tool['true_reach_m']:.3f}"),
+        "learned reach (m)": (f"{tool['learned_reach_m']:.3f}", f"{no_tool['learned_reach_m']:.3f}"),
+    }
+    for label, (ours_tool, ours_none) in expect.items():
+        assert label in rows, f"reproduction.md has no row {label!r}"
+        row = rows[label]
+        assert (row[1], row[3]) == (ours_tool, ours_none), (
+            f"reproduction.md says {label} = {row[1]} / {row[3]}, reproduce wrote {ours_tool} / {ours_none}: "
+            "rerun `cx-bodysize reproduce` and update docs/reproduction.md"
+        )
