@@ -70,6 +70,10 @@ def test_fig7_no_fired_not_taken_after_learning(short_run):
     assert s["fig7"]["fig7_learning"]["fired_not_taken"] > 0
     assert s["fig7"]["fig7_after"]["fired_not_taken"] == 0
     assert s["fig7"]["fig7_after"]["caught"] == 3
+    # The frozen run labels its events from what the robot did, as the learning run does:
+    # its three catches appear as "taken", so a "fired and not taken" would appear too.
+    after = [e for e in s["events"] if e["run"] == "fig7_after"]
+    assert sum(e["event"] == "taken" for e in after) == 3
 
 
 @pytest.mark.slow

@@ -55,7 +55,6 @@ FIG7_TARGET = (1.0, 1.5)
 #: Fig. 7: three starting poses (x m, y m, heading rad).
 FIG7_STARTS = ((0.3, 0.3, 0.3), (1.0, 0.25, math.pi / 2), (1.75, 0.35, 2.6))
 
-_TAKEN = ("correct_attempt", "incorrect_give_up")
 
 
 @dataclass(frozen=True)
@@ -218,10 +217,15 @@ class _Runner:
             walked = self.scene.robot.toe_x() - toe0
             if walked > 0:
                 a.advance(walked)
-            outcome = row["outcome"]
-            event = "taken" if outcome in _TAKEN else (
-                "fired_not_taken" if outcome == "incorrect_attempt" else "decision_approach")
-            self._event(run, event, target, loop, outcome=outcome)
+            # Events from what the robot did and saw, so that a frozen model (no learning,
+            # outcome None) is labelled the same way as a learning one.
+            if row["success"]:
+                event = "taken"
+            elif row["attempted"]:
+                event = "fired_not_taken" if row["fired"] else "explored_not_taken"
+            else:
+                event = "decision_approach"
+            self._event(run, event, target, loop, outcome=row["outcome"])
             if row["success"]:
                 return target, True, choice
         return target, False, choice
@@ -393,6 +397,7 @@ _STYLE = {
     "approach": ("^", "tab:green", "approach"),
     "decision_approach": ("^", "tab:green", "approach"),
     "fired_not_taken": ("x", "tab:orange", "fired and not taken"),
+    "explored_not_taken": ("s", "tab:purple", "explored, not taken"),
     "taken": ("*", "tab:red", "taken"),
 }
 
