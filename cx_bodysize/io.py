@@ -29,6 +29,7 @@ __all__ = [
     "write_csv",
     "ensure_out_dir",
     "to_jsonable",
+    "RowLog",
 ]
 
 #: Version of every JSON file this package writes; bumped when a field changes meaning.
@@ -149,3 +150,44 @@ def write_csv(
     for row in rows:
         writer.writerow({c: to_jsonable(row.get(c)) for c in columns})
     return atomic_write_text(path, buf.getvalue())
+
+
+class RowLog:
+    """A tidy CSV appended and flushed row by row, so an interrupted run keeps its rows.
+
+    Parameters
+    ----------
+    path : path-like or None
+        The CSV to write (None: keep the rows in memory only).
+    columns : sequence of str
+        Its columns; a row's other keys are ignored.
+
+    Attributes
+    ----------
+    rows : list of dict
+        Every row appended, as given.
+    """
+
+    def __init__(self, path: str | os.PathLike | None, columns: Sequence[str]) -> None:
+        self.columns = list(columns)
+        self.rows: list[dict] = []
+        self._fh = None
+        if path is not None:
+            self._fh = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115
+            self._writer = csv.DictWriter(self._fh, fieldnames=self.columns)
+            self._writer.writeheader()
+            self._fh.flush()
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        """Record one row and flush it to disk."""
+        self.rows.append(dict(row))
+        if self._fh is not None:
+            self._writer.writerow({c: to_jsonable(row.get(c)) for c in self.columns})
+            self._fh.flush()
+
+    def close(self) -> None:
+        """Flush to disk and close the file."""
+        if self._fh is not None and not self._fh.closed:
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+            self._fh.close()

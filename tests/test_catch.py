@@ -83,3 +83,22 @@ def test_every_trial_is_recorded_and_learning_uses_only_the_camera(tmp_path):
     for name in ("summary.json", "threshold.png", "events.png", "test.png", "decision_raster.png"):
         assert (tmp_path / name).stat().st_size > 100
     assert math.isfinite(r["true_reach_m"])
+
+
+def test_an_interrupted_run_keeps_its_trials_and_writes_no_summary(tmp_path, monkeypatch):
+    from robot_bridge import loop as loop_module
+
+    real_step = loop_module.CatchLoop.step
+    calls = {"n": 0}
+
+    def step(self):
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        calls["n"] += 1
+        return real_step(self)
+
+    monkeypatch.setattr(loop_module.CatchLoop, "step", step)
+    with pytest.raises(KeyboardInterrupt):
+        run_catch(CatchConfig(tool_length_m=0.12, balls=2), 0, tmp_path)
+    assert not (tmp_path / "summary.json").exists()
+    assert len((tmp_path / "trials.csv").read_text().splitlines()) == 1 + 3

@@ -84,3 +84,28 @@ def test_reproduce_writes_the_report_of_every_experiment(tmp_path, capsys):
                          ("catch", "catch_no_tool"), ("gap", "gap"), ("arena", "arena")):
         assert json.loads((out / folder / "summary.json").read_text())["kind"] == kind
     assert "Not yet reproduced" not in report
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["catch", "--tool-length", "0.5", "--out", "OUT"], "tool_length_m"),
+        (["catch", "--balls", "0", "--out", "OUT"], "--balls"),
+        (["catch", "--tool", "--no-tool", "--out", "OUT"], "not allowed with"),
+        (["gap", "--flies", "-3", "--out", "OUT"], "--flies"),
+        (["arena", "--balls", "x", "--out", "OUT"], "--balls"),
+    ],
+)
+def test_experiment_commands_reject_bad_arguments(capsys, tmp_path, argv, match):
+    argv = [str(tmp_path / "o") if a == "OUT" else a for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and match in err
+    assert not (tmp_path / "o").exists()  # nothing written for a bad argument
+
+
+def test_catch_into_a_file_path_exits_2(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["catch", "--balls", "1", "--out", str(blocker / "deeper")]) == 2
+    assert "cannot create" in capsys.readouterr().err

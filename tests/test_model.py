@@ -41,15 +41,24 @@ def test_failed_attempts_raise_threshold_until_silent(shared_model):
     assert 3.5 < m.boundary_k() <= 4.1
 
 
-def test_exploration_is_seeded_and_rare():
-    draws = []
+def test_exploration_follows_silence_and_is_seeded(shared_model):
+    from cx_bodysize.plasticity import PlasticityParams
+
+    a, b = angles_for(3.0)
+    runs = []
     for _ in range(2):
-        m = BodySizeModel(seed=7)
-        m.v_th = 10.0  # silent everywhere: pure exploration draws
-        rng_draws = [m.rng.random() < m.plasticity.explore_prob for _ in range(200)]
-        draws.append(rng_draws)
-    assert draws[0] == draws[1]
-    assert 0.03 < np.mean(draws[0]) < 0.2
+        m = BodySizeModel(plasticity=PlasticityParams(explore_prob=0.5), seed=7,
+                          network=shared_model.network)
+        m.v_th = 10.0  # silent for every distance
+        runs.append([m.decide(a, b) for _ in range(30)])
+    assert all(not d.fired for d in runs[0])
+    explored = [d.explore for d in runs[0]]
+    assert [d.explore for d in runs[1]] == explored  # same seed, same explorations
+    assert 5 <= sum(explored) <= 25  # p = 0.5 of 30
+    assert all(d.reach == d.explore for d in runs[0])
+    # A firing decision is never an exploration.
+    m.v_th = 0.0
+    assert not any(m.decide(a, b).explore for _ in range(5))
 
 
 def test_learn_checks_its_inputs(shared_model):

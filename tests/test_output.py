@@ -41,7 +41,16 @@ def test_fires_for_near_objects_only_and_boundary_falls_with_v_th(dec_net, k_gri
     assert np.all(np.diff(boundaries) < 0)
 
 
-def test_threshold_current_is_minus_g_a_v_th():
+def test_threshold_current_is_minus_g_a_v_th(dec_net, k_grid):
+    # I_A = -g_A V_th: doubling g_A at V_th = 1 mV acts as V_th = 2 mV at g_A = 1.
+    _, a, b = k_grid
+    double = ParallaxNetwork(DEFAULT_PB_PARAMS, readout=DecisionNeuron(DecisionParams(g_A=2.0)))
+    fired_double = np.asarray(double.run_batch(a, b, v_th=1.0).readout["fired"])
+    np.testing.assert_array_equal(fired_double, fired_for(dec_net, k_grid, 2.0))
+    assert not np.array_equal(fired_double, fired_for(dec_net, k_grid, 1.0))
+
+
+def test_drive_falls_with_the_winner_index():
     p = DecisionParams()
     # The drive falls with the winner's index: nearest winner strongest.
     d = p.drive(np.arange(90), 90)

@@ -24,10 +24,8 @@ atomically, ``summary.json``.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,7 +35,7 @@ import numpy as np
 from cx_bodysize.cx import CentralComplex
 from cx_bodysize.eb import EllipsoidBody
 from cx_bodysize.fb import FEATURES, FanShapedBody
-from cx_bodysize.io import ensure_out_dir, to_jsonable, write_json
+from cx_bodysize.io import RowLog, ensure_out_dir, write_json
 from cx_bodysize.model import BodySizeModel
 from cx_bodysize.plasticity import PlasticityParams
 from robot_bridge.arena import ArenaParams, TopViewArena
@@ -115,34 +113,11 @@ class ArenaConfig:
         return "tool" if self.tool_length_m > 0 else "no_tool"
 
 
-class _EventLog:
-    """events.csv, appended and flushed event by event."""
-
-    def __init__(self, path: Path | None) -> None:
-        self.rows: list[dict] = []
-        self._fh = None
-        if path is not None:
-            self._fh = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115
-            self._w = csv.DictWriter(self._fh, fieldnames=list(EVENT_COLUMNS))
-            self._w.writeheader()
-
-    def append(self, row: dict) -> None:
-        self.rows.append(row)
-        if self._fh is not None:
-            self._w.writerow({c: to_jsonable(row.get(c)) for c in EVENT_COLUMNS})
-            self._fh.flush()
-
-    def close(self) -> None:
-        if self._fh is not None:
-            os.fsync(self._fh.fileno())
-            self._fh.close()
-
-
 class _Runner:
     """One arena, one sagittal scene, one central complex; episodes towards one ball each."""
 
     def __init__(self, config: ArenaConfig, arena: TopViewArena, scene: CatchScene, cx: CentralComplex,
-                 log: _EventLog) -> None:
+                 log: RowLog) -> None:
         self.config, self.arena, self.scene, self.cx, self.log = config, arena, scene, cx, log
         self.loop_params = LoopParams()
         self.path: dict[str, list] = {}
@@ -283,7 +258,7 @@ def run_arena(
     eb = EllipsoidBody(seed=np.random.default_rng(eb_ss), engine=engine)
     fb = FanShapedBody(seed=np.random.default_rng(fb_ss), engine=engine)
     cx = CentralComplex(model, fb, eb, cue_ms=config.cue_ms)
-    log = _EventLog(None if out is None else out / "events.csv")
+    log = RowLog(None if out is None else out / "events.csv", EVENT_COLUMNS)
     runner = _Runner(config, arena, scene, cx, log)
     loop = CatchLoop(scene, model)
     bar = None

@@ -18,10 +18,8 @@ figures, and last, atomically, ``summary.json``.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from cx_bodysize.geometry import parallax_ratio
-from cx_bodysize.io import atomic_write_bytes, ensure_out_dir, to_jsonable, write_json
+from cx_bodysize.io import RowLog, atomic_write_bytes, ensure_out_dir, write_json
 from cx_bodysize.model import BodySizeModel
 from cx_bodysize.plasticity import PlasticityParams
 from robot_bridge.loop import TRIAL_COLUMNS, CatchLoop, LoopParams, network_angles
@@ -155,29 +153,6 @@ def evaluate_model(model: BodySizeModel, config: CatchConfig, true_reach_m: floa
     }
 
 
-class _TrialLog:
-    """trials.csv, appended and flushed row by row, so an interrupted run keeps its trials."""
-
-    def __init__(self, path: Path | None) -> None:
-        self.path = path
-        self._fh = None
-        if path is not None:
-            self._fh = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115
-            self._w = csv.DictWriter(self._fh, fieldnames=list(TRIAL_COLUMNS))
-            self._w.writeheader()
-            self._fh.flush()
-
-    def append(self, row: dict) -> None:
-        if self._fh is not None:
-            self._w.writerow({c: to_jsonable(row.get(c)) for c in TRIAL_COLUMNS})
-            self._fh.flush()
-            os.fsync(self._fh.fileno())
-
-    def close(self) -> None:
-        if self._fh is not None:
-            self._fh.close()
-
-
 def run_catch(
     config: CatchConfig = CatchConfig(),
     seed: int = 0,
@@ -230,8 +205,7 @@ def run_catch(
         centroid_noise_px=config.centroid_noise_px, step_noise=config.step_noise,
     )
     loop = CatchLoop(scene, model, loop_params)
-    log = _TrialLog(None if out is None else out / "trials.csv")
-    rows: list[dict] = []
+    log = RowLog(None if out is None else out / "trials.csv", TRIAL_COLUMNS)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -241,7 +215,6 @@ def run_catch(
         while loop.ball < config.balls and loop.trial < config.max_trials:
             ball_before = loop.ball
             row = loop.step()
-            rows.append(row)
             log.append(row)
             if loop.ball > ball_before:
                 if bar is not None:
@@ -254,6 +227,7 @@ def run_catch(
         if bar is not None:
             bar.close()
     learn_wall = time.perf_counter() - t0
+    rows = log.rows
     true_reach = scene.true_reach_m()
     test = evaluate_model(model, config, true_reach)
     paper = PAPER[config.label]
