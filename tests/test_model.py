@@ -1,7 +1,6 @@
 import json
 import math
 
-import numpy as np
 import pytest
 
 from cx_bodysize import BodySizeModel, Outcome
