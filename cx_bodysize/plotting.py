@@ -206,5 +206,5 @@ def plot_decision_raster(decision, *, ax=None):
         f"k = {decision.k:.2f}, V_th = {decision.v_th:.2f} mV: "
         + ("fires (reach)" if decision.fired else "silent (approach)")
     )
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="center right")
     return ax
