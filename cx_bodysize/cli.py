@@ -14,8 +14,6 @@ from pathlib import Path
 
 __all__ = ["main", "build_parser"]
 
-#: What ``reproduce`` cannot run yet, and the issue that builds it.
-NOT_YET_BUILT: tuple[tuple[str, str], ...] = ()
 
 
 class UsageError(Exception):
@@ -191,8 +189,6 @@ def _cmd_catch(args) -> int:
     from robot_bridge.experiments.catch import run_catch
 
     config = _catch_config(args)
-    if config.centroid_noise_px < 0:
-        raise UsageError(f"--noise-px must be >= 0, got {config.centroid_noise_px!r}")
     try:
         out = ensure_out_dir(args.out)
     except ValueError as exc:
@@ -281,10 +277,6 @@ def _cmd_reproduce(args) -> int:
     print("  - catch trials with and without the 12 cm tool (Fig. 5b, 8b; Fig. 5a, 8a along the sagittal line)")
     print("  - Drosophila gap climbing: light- and dark-reared, small and large, PB blocked (Section II)")
     print("  - the top-view arena with EB memory and FB steering (Fig. 5a, 7, 8a)")
-    if NOT_YET_BUILT:
-        print("Not built yet, so not run (nothing is faked):")
-        for what, where in NOT_YET_BUILT:
-            print(f"  - {what}: waits for {where}")
     t0 = time.perf_counter()
     s = (_complete(out / "parallax", args.seed, "parallax_sweep") if args.resume else None) or \
         run_parallax_sweep(SweepConfig(), args.seed, out / "parallax", engine=args.engine)
@@ -419,8 +411,6 @@ def _report(seed: int, s: dict, catches: dict, gap: dict, arena: dict, wall: flo
         "",
         *_gap_report(gap),
         *_arena_report(arena),
-        *(["## Not yet reproduced", ""] + [f"- {what}: waits for {where}." for what, where in NOT_YET_BUILT]
-          if NOT_YET_BUILT else []),
         "",
     ]
 

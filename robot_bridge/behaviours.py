@@ -157,15 +157,20 @@ def _with_neck(posture: Posture, neck: float) -> Posture:
     return posture._replace(neck=neck)
 
 
+def _change_posture(scene: CatchScene, posture: Posture, name: str) -> None:
+    """Move into ``posture`` keeping the head's current tilt, checking uprightness around it."""
+    _check_upright(scene, name)
+    move_to(scene, _with_neck(posture, scene.robot.targets.neck), scene.behaviour.posture_time_s, scene.behaviour.settle_s)
+    scene.posture_name = name
+    _check_upright(scene, name)
+
+
 def stand(scene: CatchScene) -> None:
     """Stand up (posture `darwin.STAND`), keeping the head's current tilt.
 
     Raises `RobotFellError` if the robot is not upright before or after.
     """
-    _check_upright(scene, "stand")
-    move_to(scene, _with_neck(STAND, scene.robot.targets.neck), scene.behaviour.posture_time_s, scene.behaviour.settle_s)
-    scene.posture_name = "stand"
-    _check_upright(scene, "stand")
+    _change_posture(scene, STAND, "stand")
 
 
 def crouch(scene: CatchScene) -> None:
@@ -173,10 +178,7 @@ def crouch(scene: CatchScene) -> None:
 
     Raises `RobotFellError` if the robot is not upright before or after.
     """
-    _check_upright(scene, "crouch")
-    move_to(scene, _with_neck(CROUCH, scene.robot.targets.neck), scene.behaviour.posture_time_s, scene.behaviour.settle_s)
-    scene.posture_name = "crouch"
-    _check_upright(scene, "crouch")
+    _change_posture(scene, CROUCH, "crouch")
 
 
 #: Head pitches (rad) tried in turn when the ball is not in view.

@@ -92,6 +92,8 @@ class CatchConfig:
             raise ValueError(
                 f"CatchConfig needs 0.05 < d_min_m <= d_max_m, got {self.d_min_m!r}, {self.d_max_m!r}"
             )
+        if not math.isfinite(self.centroid_noise_px) or self.centroid_noise_px < 0:
+            raise ValueError(f"CatchConfig.centroid_noise_px must be >= 0 px, got {self.centroid_noise_px!r}")
         if not 0 < self.test_lo_m < self.test_hi_m or self.test_step_m <= 0:
             raise ValueError("CatchConfig's test grid needs 0 < test_lo_m < test_hi_m and test_step_m > 0")
 
