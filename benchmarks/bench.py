@@ -3,33 +3,61 @@
     python benchmarks/bench.py --json bench.json [--quick]
 
 Each figure ``<name>`` comes with Brian2's plain runtime baseline measured in the same run,
-``baseline_<name>`` (the numpy target, one ``restore()`` + ``run()`` per estimate, Brian2's
-own ``Network.run`` untouched), and the ratio ``speedup_<name>`` (baseline / ours, so above
-1 is faster). These machines are noisy: compare ratios from one run, not absolute times
-across runs. Nothing here asserts a target; the targets are in docs/performance.md.
+``baseline_<name>``, and the ratio ``speedup_<name>`` (baseline / ours for times, ours /
+baseline for rates, so above 1 is faster). The baseline is what a plain Brian2 script does:
+the numpy target, one ``restore()`` + ``run()`` of the whole window per decision, Brian2's
+own ``Network.run`` untouched (``cx_bodysize.engine.plain_brian2_runs``). These machines are
+noisy: compare ratios from one run, not absolute times across runs. Nothing here asserts a
+target; the targets are in docs/performance.md.
 
-Figures: ``single_decision_ms`` (median, warm: PB network plus decision neuron, 100 ms of
-network time), ``single_estimate_ms`` (PB alone, 50 ms), ``batch_decisions_per_s`` (best
-over the batch sizes, with ``batch`` per size and its decode accuracy),
-``catch_experiment_s`` (10 balls, with the tool), ``gap_experiment_s`` (defaults; full
-mode only), ``first_build_s`` (building the networks in a fresh process with Brian2's
-compiled-code cache warm), ``peak_memory_mb`` (of the largest batch, in a fresh process),
-``attempt_catch_ms`` (one robot catch attempt).
+Figures
+-------
+``single_decision_ms``
+    Median wall time of one warm ``BodySizeModel.decide`` (PB network + decision neuron),
+    over cases of the accuracy grid, at a V_th where about half of them fire.
+``single_estimate_ms``
+    The same for one ``ParallaxNetwork.estimate`` (PB alone, 50 ms window).
+``batch_decisions_per_s``
+    The best throughput of ``run_batch`` over the batch sizes; ``batch`` has each size's
+    throughput, wall time and decode accuracy (within 0.1 of Eq. 1). The baseline is the
+    plain loop of single decisions.
+``catch_experiment_s``
+    ``run_catch`` with the tool, seed 0, 10 balls, no figures.
+``gap_experiment_s``
+    ``run_gap`` with its defaults, seed 0, no figures.
+``reproduce_s``
+    ``cx-bodysize reproduce`` in a new process (full mode only: minutes).
+``first_build_s``
+    A new process with an empty build cache, up to its first decision.
+``peak_memory_mb``
+    Peak resident memory of a new process running the largest batch, including its largest
+    compiled child; ``peak_memory`` has it per batch size.
+``attempt_catch_ms``
+    One robot catch attempt (no baseline: no network involved).
+``engine_agreement``
+    Winners and decisions of the fastest engine against the runtime's on the accuracy
+    grid at V_th = 0, 2 and 4 mV.
+
+``--quick`` runs the batch sizes up to 10,000 and skips the experiments' baselines and
+``reproduce_s``: about a minute with a warm build cache. The full run takes about an hour.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
-import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+V_TH = 2.0  # mV: about half of the accuracy grid fires
 
 
 def _grid(n: int, seed: int = 0):
@@ -53,7 +81,7 @@ def _plain():
     return plain_brian2_runs()
 
 
-def bench_single(engine: str, repeats: int) -> dict:
+def bench_single(engine: str, repeats: int, plain: bool = False) -> dict:
     """Median wall time of one warm PB estimate and of one warm decision."""
     from cx_bodysize.model import BodySizeModel
     from cx_bodysize.pb import ParallaxNetwork
@@ -61,7 +89,8 @@ def bench_single(engine: str, repeats: int) -> dict:
     alphas, betas, _ = _grid(repeats + 1)
     net = ParallaxNetwork(engine=engine)
     net.estimate(alphas[0], betas[0])
-    model = BodySizeModel(seed=0, engine=engine)
+    model = BodySizeModel(seed=0, engine=engine, stop_early=not plain)
+    model.v_th = V_TH
     model.decide(alphas[0], betas[0], explore=False)
     return {
         "estimate_ms": _median_ms(lambda i: net.estimate(alphas[i + 1], betas[i + 1]), repeats),
@@ -71,25 +100,44 @@ def bench_single(engine: str, repeats: int) -> dict:
     }
 
 
-def bench_batch(engine: str, sizes: list[int], max_chunk: int = 5000) -> dict:
+def bench_batch(engine: str, sizes: list[int]) -> dict:
     """Throughput of decisions (PB + decision neuron) per batch size, warm."""
     from cx_bodysize.model import BodySizeModel
 
     out = {}
     model = BodySizeModel(seed=0, engine=engine)
-    for size in sizes:
-        alphas, betas, k = _grid(size)
-        model.network.max_chunk = max_chunk
-        model.fires_batch(alphas[: min(size, 8)], betas[: min(size, 8)])
+    alphas, betas, k = _grid(max(sizes))
+    for size in sorted(sizes):
+        model.fires_batch(alphas[:size], betas[:size])  # builds every chunk size it needs
         t0 = time.perf_counter()
-        r = model.network.run_batch(alphas, betas, v_th=1.0)
+        r = model.network.run_batch(alphas[:size], betas[:size], v_th=V_TH)
         wall = time.perf_counter() - t0
         out[str(size)] = {
             "decisions_per_s": size / wall,
             "wall_s": wall,
-            "accuracy": float(np.mean(np.abs(r.k - k) <= 0.1)),
+            "accuracy": float(np.mean(np.abs(r.k - k[:size]) <= 0.1)),
         }
     return out
+
+
+def bench_agreement(engine: str, other: str = "runtime") -> dict:
+    """Do two engines give the same winners and decisions? The accuracy grid at 3 V_th."""
+    from cx_bodysize.model import DEFAULT_PB_PARAMS
+    from cx_bodysize.output import DecisionNeuron
+    from cx_bodysize.pb import ParallaxNetwork
+
+    a, b, _ = _grid(240)
+    v = np.repeat([0.0, 2.0, 4.0], a.size)
+    runs = [ParallaxNetwork(DEFAULT_PB_PARAMS, engine=e, readout=DecisionNeuron()).run_batch(
+        np.tile(a, 3), np.tile(b, 3), v_th=v) for e in (engine, other)]
+    w0, w1 = runs[0].winner, runs[1].winner
+    return {
+        "engines": [engine, other],
+        "cases": int(w0.size),
+        "k_agreement": float(np.mean(w0 == w1)),
+        "k_within_one_neuron": float(np.mean(np.abs(w0 - w1) <= 1)),
+        "decision_agreement": float(np.mean(runs[0].readout["fired"] == runs[1].readout["fired"])),
+    }
 
 
 def bench_catch(engine: str | None) -> float:
@@ -108,6 +156,18 @@ def bench_gap(engine: str | None) -> float:
     return time.perf_counter() - t0
 
 
+def bench_reproduce(engine: str, plain: bool) -> float:
+    """Wall time of ``cx-bodysize reproduce`` in a new process."""
+    env = dict(os.environ, CX_BODYSIZE_ENGINE=engine)
+    if plain:
+        env["CX_BODYSIZE_PLAIN_RUNS"] = "1"
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "cx_bodysize.cli", "reproduce", "--out", tmp],
+                       env=env, check=True, stdout=subprocess.DEVNULL)
+        return time.perf_counter() - t0
+
+
 _FRESH = """
 import json, resource, sys, time
 t0 = time.perf_counter()
@@ -120,20 +180,26 @@ if size:
     import numpy as np
     from cx_bodysize.sweep import SweepConfig, accuracy_grid
     a, b, _ = accuracy_grid(SweepConfig(n=size), seed=0)
-    m.network.max_chunk = int(sys.argv[3])
     m.network.run_batch(a, b, v_th=1.0)
-print(json.dumps({"build_s": build,
-                  "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+mb = lambda who: resource.getrusage(who).ru_maxrss / 1024
+print(json.dumps({"build_s": build, "peak_mb": mb(resource.RUSAGE_SELF),
+                  "child_peak_mb": mb(resource.RUSAGE_CHILDREN)}))
 """
 
 
-def fresh_process(engine: str, size: int = 0, max_chunk: int = 5000) -> dict:
+def fresh_process(engine: str, size: int = 0, cache_dir: str | None = None) -> dict:
     """Build (and optionally run a batch) in a new interpreter: first build, peak memory."""
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env["CX_BODYSIZE_CACHE_DIR"] = cache_dir
     out = subprocess.run(
-        [sys.executable, "-c", _FRESH, engine, str(size), str(max_chunk)],
-        capture_output=True, text=True, check=True,
+        [sys.executable, "-c", _FRESH, engine, str(size)],
+        capture_output=True, text=True, check=True, env=env,
     )
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    # The standalone binaries are children; the largest runs beside the Python process.
+    r["total_peak_mb"] = r["peak_mb"] + r["child_peak_mb"]
+    return r
 
 
 def bench_attempt_catch(repeats: int) -> dict | None:
@@ -145,34 +211,39 @@ def bench_attempt_catch(repeats: int) -> dict | None:
     return hook(repeats)
 
 
-def _pair(fig: dict, name: str, ours: float, base: float, higher_is_better: bool = False):
+def _pair(fig: dict, name: str, ours: float, base: float | None, higher_is_better: bool = False):
     fig[name] = ours
     fig[f"baseline_{name}"] = base
-    fig[f"speedup_{name}"] = (ours / base) if higher_is_better else (base / ours)
+    if base is None:
+        fig[f"speedup_{name}"] = None
+    else:
+        fig[f"speedup_{name}"] = (ours / base) if higher_is_better else (base / ours)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, required=True, help="where to write the figures")
-    ap.add_argument("--quick", action="store_true", help="small sizes, about a minute")
+    ap.add_argument("--quick", action="store_true", help="batches up to 10,000, no experiment baselines")
     args = ap.parse_args(argv)
 
     from cx_bodysize.engine import resolve_engine
 
     fast = resolve_engine("auto")
-    repeats = 10 if args.quick else 30
-    sizes = [1, 10, 100, 1000] if args.quick else [1, 10, 100, 1000, 10000, 100000]
+    repeats = 15 if args.quick else 30
+    sizes = [1, 10, 100, 1000, 10000] if args.quick else [1, 10, 100, 1000, 10000, 100000]
     fig: dict = {
-        "machine": {"python": sys.version.split()[0], "platform": platform.platform()},
+        "machine": {"python": sys.version.split()[0], "platform": platform.platform(),
+                    "cpus": os.cpu_count()},
         "engine": fast,
         "quick": args.quick,
     }
     t0 = time.perf_counter()
     single = bench_single(fast, repeats)
     with _plain():
-        base = bench_single("numpy", repeats)
+        base = bench_single("numpy", min(repeats, 10), plain=True)
     _pair(fig, "single_decision_ms", single["decision_ms"], base["decision_ms"])
     _pair(fig, "single_estimate_ms", single["estimate_ms"], base["estimate_ms"])
+    fig["single_decision_ms_runtime"] = bench_single("runtime", repeats)["decision_ms"]
 
     batch = bench_batch(fast, sizes)
     fig["batch"] = batch
@@ -180,31 +251,38 @@ def main(argv: list[str] | None = None) -> int:
     # The baseline does one decision per plain run, in a Python loop.
     _pair(fig, "batch_decisions_per_s", best["decisions_per_s"], 1e3 / base["decision_ms"],
           higher_is_better=True)
-    fig["batch_numpy_1000"] = bench_batch("numpy", [1000])["1000"]
+    fig["batch_runtime_1000"] = bench_batch("runtime", [1000])["1000"]
+    fig["engine_agreement"] = bench_agreement(fast)
 
-    ours_catch = bench_catch(fast)
-    with _plain():
-        base_catch = bench_catch("numpy")
-    _pair(fig, "catch_experiment_s", ours_catch, base_catch)
+    _pair(fig, "catch_experiment_s", bench_catch(fast), None)
+    _pair(fig, "gap_experiment_s", bench_gap(fast), None)
     if not args.quick:
-        ours_gap = bench_gap(fast)
         with _plain():
-            base_gap = bench_gap("numpy")
-        _pair(fig, "gap_experiment_s", ours_gap, base_gap)
+            fig["baseline_catch_experiment_s"] = bench_catch("numpy")
+            fig["baseline_gap_experiment_s"] = bench_gap("numpy")
+        for name in ("catch_experiment_s", "gap_experiment_s"):
+            fig[f"speedup_{name}"] = fig[f"baseline_{name}"] / fig[name]
+        _pair(fig, "reproduce_s", bench_reproduce(fast, plain=False), bench_reproduce("numpy", plain=True))
 
-    fresh = fresh_process(fast)
+    with tempfile.TemporaryDirectory() as empty:
+        fresh = fresh_process(fast, cache_dir=empty)
     fresh_numpy = fresh_process("numpy")
     _pair(fig, "first_build_s", fresh["build_s"], fresh_numpy["build_s"])
+    fig["peak_memory"] = {}
+    for size in [s for s in sizes if s >= 1000]:
+        fig["peak_memory"][str(size)] = fresh_process(fast, size)["total_peak_mb"]
     largest = sizes[-1]
-    mem = fresh_process(fast, largest)
-    fig["peak_memory_mb"] = mem["peak_mb"]
+    # The plain runtime is too slow for the largest batch; its memory is measured at 1000
+    # (so no ratio is given).
+    fig["peak_memory_mb"] = fig["peak_memory"][str(largest)]
     fig["peak_memory_batch"] = largest
-    fig["peak_memory_mb_idle"] = fresh["peak_mb"]
+    fig["baseline_peak_memory_mb"] = fresh_process("numpy", 1000)["total_peak_mb"]
+    fig["baseline_peak_memory_batch"] = 1000
+    fig["speedup_peak_memory_mb"] = None
 
     catch = bench_attempt_catch(5 if args.quick else 20)
     if catch is not None:
         fig["attempt_catch_ms"] = catch
-    fig["bench_peak_memory_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     fig["bench_wall_s"] = time.perf_counter() - t0
 
     text = json.dumps(fig, indent=2)

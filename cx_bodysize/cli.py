@@ -12,6 +12,9 @@ import sys
 import time
 from pathlib import Path
 
+#: ``cx_bodysize.engine.ENGINES``, spelled out so that ``--help`` does not import Brian2.
+ENGINE_CHOICES = ("auto", "standalone", "runtime", "numpy", "cython")
+
 __all__ = ["main", "build_parser"]
 
 
@@ -59,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for the docs and the tests)."""
     parser = _Parser(prog="cx-bodysize", description=__doc__.splitlines()[0])
     parser.add_argument(
-        "--engine", choices=["auto", "numpy", "cython"], default=None,
+        "--engine", choices=ENGINE_CHOICES, default=None,
         help="how Brian2 runs the networks (default: $CX_BODYSIZE_ENGINE or auto)",
     )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -272,7 +275,7 @@ def _cmd_reproduce(args) -> int:
         out = ensure_out_dir(args.out)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    print("cx-bodysize reproduce: runs what exists so far, namely")
+    print("cx-bodysize reproduce: runs every experiment of the paper:")
     print("  - the PB parallax accuracy sweep (Eq. 1, 2)")
     print("  - catch trials with and without the 12 cm tool (Fig. 5b, 8b; Fig. 5a, 8a along the sagittal line)")
     print("  - Drosophila gap climbing: light- and dark-reared, small and large, PB blocked (Section II)")

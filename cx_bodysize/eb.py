@@ -263,7 +263,7 @@ class EllipsoidBody:
     params : EBParams, optional
     seed : int or numpy.random.Generator, optional
         Draws the per-neuron bias jitter and the noise currents.
-    engine : {"auto", "numpy", "cython"}, optional
+    engine : {"auto", "standalone", "runtime", "numpy", "cython"}, optional
         See :mod:`cx_bodysize.engine`.
 
     Notes
@@ -290,7 +290,7 @@ class EllipsoidBody:
         if not isinstance(self.params, EBParams):
             raise ValueError(f"params must be EBParams, got {params!r}")
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-        self.engine = _engine.resolve_engine(engine)
+        self.engine = _engine.runtime_engine(engine)
         self._cls = _engine.codeobj_class(self.engine)
         self._build()
         self.last: EBRecord | None = None

@@ -221,7 +221,7 @@ class FanShapedBody:
             raise ValueError(f"features must be distinct names, got {features!r}")
         self.features = tuple(features)
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-        self.engine = _engine.resolve_engine(engine)
+        self.engine = _engine.runtime_engine(engine)
         self._cls = _engine.codeobj_class(self.engine)
         self.weights = np.full(len(self.features), self.params.w_init, dtype=float)
         self._build()

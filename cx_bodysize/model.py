@@ -22,9 +22,11 @@ from cx_bodysize.plasticity import Outcome, PlasticityParams, classify, update_t
 
 __all__ = ["Decision", "BodySizeModel", "DEFAULT_PB_PARAMS"]
 
-#: The decision neuron fires some 10-30 ms after the layer-2 winner (itself by ~40 ms),
-#: so a decision runs for 100 ms instead of the bare network's 50 ms.
-DEFAULT_PB_PARAMS = ParallaxParams(window_ms=100.0)
+#: The decision network. The decision neuron fires up to ~30 ms after the layer-2 winner
+#: (itself by ~40 ms): on the accuracy grid at 25 thresholds no decision neuron fired after
+#: 63 ms in a 200 ms window, so a decision runs for 75 ms. dt = 0.2 ms gave the same
+#: decisions as 0.05 ms in 99.9% of those cases (``benchmarks/window_dt.py``).
+DEFAULT_PB_PARAMS = ParallaxParams(window_ms=75.0, dt_ms=0.2)
 _KIND = "body_size_model"
 
 
@@ -82,7 +84,7 @@ class BodySizeModel:
     Parameters
     ----------
     pb_params : ParallaxParams, optional
-        The PB network (default: the paper's, with a 100 ms decision window).
+        The PB network (default: the paper's, with a 75 ms decision window at dt = 0.2 ms).
     decision_params : DecisionParams, optional
         The decision neuron (g_A = 1 as in the paper).
     plasticity : PlasticityParams, optional
@@ -94,6 +96,10 @@ class BodySizeModel:
     network : ParallaxNetwork, optional
         An already built network to share (e.g. another model's ``network``), so that many
         models with their own V_th cost one build. Its parameters must be this model's.
+    stop_early : bool
+        End each :meth:`decide` run once the decision neuron has fired (the decision is
+        final then); silent decisions run the whole window. Turn off to record full spike
+        trains, e.g. for rasters. ``docs/performance.md`` has the measured effect.
 
     Examples
     --------
@@ -111,7 +117,11 @@ class BodySizeModel:
         seed: int | np.random.Generator | None = None,
         engine: str | None = None,
         network: ParallaxNetwork | None = None,
+        stop_early: bool = True,
     ) -> None:
+        if not isinstance(stop_early, bool):
+            raise ValueError(f"stop_early must be True or False, got stop_early={stop_early!r}")
+        self.stop_early = stop_early
         self.pb_params = DEFAULT_PB_PARAMS if pb_params is None else pb_params
         self.decision_params = DecisionParams() if decision_params is None else decision_params
         self.plasticity = PlasticityParams() if plasticity is None else plasticity
@@ -154,7 +164,8 @@ class BodySizeModel:
             )
         return self._net
 
-    def decide(self, alpha: float, beta: float, *, explore: bool | None = None) -> Decision:
+    def decide(self, alpha: float, beta: float, *, explore: bool | None = None,
+               stop_early: bool | None = None) -> Decision:
         """Decide whether a target seen at (alpha, beta) is reachable.
 
         Parameters
@@ -164,9 +175,13 @@ class BodySizeModel:
         explore : bool, optional
             Force (True) or forbid (False) an exploratory attempt after a silent decision;
             by default it is drawn with probability ``plasticity.explore_prob``.
+        stop_early : bool, optional
+            Override the model's ``stop_early`` for this decision (False: record the whole
+            window, for a raster).
         """
         a, b = validate_angles(alpha, beta)
-        est = self.network.estimate(a, b, v_th=self.v_th)
+        stop = self.stop_early if stop_early is None else stop_early
+        est = self.network.estimate(a, b, stop_early=stop, v_th=self.v_th)
         fired = bool(est.readout["fired"][0])
         if explore is None:
             explore = (not fired) and bool(self.rng.random() < self.plasticity.explore_prob)
@@ -247,7 +262,7 @@ class BodySizeModel:
     def copy(self) -> BodySizeModel:
         """An independent copy (V_th, trials, RNG state); the built network is shared."""
         new = BodySizeModel(self.pb_params, self.decision_params, self.plasticity,
-                            engine=self._engine, network=self._net)
+                            engine=self._engine, network=self._net, stop_early=self.stop_early)
         new.v_th, new.trials = self.v_th, self.trials
         new.rng.bit_generator.state = self.rng.bit_generator.state
         return new

@@ -127,7 +127,10 @@ def _resolve(preset: IzhikevichParams | str) -> IzhikevichParams:
         ) from None
 
 
-def izhikevich_equations(extra_current: str = "", *, clamp_when_refractory: bool = False) -> str:
+def izhikevich_equations(
+    extra_current: str = "", *, clamp_when_refractory: bool = False, shared: bool = False,
+    once: bool = False,
+) -> str:
     """Brian2 equations of the Izhikevich model, with units.
 
     Parameters
@@ -137,27 +140,44 @@ def izhikevich_equations(extra_current: str = "", *, clamp_when_refractory: bool
         uses must be defined by further equations or namespaces.
     clamp_when_refractory : bool
         Hold v during a refractory period (Brian2's ``(unless refractory)`` flag).
+    shared : bool
+        Make ``a, b, c, d, p0, p1, p2, v_peak``, the bias ``I_bias`` and the external
+        input ``I`` one value for the whole group (Brian2's ``shared`` flag) instead of one
+        per neuron. A group of one neuron type with one bias then reads 10 fewer arrays per
+        neuron and time step (``docs/performance.md`` has the measured effect).
+    once : bool
+        Each neuron fires at most once: a variable ``spiked`` (0, set to 1 by the reset)
+        holds v after the spike. This is a refractory period longer than the run, without
+        the per-step test of the time since the last spike that Brian2's refractoriness
+        costs.
 
     Returns
     -------
     str
-        Equations with per-neuron parameters ``a, b, c, d, p0, p1, p2, I_bias`` and the
-        external input ``I`` (volt/second, i.e. mV/ms), so one group can hold mixed types.
+        Equations with parameters ``a, b, c, d, p0, p1, p2, v_peak``, the bias ``I_bias``
+        and the external input ``I`` (volt/second, i.e. mV/ms), each per neuron unless
+        ``shared`` (so one group can hold mixed types).
     """
     flag = " (unless refractory)" if clamp_when_refractory else ""
+    const = "(constant, shared)" if shared else "(constant)"
+    drive = f"p2*v**2 + p1*v + p0 - u + I + I_bias {extra_current}"
+    if once:
+        drive = f"(1 - spiked)*({drive})"
+    held = "\n    spiked : 1" if once else ""
+    per_group = " (shared)" if shared else ""
     return f"""
-    dv/dt = p2*v**2 + p1*v + p0 - u + I + I_bias {extra_current} : volt{flag}
+    dv/dt = {drive} : volt{flag}{held}
     du/dt = a*(b*v - u) : volt/second
-    I : volt/second
-    I_bias : volt/second
-    a : 1/second (constant)
-    b : 1/second (constant)
-    c : volt (constant)
-    d : volt/second (constant)
-    p0 : volt/second (constant)
-    p1 : 1/second (constant)
-    p2 : 1/second/volt (constant)
-    v_peak : volt (constant)
+    I : volt/second{per_group}
+    I_bias : volt/second{per_group}
+    a : 1/second {const}
+    b : 1/second {const}
+    c : volt {const}
+    d : volt/second {const}
+    p0 : volt/second {const}
+    p1 : 1/second {const}
+    p2 : 1/second/volt {const}
+    v_peak : volt {const}
     """
 
 
@@ -188,6 +208,8 @@ def make_izhikevich_group(
     clock: b2.Clock | None = None,
     refractory: b2.Quantity | None = None,
     codeobj_class: type | None = None,
+    shared_params: bool = False,
+    once: bool = False,
 ) -> b2.NeuronGroup:
     """Build a NeuronGroup of ``n`` Izhikevich neurons.
 
@@ -213,6 +235,12 @@ def make_izhikevich_group(
         Refractory period during which v is held (None: no refractoriness).
     codeobj_class : type, optional
         Brian2 code-object class, from :func:`cx_bodysize.engine.codeobj_class`.
+    shared_params : bool
+        One set of neuron parameters, bias and external input for the whole group (see
+        :func:`izhikevich_equations`).
+    once : bool
+        Each neuron fires at most once per run (see :func:`izhikevich_equations`); the
+        caller resets ``spiked`` to 0 between runs (``Network.restore`` does).
 
     Returns
     -------
@@ -231,10 +259,13 @@ def make_izhikevich_group(
         kwargs["codeobj_class"] = codeobj_class
     group = b2.NeuronGroup(
         int(n),
-        izhikevich_equations(extra_current, clamp_when_refractory=refractory is not None)
+        izhikevich_equations(
+            extra_current, clamp_when_refractory=refractory is not None, shared=shared_params,
+            once=once,
+        )
         + extra_equations,
         threshold="v >= v_peak",
-        reset="v = c; u = u + d",
+        reset="v = c; u = u + d" + ("; spiked = 1" if once else ""),
         method=method,
         **kwargs,
     )

@@ -100,7 +100,10 @@ class _State:
 class DecisionNeuron:
     """A readout for :class:`~cx_bodysize.pb.ParallaxNetwork`: one decision neuron per estimate.
 
-    Its per-run input is ``v_th`` (mV), scalar or one value per estimate. It reports
+    Its per-run input is ``v_th`` (mV), scalar or one value per estimate (:meth:`inputs`).
+    The group's shared ``stop_enabled`` (0 or 1) tells a compiled single run whether to end
+    at the neuron's first spike (:class:`~cx_bodysize.pb.ParallaxNetwork`, ``stop_early``).
+    It reports
     ``fired`` (bool), ``n_spikes`` and ``first_spike_ms`` per estimate, and for small
     batches (under 64) each estimate's spike times in ms (``spike_times_ms``, else None).
     """
@@ -122,10 +125,11 @@ class DecisionNeuron:
         I_A = -g_A*V_th : volt/second
         I_D : volt/second
         V_th : volt
+        stop_enabled : 1 (shared)
         """
         group = make_izhikevich_group(
             batch, p.neuron, extra_equations=eqs, extra_current="+ I_D + I_A",
-            clock=clock, codeobj_class=codeobj_class, name="decision",
+            clock=clock, codeobj_class=codeobj_class, name="decision", shared_params=True,
         )
         group.namespace["g_A"] = p.g_A / ms
         # Each layer-2 neuron of an estimate projects to that estimate's decision neuron;
@@ -142,25 +146,37 @@ class DecisionNeuron:
         mon = b2.SpikeMonitor(group, codeobj_class=codeobj_class, name="decision_spikes")
         return _State([group, syn, mon], group, mon)
 
-    def prepare(self, state: _State, v_th=0.0) -> None:
-        """Set the threshold before a run.
+    def inputs(self, v_th=0.0) -> dict:
+        """The per-run variables of the decision group, in SI base units.
 
         Parameters
         ----------
-        state : object
-            From :meth:`build`.
         v_th : float or array_like of float, mV
             V_th of every estimate, or one value per estimate.
+
+        Returns
+        -------
+        dict
+            ``{"V_th": values in volt}``.
         """
         v = np.asarray(v_th, dtype=float)
         if not np.all(np.isfinite(v)):
             raise ValueError(f"v_th must be finite, got v_th={v_th!r}")
-        state.group.V_th = v * b2.mV
+        return {"V_th": v * 1e-3}
 
-    def collect(self, state: _State, batch: int) -> dict:
-        """Per-estimate results of the last run: fired, n_spikes, first_spike_ms (ms), spike times."""
-        i = np.asarray(state.monitor.i[:], dtype=int)
-        t = np.asarray(state.monitor.t[:] / b2.ms)
+    def prepare(self, state: _State, v_th=0.0) -> None:
+        """Set the threshold (``v_th`` in mV, scalar or per estimate) of a built runtime network."""
+        state.group.variables["V_th"].set_value(self.inputs(v_th)["V_th"])
+
+    @staticmethod
+    def collect_spikes(i: np.ndarray, t: np.ndarray, batch: int) -> dict:
+        """Per-estimate results from the decision neurons' spikes (indices, times in ms).
+
+        Returns fired, n_spikes, first_spike_ms (ms) and, for batches under 64, each
+        estimate's spike times (``spike_times_ms``, else None).
+        """
+        i = np.asarray(i, dtype=int)
+        t = np.asarray(t, dtype=float)
         n_spikes = np.bincount(i, minlength=batch)
         first = np.full(batch, np.nan)
         per = np.empty(batch, dtype=object)
@@ -177,3 +193,7 @@ class DecisionNeuron:
             "first_spike_ms": first,
             "spike_times_ms": per,
         }
+
+    def collect(self, state: _State, batch: int) -> dict:
+        """Per-estimate results of the last runtime run (see :meth:`collect_spikes`)."""
+        return self.collect_spikes(state.monitor.i[:], state.monitor.t_[:] * 1e3, batch)

@@ -25,6 +25,7 @@ See ``docs/model.md`` for how the paper's relative weights map onto currents, an
 
 from __future__ import annotations
 
+import logging
 import math
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -36,6 +37,8 @@ import numpy as np
 from cx_bodysize import engine as _engine
 from cx_bodysize.geometry import parallax_ratio, validate_angles
 from cx_bodysize.neurons import IzhikevichParams, class_2, make_izhikevich_group
+
+_log = logging.getLogger(__name__)
 
 __all__ = [
     "ParallaxParams",
@@ -266,15 +269,27 @@ def validate_angle_arrays(alphas: Sequence[float], betas: Sequence[float]) -> tu
     return a, b
 
 
-class _Built:
-    """One built Brian2 network for a batch of ``batch`` estimates."""
+def afferent_gains(gains: np.ndarray, alphas: np.ndarray, betas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Layer 1's input gains for a batch: sin(alpha) and G_i sin(beta - alpha), shape (batch*N,)."""
+    return (
+        np.repeat(np.sin(alphas), len(gains)),
+        (np.sin(betas - alphas)[:, None] * gains[None, :]).ravel(),
+    )
 
-    def __init__(self, params: ParallaxParams, batch: int, cls: type, readout=None) -> None:
+
+class _Objects:
+    """The Brian2 objects of one PB network for ``batch`` estimates, on any Brian2 device.
+
+    Built the same way for the runtime (``codeobj_class`` given) and for Brian2's
+    ``cpp_standalone`` device (``codeobj_class=None``, in :mod:`cx_bodysize.standalone`).
+    """
+
+    def __init__(self, params: ParallaxParams, batch: int, cls: type | None, readout=None) -> None:
         p, n = params, params.n
         ms, mV = b2.ms, b2.mV
         # One clock with a fixed name: Brian2's generated code names the clock, so fixed
         # names let every network of this shape reuse the compiled code from the cache.
-        clock = b2.Clock(p.dt_ms * ms, name="pb_clock")
+        self.clock = clock = b2.Clock(p.dt_ms * ms, name="pb_clock")
         self.batch = batch
         namespace = {
             "t1": p.t1_ms * ms,
@@ -294,17 +309,18 @@ class _Built:
         g_exc : 1
         """
         # Layer 1 fires at most once per decision: it reports a binary code, above or
-        # below the boundary, which layer 2 compares between neighbours.
+        # below the boundary, which layer 2 compares between neighbours. All neurons of a
+        # layer are one type, so their parameters are shared (one value per group).
         self.l1 = make_izhikevich_group(
             n * batch, p.neuron, extra_equations=l1_eqs, extra_current="+ I_vis",
-            clock=clock, refractory=2 * p.window_ms * ms, codeobj_class=cls, name="pb_layer1",
+            clock=clock, codeobj_class=cls, name="pb_layer1", shared_params=True, once=True,
         )
         self.l1.namespace.update(namespace)
         self.l1.I_bias = (p.neuron.bias + p.layer1_offset) * mV / ms
         l2_eqs = "dI_syn/dt = -I_syn/tau_syn : volt/second\n"
         self.l2 = make_izhikevich_group(
             n * batch, p.neuron, extra_equations=l2_eqs, extra_current="+ I_syn",
-            clock=clock, codeobj_class=cls, name="pb_layer2",
+            clock=clock, codeobj_class=cls, name="pb_layer2", shared_params=True,
         )
         self.l2.namespace.update(namespace)
         offsets = (np.arange(batch) * n)[:, None]
@@ -324,32 +340,91 @@ class _Built:
         )
         self.s22.connect(i=(offsets + lat_pre).ravel(), j=(offsets + lat_post).ravel())
         self.s22.w = p.w_lateral
-        self.m1 = b2.SpikeMonitor(self.l1, codeobj_class=cls, name="pb_spikes1")
         self.m2 = b2.SpikeMonitor(self.l2, codeobj_class=cls, name="pb_spikes2")
-        self.net = b2.Network(self.l1, self.l2, self.s12, self.s22, self.m1, self.m2)
+        self.net = b2.Network(self.l1, self.l2, self.s12, self.s22, self.m2, name="pb_network")
+        # Layer 1's spikes are reported by single estimates (for rasters); batches need
+        # only the layer-2 winners, and recording some 45 spikes per estimate would cost.
+        self.m1 = None
+        if batch == 1:
+            self.m1 = b2.SpikeMonitor(self.l1, codeobj_class=cls, name="pb_spikes1")
+            self.net.add(self.m1)
         self.readout = readout
         self.readout_state = None
         if readout is not None:
             self.readout_state = readout.build(p, self.l2, clock, cls, batch)
             self.net.add(*self.readout_state.objects)
         self.duration = p.window_ms * ms
-        self.net.store("init")
         self.gains = p.gains
 
-    def run(self, alphas: np.ndarray, betas: np.ndarray, readout_inputs: dict | None = None) -> None:
-        """Reset and run one decision window for ``batch`` estimates (already validated)."""
-        self.net.restore("init")
-        self.l1.g_inh = np.repeat(np.sin(alphas), len(self.gains))
-        self.l1.g_exc = (np.sin(betas - alphas)[:, None] * self.gains[None, :]).ravel()
+    def inputs(self, alphas: np.ndarray, betas: np.ndarray, readout_inputs: dict | None) -> dict:
+        """The per-run values, by ``(group, variable)``: plain floats in SI base units."""
+        g_inh, g_exc = afferent_gains(self.gains, alphas, betas)
+        values = {(self.l1, "g_inh"): g_inh, (self.l1, "g_exc"): g_exc}
         if self.readout is not None:
-            self.readout.prepare(self.readout_state, **(readout_inputs or {}))
-        _engine.run_network(self.net, self.duration)
+            group = self.readout_state.group
+            for name, v in self.readout.inputs(**(readout_inputs or {})).items():
+                values[(group, name)] = np.broadcast_to(np.asarray(v, dtype=float), (self.batch,))
+        return values
 
-    def collect_readout(self) -> dict:
-        """The readout's per-estimate results of the last run (empty without a readout)."""
-        if self.readout is None:
-            return {}
-        return self.readout.collect(self.readout_state, self.batch)
+
+class _Spikes:
+    """The spikes of one run: (indices, times in ms) of ``"pb_spikes2"``, with a readout
+    ``"readout"``, and for single estimates ``"pb_spikes1"``."""
+
+    def __init__(self, by_monitor: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
+        self.by_monitor = by_monitor
+
+    def __getitem__(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        return self.by_monitor[name]
+
+
+class _RuntimeBuilt:
+    """One PB network on Brian2's runtime, built once and reset with store()/restore()."""
+
+    def __init__(self, params: ParallaxParams, batch: int, cls: type, readout=None) -> None:
+        self.objects = o = _Objects(params, batch, cls, readout)
+        self.batch = batch
+        self.readout = readout
+        self.stop_early = False
+        if batch == 1 and readout is not None:
+            monitor = o.readout_state.monitor
+            net = o.net
+
+            # Checked every millisecond of network time: with stop_early, the run ends at
+            # the end of the step in which the readout neuron has fired.
+            def _stop_when_decided():
+                if self.stop_early and monitor.num_spikes:
+                    net.stop()
+
+            o.net.add(b2.NetworkOperation(
+                _stop_when_decided, clock=b2.Clock(1 * b2.ms, name="pb_stop_clock"), name="pb_stop",
+            ))
+        o.net.store("init")
+
+    def run(self, alphas: np.ndarray, betas: np.ndarray, readout_inputs: dict | None = None,
+            stop_early: bool = False) -> _Spikes:
+        """Reset and run one decision window for ``batch`` estimates (already validated)."""
+        o = self.objects
+        o.net.restore("init")
+        self.stop_early = stop_early
+        for (group, name), values in o.inputs(alphas, betas, readout_inputs).items():
+            group.variables[name].set_value(values)
+        _engine.run_network(o.net, o.duration)
+        monitors = {"pb_spikes2": o.m2}
+        if o.m1 is not None:
+            monitors["pb_spikes1"] = o.m1
+        if self.readout is not None:
+            monitors["readout"] = o.readout_state.monitor
+        return _Spikes({
+            key: (np.asarray(m.i[:], dtype=int), np.asarray(m.t_[:], dtype=float) * 1e3)
+            for key, m in monitors.items()
+        })
+
+
+def _standalone_built(params, batch, readout):
+    from cx_bodysize import standalone
+
+    return standalone.PBProject.get(params, batch, readout)
 
 
 def _first_spikes(indices: np.ndarray, times_ms: np.ndarray, n: int, batch: int):
@@ -377,20 +452,30 @@ class ParallaxNetwork:
     ----------
     params : ParallaxParams
         Network parameters; the defaults are the paper's (N = 90, G_i = 0.05 (i-1) + 1).
-    engine : {"auto", "numpy", "cython"}, optional
-        How Brian2 runs it (:mod:`cx_bodysize.engine`).
+    engine : {"auto", "standalone", "runtime", "numpy", "cython"}, optional
+        How Brian2 runs it (:mod:`cx_bodysize.engine`). ``"standalone"`` compiles the
+        network once per batch size (:data:`cx_bodysize.standalone.SIZES`) into a cache
+        shared by all processes; the runtime engines build it once per batch size in this
+        process and reset it with ``store()``/``restore()``.
     max_chunk : int
-        Largest number of estimates simulated in one network run by :meth:`estimate_batch`.
+        Largest number of estimates in one run of the runtime engines (the standalone
+        engine runs chunks of the sizes it has built).
     readout : object, optional
         A circuit driven by layer 2 and simulated in the same run, such as the decision
         neuron of :mod:`cx_bodysize.output`. It provides ``build(params, layer2, clock,
-        codeobj_class, batch)`` returning a state with ``objects``, ``prepare(state,
-        **inputs)`` and ``collect(state, batch) -> dict`` of per-estimate arrays.
+        codeobj_class, batch)`` returning a state with ``objects``, ``group`` and
+        ``monitor`` (a SpikeMonitor of ``group``), ``inputs(**inputs)`` giving the values
+        of ``group``'s per-run variables (in SI base units), and ``collect_spikes(i, t_ms,
+        batch) -> dict`` of per-estimate arrays. The standalone engine compiles the
+        readouts it knows (:class:`~cx_bodysize.output.DecisionNeuron`); with another
+        readout the network runs on the runtime.
+    stop_early : bool
+        The default of :meth:`estimate`'s ``stop_early``.
 
     Notes
     -----
-    Networks are built once per batch size and reused with ``store()``/``restore()``;
-    Brian2's global preferences and clock are never changed.
+    Brian2's global preferences, device and clock are never changed: standalone builds
+    happen in a child process.
 
     Examples
     --------
@@ -410,26 +495,39 @@ class ParallaxNetwork:
         engine: str | None = None,
         max_chunk: int = 2000,
         readout=None,
+        stop_early: bool = False,
     ) -> None:
         self.params = ParallaxParams() if params is None else params
         if not isinstance(self.params, ParallaxParams):
             raise ValueError(f"params must be ParallaxParams, got {params!r}")
-        if not isinstance(max_chunk, int) or max_chunk < 1:
+        if isinstance(max_chunk, bool) or not isinstance(max_chunk, int) or max_chunk < 1:
             raise ValueError(f"max_chunk must be a positive integer, got max_chunk={max_chunk!r}")
+        if not isinstance(stop_early, bool):
+            raise ValueError(f"stop_early must be True or False, got stop_early={stop_early!r}")
         self.engine = _engine.resolve_engine(engine)
+        if self.engine == "standalone":
+            from cx_bodysize import standalone
+
+            if not standalone.supports(readout):
+                _log.info("no compiled form of readout %r: the PB network runs on the runtime", readout)
+                self.engine = _engine.runtime_engine("runtime")
         self.max_chunk = max_chunk
         self.readout = readout
+        self.stop_early = stop_early
         self._cls = _engine.codeobj_class(self.engine)
-        self._built: OrderedDict[int, _Built] = OrderedDict()
+        self._built: OrderedDict[int, object] = OrderedDict()
 
     def __repr__(self) -> str:
         p = self.params
         return f"ParallaxNetwork(N={p.n}, k in [{p.k_min:g}, {p.k_max:g}], engine={self.engine!r})"
 
-    def _network(self, batch: int) -> _Built:
+    def _network(self, batch: int):
         built = self._built.get(batch)
         if built is None:
-            built = _Built(self.params, batch, self._cls, self.readout)
+            if self.engine == "standalone":
+                built = _standalone_built(self.params, batch, self.readout)
+            else:
+                built = _RuntimeBuilt(self.params, batch, self._cls, self.readout)
             self._built[batch] = built
             while len(self._built) > self._CACHE_SIZE:
                 self._built.popitem(last=False)
@@ -437,7 +535,14 @@ class ParallaxNetwork:
             self._built.move_to_end(batch)
         return built
 
-    def estimate(self, alpha: float, beta: float, **readout_inputs) -> ParallaxEstimate:
+    def _collect(self, spikes: _Spikes, batch: int) -> dict:
+        if self.readout is None:
+            return {}
+        i, t = spikes["readout"]
+        return self.readout.collect_spikes(i, t, batch)
+
+    def estimate(self, alpha: float, beta: float, *, stop_early: bool | None = None,
+                 **readout_inputs) -> ParallaxEstimate:
         """Estimate k = D/E from one pair of angles.
 
         Parameters
@@ -446,6 +551,10 @@ class ParallaxNetwork:
             Angle at t1 from the displacement direction.
         beta : float, rad, in (alpha, pi)
             Angle at t2 from the displacement direction.
+        stop_early : bool, optional
+            With a readout: end the run in the time step in which the readout neuron first
+            fires, instead of at the end of the window. What the readout decides is final
+            then, but every spike train stops there. Default: the network's ``stop_early``.
         **readout_inputs
             Per-run inputs of the readout circuit, if any (scalars).
 
@@ -455,10 +564,16 @@ class ParallaxNetwork:
             The decoded k (NaN when out of range), the winner and both layers' spikes.
         """
         a, b = validate_angles(alpha, beta)
+        stop = self.stop_early if stop_early is None else stop_early
+        if not isinstance(stop, bool | np.bool_):
+            raise ValueError(f"stop_early must be True or False, got stop_early={stop_early!r}")
+        if self.readout is not None:
+            self.readout.inputs(**readout_inputs)  # bad inputs fail before anything is built
         built = self._network(1)
-        built.run(np.array([a]), np.array([b]), {k: np.atleast_1d(v) for k, v in readout_inputs.items()})
+        spikes = built.run(np.array([a]), np.array([b]), {k: np.atleast_1d(v) for k, v in readout_inputs.items()},
+                           stop_early=bool(stop) and self.readout is not None)
         n = self.params.n
-        i2, t2 = np.asarray(built.m2.i[:], dtype=int), np.asarray(built.m2.t[:] / b2.ms)
+        i2, t2 = spikes["pb_spikes2"]
         winner, _, n_win = _first_spikes(i2, t2, n, 1)
         w = None if winner[0] < 0 else int(winner[0])
         k = self.params.decode(w)
@@ -470,18 +585,29 @@ class ParallaxNetwork:
             winner=w,
             in_range=bool(np.isfinite(k)),
             n_winners=int(n_win[0]),
-            layer1_spikes=(np.asarray(built.m1.i[:], dtype=int), np.asarray(built.m1.t[:] / b2.ms)),
+            layer1_spikes=spikes["pb_spikes1"],
             layer2_spikes=(i2, t2),
-            readout=built.collect_readout(),
+            readout=self._collect(spikes, 1),
         )
+
+    def _plan(self, total: int) -> list[int]:
+        """Chunk sizes for ``total`` estimates: each a size the engine runs in one go."""
+        if self.engine != "standalone":
+            n_chunks = -(-total // self.max_chunk)
+            return [-(-total // n_chunks)] * n_chunks
+        from cx_bodysize.standalone import plan_chunks
+
+        return plan_chunks(total)
 
     def run_batch(
         self, alphas: Sequence[float], betas: Sequence[float], **readout_inputs
     ) -> ParallaxBatch:
         """Evaluate many estimates, each in its own copy of the network, in few runs.
 
-        The estimates are split into equal chunks of at most ``max_chunk``; each chunk is
-        one Brian2 run of a network holding a copy of both layers per estimate.
+        The estimates are split into chunks; each chunk is one run of a network holding a
+        copy of both layers per estimate (the runtime: equal chunks of at most
+        ``max_chunk``; standalone: chunks of its built sizes, two at a time on two cores).
+        The last chunk is padded with copies of its first estimate.
 
         Parameters
         ----------
@@ -492,37 +618,45 @@ class ParallaxNetwork:
         """
         a, b = validate_angle_arrays(alphas, betas)
         total = a.size
-        extra = {}
-        for key, value in readout_inputs.items():
-            arr = np.broadcast_to(np.asarray(value, dtype=float), a.shape)
-            extra[key] = arr
-        collected: dict[str, list] = {}
-        n_chunks = -(-total // self.max_chunk)
-        size = -(-total // n_chunks)
+        extra = {key: np.broadcast_to(np.asarray(v, dtype=float), a.shape) for key, v in readout_inputs.items()}
+        if self.readout is not None:
+            self.readout.inputs(**readout_inputs)  # bad inputs fail before anything is built
+        sizes = self._plan(total)
+        bounds, lo = [], 0
+        for size in sizes:
+            bounds.append((lo, min(lo + size, total), size))
+            lo += size
         n = self.params.n
-        winner = np.empty(total, dtype=int)
-        t_win = np.empty(total)
-        n_win = np.empty(total, dtype=int)
-        built = self._network(size)
-        for c in range(n_chunks):
-            lo, hi = c * size, min((c + 1) * size, total)
-            pad = size - (hi - lo)  # the last chunk is padded with copies of its first element
 
-            def chunk(x, lo=lo, hi=hi, pad=pad):
+        def one(bound):
+            lo, hi, size = bound
+            pad = size - (hi - lo)
+
+            def chunk(x):
                 return np.concatenate([x[lo:hi], np.repeat(x[lo:lo + 1], pad)])
 
-            built.run(chunk(a), chunk(b), {key: chunk(v) for key, v in extra.items()})
-            for key, v in built.collect_readout().items():
-                collected.setdefault(key, []).append(np.asarray(v)[: hi - lo])
-            w, t, m = _first_spikes(
-                np.asarray(built.m2.i[:], dtype=int), np.asarray(built.m2.t[:] / b2.ms), n, size
-            )
-            winner[lo:hi], t_win[lo:hi], n_win[lo:hi] = w[: hi - lo], t[: hi - lo], m[: hi - lo]
+            spikes = built[size].run(chunk(a), chunk(b), {key: chunk(v) for key, v in extra.items()})
+            w, t, m = _first_spikes(*spikes["pb_spikes2"], n, size)
+            out = {key: np.asarray(v)[: hi - lo] for key, v in self._collect(spikes, size).items()}
+            return w[: hi - lo], t[: hi - lo], m[: hi - lo], out
+
+        built = {size: self._network(size) for size in sorted(set(sizes))}  # before any thread
+        if self.engine == "standalone" and len(bounds) > 1:
+            from cx_bodysize.standalone import parallel_map
+
+            results = parallel_map(one, bounds)
+        else:
+            results = [one(bound) for bound in bounds]
+        collected: dict[str, list] = {}
+        for r in results:
+            for key, v in r[3].items():
+                collected.setdefault(key, []).append(v)
+        winner = np.concatenate([r[0] for r in results])
         return ParallaxBatch(
             k=np.asarray(self.params.decode(winner), dtype=float),
             winner=winner,
-            n_winners=n_win,
-            winner_time_ms=t_win,
+            n_winners=np.concatenate([r[2] for r in results]),
+            winner_time_ms=np.concatenate([r[1] for r in results]),
             readout={key: np.concatenate(v) for key, v in collected.items()},
         )
 

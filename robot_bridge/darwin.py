@@ -444,6 +444,10 @@ def add_limb(
     return body, shape
 
 
+_ANGLE = pymunk.Body.angle.fget
+_SET_RATE = pymunk.SimpleMotor.rate.fset
+
+
 class _Servo:
     """A pivot joint driven by a proportional position loop with speed and torque limits."""
 
@@ -473,10 +477,13 @@ class _Servo:
         return self.child.angle - self.parent.angle
 
     def update(self) -> None:
-        # pymunk's SimpleMotor drives (w_child - w_parent) to -rate.
-        speed = self.gain * (self.target - self.angle)
+        # pymunk's SimpleMotor drives (w_child - w_parent) to -rate. This runs for every
+        # servo at every physics step (about 1.8 million times in a catch experiment), so
+        # it calls pymunk's property accessors directly, skipping the attribute hooks of
+        # pymunk's typing mixin: the same values, a third of the cost.
+        speed = self.gain * (self.target - (_ANGLE(self.child) - _ANGLE(self.parent)))
         speed = max(-self.max_speed, min(self.max_speed, speed))
-        self.motor.rate = -speed
+        _SET_RATE(self.motor, -speed)
 
 
 class DarwinOP:

@@ -115,7 +115,11 @@ class World:
 
     def damp_ball(self, dt_s: float) -> None:
         """Rolling resistance: decay the ball's speed while it rests on the ground."""
-        if self.ball.position.y < self.params.radius_m + 2e-3:
+        ball = self.ball
+        if ball.position.y < self.params.radius_m + 2e-3:
+            v, w = ball.velocity, ball.angular_velocity
+            if v.x == 0.0 and w == 0.0:  # at rest: nothing to decay
+                return
             f = math.exp(-self.params.rolling_decay_per_s * dt_s)
-            self.ball.velocity = (self.ball.velocity.x * f, self.ball.velocity.y)
-            self.ball.angular_velocity *= f
+            ball.velocity = (v.x * f, v.y)
+            ball.angular_velocity = w * f

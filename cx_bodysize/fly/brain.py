@@ -1,7 +1,7 @@
 """The fly's body-size circuit: the PB parallax network and a decision neuron, batched.
 
 The same circuit as :class:`cx_bodysize.BodySizeModel` (``DEFAULT_PB_PARAMS``: N = 90,
-100 ms decision window; the decision neuron with I_A = -g_A V_th), but evaluated for many
+75 ms decision window at dt = 0.2 ms; the decision neuron with I_A = -g_A V_th), but evaluated for many
 (fly, gap) decisions at once, each with its own V_th, in one Brian2 run per batch.
 """
 
@@ -22,7 +22,7 @@ class FlyBrain:
     Parameters
     ----------
     pb_params : ParallaxParams, optional
-        Default ``cx_bodysize.model.DEFAULT_PB_PARAMS`` (the paper's network, 100 ms window).
+        Default ``cx_bodysize.model.DEFAULT_PB_PARAMS`` (the paper's network, 75 ms window).
     decision_params : DecisionParams, optional
         The decision neuron (default: g_A = 1 /ms, g_D = 4 mV/ms).
     engine : str, optional

@@ -287,8 +287,14 @@ def _figures(summary: dict, rows: list[dict], test: dict, loop: CatchLoop, out: 
     save_figure(fig, out / "events.png")
 
     if loop.last_decision is not None:
+        # The loop's decisions stop at the decision neuron's first spike; the raster shows
+        # the last one again over its whole window, with the V_th it was made with.
+        last = loop.last_decision
+        replay = loop.model.copy()
+        replay.v_th = last.v_th
+        full = replay.decide(last.alpha, last.beta, explore=False, stop_early=False)
         fig, ax = new_figure(figsize=(6, 4))
-        plot_decision_raster(loop.last_decision, ax=ax)
+        plot_decision_raster(full, ax=ax)
         save_figure(fig, out / "decision_raster.png")
 
     fig, ax = new_figure(figsize=(5, 3))
