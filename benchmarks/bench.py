@@ -30,8 +30,9 @@ Figures
 ``first_build_s``
     A new process with an empty build cache, up to its first decision.
 ``peak_memory_mb``
-    Peak resident memory of a new process running the largest batch, including its largest
-    compiled child; ``peak_memory`` has it per batch size.
+    Peak resident memory for the largest batch: a new Python process running it, plus two
+    compiled chunks at once (``binary_peak_mb`` each, measured under GNU time); the Python
+    process's peak per batch size is in ``peak_memory_python``.
 ``attempt_catch_ms``
     One robot catch attempt (no baseline: no network involved).
 ``engine_agreement``
@@ -181,9 +182,8 @@ if size:
     from cx_bodysize.sweep import SweepConfig, accuracy_grid
     a, b, _ = accuracy_grid(SweepConfig(n=size), seed=0)
     m.network.run_batch(a, b, v_th=1.0)
-mb = lambda who: resource.getrusage(who).ru_maxrss / 1024
-print(json.dumps({"build_s": build, "peak_mb": mb(resource.RUSAGE_SELF),
-                  "child_peak_mb": mb(resource.RUSAGE_CHILDREN)}))
+print(json.dumps({"build_s": build,
+                  "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """
 
 
@@ -196,10 +196,32 @@ def fresh_process(engine: str, size: int = 0, cache_dir: str | None = None) -> d
         [sys.executable, "-c", _FRESH, engine, str(size)],
         capture_output=True, text=True, check=True, env=env,
     )
-    r = json.loads(out.stdout.strip().splitlines()[-1])
-    # The standalone binaries are children; the largest runs beside the Python process.
-    r["total_peak_mb"] = r["peak_mb"] + r["child_peak_mb"]
-    return r
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def binary_peak_mb() -> float | None:
+    """Peak memory of the largest compiled chunk (4096 decisions), run once under GNU time.
+
+    A child's own ``ru_maxrss`` cannot be used: it counts the parent's pages at the fork.
+    None where ``/usr/bin/time`` is missing.
+    """
+    import shutil
+
+    from cx_bodysize.model import DEFAULT_PB_PARAMS
+    from cx_bodysize.output import DecisionNeuron
+    from cx_bodysize.standalone import SIZES, PBProject
+
+    gnu_time = shutil.which("time") or ("/usr/bin/time" if os.path.exists("/usr/bin/time") else None)
+    if gnu_time is None:
+        return None
+    project = PBProject.get(DEFAULT_PB_PARAMS, max(SIZES), DecisionNeuron())
+    with tempfile.TemporaryDirectory() as tmp:
+        out = subprocess.run([gnu_time, "-f", "%M", str(project.binary), "--results_dir", tmp + os.sep],
+                             cwd=project.path, capture_output=True, text=True)
+    try:
+        return int(out.stderr.strip().splitlines()[-1]) / 1024
+    except (ValueError, IndexError):
+        return None
 
 
 def bench_attempt_catch(repeats: int) -> dict | None:
@@ -268,15 +290,18 @@ def main(argv: list[str] | None = None) -> int:
         fresh = fresh_process(fast, cache_dir=empty)
     fresh_numpy = fresh_process("numpy")
     _pair(fig, "first_build_s", fresh["build_s"], fresh_numpy["build_s"])
-    fig["peak_memory"] = {}
+    # Peak memory: the Python process (a new one per batch size), plus, for the standalone
+    # engine, two compiled chunks at once (an upper bound: their peaks need not coincide).
+    fig["peak_memory_python"] = {}
     for size in [s for s in sizes if s >= 1000]:
-        fig["peak_memory"][str(size)] = fresh_process(fast, size)["total_peak_mb"]
+        fig["peak_memory_python"][str(size)] = fresh_process(fast, size)["peak_mb"]
+    fig["binary_peak_mb"] = binary_peak_mb() if fast == "standalone" else 0.0
     largest = sizes[-1]
+    fig["peak_memory_mb"] = fig["peak_memory_python"][str(largest)] + 2 * (fig["binary_peak_mb"] or 0.0)
+    fig["peak_memory_batch"] = largest
     # The plain runtime is too slow for the largest batch; its memory is measured at 1000
     # (so no ratio is given).
-    fig["peak_memory_mb"] = fig["peak_memory"][str(largest)]
-    fig["peak_memory_batch"] = largest
-    fig["baseline_peak_memory_mb"] = fresh_process("numpy", 1000)["total_peak_mb"]
+    fig["baseline_peak_memory_mb"] = fresh_process("numpy", 1000)["peak_mb"]
     fig["baseline_peak_memory_batch"] = 1000
     fig["speedup_peak_memory_mb"] = None
 

@@ -164,10 +164,6 @@ class DecisionNeuron:
             raise ValueError(f"v_th must be finite, got v_th={v_th!r}")
         return {"V_th": v * 1e-3}
 
-    def prepare(self, state: _State, v_th=0.0) -> None:
-        """Set the threshold (``v_th`` in mV, scalar or per estimate) of a built runtime network."""
-        state.group.variables["V_th"].set_value(self.inputs(v_th)["V_th"])
-
     @staticmethod
     def collect_spikes(i: np.ndarray, t: np.ndarray, batch: int) -> dict:
         """Per-estimate results from the decision neurons' spikes (indices, times in ms).
@@ -179,9 +175,10 @@ class DecisionNeuron:
         t = np.asarray(t, dtype=float)
         n_spikes = np.bincount(i, minlength=batch)
         first = np.full(batch, np.nan)
-        per = np.empty(batch, dtype=object)
-        for b in range(batch):
-            per[b] = t[i == b] if batch < 64 else None
+        per = np.empty(batch, dtype=object)  # None unless the batch is small
+        if batch < 64:
+            for b in range(batch):
+                per[b] = t[i == b]
         if i.size:
             order = np.lexsort((t, i))
             keep = np.ones(order.size, dtype=bool)
@@ -193,7 +190,3 @@ class DecisionNeuron:
             "first_spike_ms": first,
             "spike_times_ms": per,
         }
-
-    def collect(self, state: _State, batch: int) -> dict:
-        """Per-estimate results of the last runtime run (see :meth:`collect_spikes`)."""
-        return self.collect_spikes(state.monitor.i[:], state.monitor.t_[:] * 1e3, batch)

@@ -367,17 +367,6 @@ class _Objects:
         return values
 
 
-class _Spikes:
-    """The spikes of one run: (indices, times in ms) of ``"pb_spikes2"``, with a readout
-    ``"readout"``, and for single estimates ``"pb_spikes1"``."""
-
-    def __init__(self, by_monitor: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
-        self.by_monitor = by_monitor
-
-    def __getitem__(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        return self.by_monitor[name]
-
-
 class _RuntimeBuilt:
     """One PB network on Brian2's runtime, built once and reset with store()/restore()."""
 
@@ -402,8 +391,12 @@ class _RuntimeBuilt:
         o.net.store("init")
 
     def run(self, alphas: np.ndarray, betas: np.ndarray, readout_inputs: dict | None = None,
-            stop_early: bool = False) -> _Spikes:
-        """Reset and run one decision window for ``batch`` estimates (already validated)."""
+            stop_early: bool = False) -> dict:
+        """Reset and run one decision window for ``batch`` estimates (already validated).
+
+        Returns (indices, times in ms) of the spikes of ``"pb_spikes2"``, with a readout
+        ``"readout"``, and for single estimates ``"pb_spikes1"``.
+        """
         o = self.objects
         o.net.restore("init")
         self.stop_early = stop_early
@@ -415,10 +408,10 @@ class _RuntimeBuilt:
             monitors["pb_spikes1"] = o.m1
         if self.readout is not None:
             monitors["readout"] = o.readout_state.monitor
-        return _Spikes({
+        return {
             key: (np.asarray(m.i[:], dtype=int), np.asarray(m.t_[:], dtype=float) * 1e3)
             for key, m in monitors.items()
-        })
+        }
 
 
 def _standalone_built(params, batch, readout):
@@ -535,7 +528,7 @@ class ParallaxNetwork:
             self._built.move_to_end(batch)
         return built
 
-    def _collect(self, spikes: _Spikes, batch: int) -> dict:
+    def _collect(self, spikes: dict, batch: int) -> dict:
         if self.readout is None:
             return {}
         i, t = spikes["readout"]

@@ -274,7 +274,7 @@ class PBProject:
         layer 2 and the readout, as the runtime network does. ``stop_early`` (batch 1 with a
         readout) ends the run in the step in which the readout neuron fires.
         """
-        from cx_bodysize.pb import _Spikes, afferent_gains
+        from cx_bodysize.pb import afferent_gains
 
         if not self.binary.is_file():  # the cache was cleared under us: build again
             self.path, self.manifest = _ensure_built(self.path.name, self.manifest["spec"])
@@ -311,7 +311,7 @@ class PBProject:
                 i, t = (np.fromfile(os.path.join(tmp, files[v]["file"]), dtype=files[v]["dtype"])
                         for v in ("i", "t"))
                 out[key] = (i.astype(int), t.astype(float) * 1e3)
-        return _Spikes(out)
+        return out
 
 
 def _ensure_built(key: str, spec: dict) -> tuple[Path, dict]:

@@ -87,3 +87,32 @@ def test_current_clamp_rejects_bad_arguments():
         current_clamp("class_9", lambda t: t * 0, 10.0)
     with pytest.raises(ValueError, match="current"):
         current_clamp(class_2, 3.0, 10.0)
+
+
+def _drive(group, mv_per_ms, duration_ms=100.0):
+    group.I = mv_per_ms * b2.mV / b2.ms
+    mon = b2.SpikeMonitor(group)
+    net = b2.Network(group, mon)
+    net.run(duration_ms * b2.ms)
+    return mon
+
+
+def test_once_fires_at_most_once_and_holds_v_at_the_reset():
+    group = make_izhikevich_group(3, "class_2", once=True, codeobj_class=b2.NumpyCodeObject)
+    mon = _drive(group, 10.0)
+    assert np.array_equal(np.bincount(mon.i[:], minlength=3), [1, 1, 1])
+    assert np.allclose(group.v[:] / b2.mV, class_2.c_mV)
+    assert np.all(group.spiked[:] == 1)
+    # Without it, the same drive fires repeatedly.
+    free = _drive(make_izhikevich_group(3, "class_2", codeobj_class=b2.NumpyCodeObject), 10.0)
+    assert np.bincount(free.i[:]).min() > 1
+
+
+def test_shared_params_are_one_value_per_group_and_keep_the_dynamics():
+    shared = make_izhikevich_group(2, "class_2", shared_params=True, codeobj_class=b2.NumpyCodeObject)
+    assert shared.variables["a"].scalar and shared.variables["I_bias"].scalar
+    assert not shared.variables["v"].scalar
+    per_neuron = make_izhikevich_group(2, "class_2", codeobj_class=b2.NumpyCodeObject)
+    a, b = _drive(shared, 5.0), _drive(per_neuron, 5.0)
+    assert a.num_spikes > 0
+    assert np.array_equal(a.t[:], b.t[:])
