@@ -24,6 +24,13 @@ Batches
 Early stop
     A single decision can end in the time step its decision neuron first fires: a C++
     function sets the binary's stop flag (``Network::_globally_stopped``).
+What a build changes
+    State variables are float32 (:data:`FLOAT`; spike times stay float64); the binary
+    writes only the spike monitors at its end (:func:`_write_only`); thresholds use the
+    blocked template in ``standalone_templates/threshold.cpp``. The last two leave every
+    spike as it was; with float32 too, the winners and decisions on the accuracy grid were
+    those of the float64 runtime in every case (``tests/test_engines.py`` compares the
+    engines; ``docs/performance.md`` has the measured effect of each change).
 
 ``python -m cx_bodysize.standalone build SPEC DIR`` is the child process's entry point.
 """
@@ -329,6 +336,8 @@ def _ensure_built(key: str, spec: dict) -> tuple[Path, dict]:
         work = Path(tempfile.mkdtemp(prefix=f"{key}.build-", dir=root))
         try:
             (work / "spec.json").write_text(json.dumps(spec))
+            _log.info("building the compiled PB network for batch %d in %s (once per machine)",
+                      spec["batch"], final)
             t0 = time.perf_counter()
             proc = subprocess.run(
                 [sys.executable, "-m", "cx_bodysize.standalone", "build", str(work / "spec.json"), str(work)],
