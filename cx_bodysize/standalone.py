@@ -156,7 +156,12 @@ def plan_chunks(total: int, sizes: tuple[int, ...] = SIZES) -> list[int]:
     """
     if isinstance(total, bool) or not isinstance(total, int | np.integer) or total < 1:
         raise ValueError(f"total must be a positive integer, got total={total!r}")
-    sizes = sorted(int(s) for s in sizes)
+    return list(_plan(int(total), tuple(sorted(int(s) for s in sizes))))
+
+
+@functools.lru_cache(maxsize=1024)
+def _plan(total: int, sizes: tuple[int, ...]) -> tuple[int, ...]:
+    """:func:`plan_chunks` for validated arguments (``sizes`` ascending), remembered."""
     largest = sizes[-1]
     # Whole chunks of the largest size, then the cheapest cover of the remainder (which may
     # itself be one more largest chunk).
@@ -165,7 +170,7 @@ def plan_chunks(total: int, sizes: tuple[int, ...] = SIZES) -> list[int]:
     for r in range(1, rest + 1):
         options = [[s] + best[max(r - s, 0)] for s in sizes]
         best.append(min(options, key=chunk_cost))
-    return [largest] * full + sorted(best[rest], reverse=True)
+    return tuple([largest] * full + sorted(best[rest], reverse=True))
 
 
 def parallel_map(fn, items: list, workers: int | None = None) -> list:
