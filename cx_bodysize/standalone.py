@@ -123,13 +123,13 @@ def clear_cache() -> int:
     root = cache_dir()
     if not root.is_dir():
         return 0
-    n = 0
-    for entry in root.iterdir():
-        with _locked(root / f"{entry.name.split('.')[0]}.lock") if entry.is_dir() else contextlib.nullcontext():
-            if entry.is_dir():
-                shutil.rmtree(entry, ignore_errors=True)
-                n += 1
-    return n
+    # Finished builds only (a build in progress is a "<key>.build-*" folder that its
+    # builder renames or removes itself), each under its key's lock.
+    builds = [e for e in root.iterdir() if e.is_dir() and "." not in e.name]
+    for build in builds:
+        with _locked(root / f"{build.name}.lock"):
+            shutil.rmtree(build, ignore_errors=True)
+    return len(builds)
 
 
 # -- chunks -------------------------------------------------------------------------------
