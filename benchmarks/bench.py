@@ -129,8 +129,12 @@ def bench_agreement(engine: str, other: str = "runtime") -> dict:
 
     a, b, _ = _grid(240)
     v = np.repeat([0.0, 2.0, 4.0], a.size)
-    runs = [ParallaxNetwork(DEFAULT_PB_PARAMS, engine=e, readout=DecisionNeuron()).run_batch(
-        np.tile(a, 3), np.tile(b, 3), v_th=v) for e in (engine, other)]
+    runs = [
+        ParallaxNetwork(DEFAULT_PB_PARAMS, engine=e, readout=DecisionNeuron()).run_batch(
+            np.tile(a, 3), np.tile(b, 3), v_th=v
+        )
+        for e in (engine, other)
+    ]
     w0, w1 = runs[0].winner, runs[1].winner
     return {
         "engines": [engine, other],
@@ -164,8 +168,12 @@ def bench_reproduce(engine: str, plain: bool) -> float:
         env["CX_BODYSIZE_PLAIN_RUNS"] = "1"
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "cx_bodysize.cli", "reproduce", "--out", tmp],
-                       env=env, check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(
+            [sys.executable, "-m", "cx_bodysize.cli", "reproduce", "--out", tmp],
+            env=env,
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
         return time.perf_counter() - t0
 
 
@@ -194,7 +202,10 @@ def fresh_process(engine: str, size: int = 0, cache_dir: str | None = None) -> d
         env["CX_BODYSIZE_CACHE_DIR"] = cache_dir
     out = subprocess.run(
         [sys.executable, "-c", _FRESH, engine, str(size)],
-        capture_output=True, text=True, check=True, env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+        env=env,
     )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -211,13 +222,19 @@ def binary_peak_mb() -> float | None:
     from cx_bodysize.output import DecisionNeuron
     from cx_bodysize.standalone import SIZES, PBProject
 
-    gnu_time = shutil.which("time") or ("/usr/bin/time" if os.path.exists("/usr/bin/time") else None)
+    gnu_time = shutil.which("time") or (
+        "/usr/bin/time" if os.path.exists("/usr/bin/time") else None
+    )
     if gnu_time is None:
         return None
     project = PBProject.get(DEFAULT_PB_PARAMS, max(SIZES), DecisionNeuron())
     with tempfile.TemporaryDirectory() as tmp:
-        out = subprocess.run([gnu_time, "-f", "%M", str(project.binary), "--results_dir", tmp + os.sep],
-                             cwd=project.path, capture_output=True, text=True)
+        out = subprocess.run(
+            [gnu_time, "-f", "%M", str(project.binary), "--results_dir", tmp + os.sep],
+            cwd=project.path,
+            capture_output=True,
+            text=True,
+        )
     try:
         return int(out.stderr.strip().splitlines()[-1]) / 1024
     except (ValueError, IndexError):
@@ -245,7 +262,9 @@ def _pair(fig: dict, name: str, ours: float, base: float | None, higher_is_bette
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, required=True, help="where to write the figures")
-    ap.add_argument("--quick", action="store_true", help="batches up to 10,000, no experiment baselines")
+    ap.add_argument(
+        "--quick", action="store_true", help="batches up to 10,000, no experiment baselines"
+    )
     args = ap.parse_args(argv)
 
     from cx_bodysize.engine import resolve_engine
@@ -254,8 +273,11 @@ def main(argv: list[str] | None = None) -> int:
     repeats = 15 if args.quick else 30
     sizes = [1, 10, 100, 1000, 10000] if args.quick else [1, 10, 100, 1000, 10000, 100000]
     fig: dict = {
-        "machine": {"python": sys.version.split()[0], "platform": platform.platform(),
-                    "cpus": os.cpu_count()},
+        "machine": {
+            "python": sys.version.split()[0],
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+        },
         "engine": fast,
         "quick": args.quick,
     }
@@ -271,8 +293,13 @@ def main(argv: list[str] | None = None) -> int:
     fig["batch"] = batch
     best = max(batch.values(), key=lambda r: r["decisions_per_s"])
     # The baseline does one decision per plain run, in a Python loop.
-    _pair(fig, "batch_decisions_per_s", best["decisions_per_s"], 1e3 / base["decision_ms"],
-          higher_is_better=True)
+    _pair(
+        fig,
+        "batch_decisions_per_s",
+        best["decisions_per_s"],
+        1e3 / base["decision_ms"],
+        higher_is_better=True,
+    )
     fig["batch_runtime_1000"] = bench_batch("runtime", [1000])["1000"]
     fig["engine_agreement"] = bench_agreement(fast)
 
@@ -284,7 +311,12 @@ def main(argv: list[str] | None = None) -> int:
             fig["baseline_gap_experiment_s"] = bench_gap("numpy")
         for name in ("catch_experiment_s", "gap_experiment_s"):
             fig[f"speedup_{name}"] = fig[f"baseline_{name}"] / fig[name]
-        _pair(fig, "reproduce_s", bench_reproduce(fast, plain=False), bench_reproduce("numpy", plain=True))
+        _pair(
+            fig,
+            "reproduce_s",
+            bench_reproduce(fast, plain=False),
+            bench_reproduce("numpy", plain=True),
+        )
 
     with tempfile.TemporaryDirectory() as empty:
         fresh = fresh_process(fast, cache_dir=empty)
@@ -297,7 +329,9 @@ def main(argv: list[str] | None = None) -> int:
         fig["peak_memory_python"][str(size)] = fresh_process(fast, size)["peak_mb"]
     fig["binary_peak_mb"] = binary_peak_mb() if fast == "standalone" else 0.0
     largest = sizes[-1]
-    fig["peak_memory_mb"] = fig["peak_memory_python"][str(largest)] + 2 * (fig["binary_peak_mb"] or 0.0)
+    fig["peak_memory_mb"] = fig["peak_memory_python"][str(largest)] + 2 * (
+        fig["binary_peak_mb"] or 0.0
+    )
     fig["peak_memory_batch"] = largest
     # The plain runtime is too slow for the largest batch; its memory is measured at 1000
     # (so no ratio is given).

@@ -36,23 +36,39 @@ def score(params: ParallaxParams) -> dict:
         acc.append(np.mean(err <= 0.1))
         one.append(np.mean(r.n_winners == 1))
         worst = max(worst, float(np.nanmax(err)) if np.isfinite(err).any() else np.inf)
-        late = max(late, float(np.nanmax(r.winner_time_ms)) if np.isfinite(r.winner_time_ms).any() else np.nan)
-    return {"accuracy": min(acc), "one_winner": min(one), "max_err": worst, "latest_winner_ms": late}
+        late = max(
+            late,
+            float(np.nanmax(r.winner_time_ms)) if np.isfinite(r.winner_time_ms).any() else np.nan,
+        )
+    return {
+        "accuracy": min(acc),
+        "one_winner": min(one),
+        "max_err": worst,
+        "latest_winner_ms": late,
+    }
 
 
 def main() -> None:
-    print("| varied | value | accuracy (worst seed) | one winner (worst seed) | max abs error | latest winner (ms) |")
+    print(
+        "| varied | value | accuracy (worst seed) | one winner (worst seed) | max abs error | latest winner (ms) |"
+    )
     print("| --- | --- | --- | --- | --- | --- |")
     for name, values in CANDIDATES.items():
         for v in values:
             s = score(dataclasses.replace(DEFAULT, **{name: v}))
             mark = " (default)" if getattr(DEFAULT, name) == v else ""
-            print(f"| {name} | {v}{mark} | {s['accuracy']:.3f} | {s['one_winner']:.3f} | "
-                  f"{s['max_err']:.3f} | {s['latest_winner_ms']:.1f} |", flush=True)
+            print(
+                f"| {name} | {v}{mark} | {s['accuracy']:.3f} | {s['one_winner']:.3f} | "
+                f"{s['max_err']:.3f} | {s['latest_winner_ms']:.1f} |",
+                flush=True,
+            )
     for dt in (0.05, 0.1, 0.2):
         s = score(dataclasses.replace(DEFAULT, dt_ms=dt))
-        print(f"| dt_ms | {dt} | {s['accuracy']:.3f} | {s['one_winner']:.3f} | {s['max_err']:.3f} | "
-              f"{s['latest_winner_ms']:.1f} |", flush=True)
+        print(
+            f"| dt_ms | {dt} | {s['accuracy']:.3f} | {s['one_winner']:.3f} | {s['max_err']:.3f} | "
+            f"{s['latest_winner_ms']:.1f} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

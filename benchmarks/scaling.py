@@ -58,7 +58,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path)
     ap.add_argument("--plot", type=Path)
-    ap.add_argument("--replot", action="store_true", help="plot the rows of --json, measure nothing")
+    ap.add_argument(
+        "--replot", action="store_true", help="plot the rows of --json, measure nothing"
+    )
     args = ap.parse_args()
     if args.replot:
         plot(json.loads(args.json.read_text()), args.plot)
@@ -69,19 +71,28 @@ def main() -> None:
         p = params_for(n)
         sa = ParallaxNetwork(p, engine="standalone", readout=DecisionNeuron())
         rt = ParallaxNetwork(p, engine="runtime", readout=DecisionNeuron())
-        row = {"n": n, "neurons": 2 * n + 1,
-               "single_standalone_ms": time_single(sa, a, b),
-               "single_runtime_ms": time_single(rt, a, b)}
+        row = {
+            "n": n,
+            "neurons": 2 * n + 1,
+            "single_standalone_ms": time_single(sa, a, b),
+            "single_runtime_ms": time_single(rt, a, b),
+        }
         for size in BATCHES[1:]:
             row[f"batch_{size}_ms_per_estimate"] = time_batch(sa, a, b, size)
         rows.append(row)
         print(json.dumps(row))
-    print("| N | one decision, standalone (ms) | one decision, runtime (ms) | "
-          + " | ".join(f"batch {s} (ms per estimate)" for s in BATCHES[1:]) + " |")
+    print(
+        "| N | one decision, standalone (ms) | one decision, runtime (ms) | "
+        + " | ".join(f"batch {s} (ms per estimate)" for s in BATCHES[1:])
+        + " |"
+    )
     print("| --- " * (3 + len(BATCHES) - 1) + "|")
     for r in rows:
-        print(f"| {r['n']} | {r['single_standalone_ms']:.2f} | {r['single_runtime_ms']:.1f} | "
-              + " | ".join(f"{r[f'batch_{s}_ms_per_estimate']:.3f}" for s in BATCHES[1:]) + " |")
+        print(
+            f"| {r['n']} | {r['single_standalone_ms']:.2f} | {r['single_runtime_ms']:.1f} | "
+            + " | ".join(f"{r[f'batch_{s}_ms_per_estimate']:.3f}" for s in BATCHES[1:])
+            + " |"
+        )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
     if args.plot:
@@ -97,18 +108,28 @@ def plot(rows: list[dict], path: Path) -> None:
     fig = Figure(figsize=(10, 4.6), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2)
     ns = [r["n"] for r in rows]
-    ax1.plot(ns, [r["single_runtime_ms"] for r in rows], "o-", label="one decision, runtime (Cython)")
+    ax1.plot(
+        ns, [r["single_runtime_ms"] for r in rows], "o-", label="one decision, runtime (Cython)"
+    )
     ax1.plot(ns, [r["single_standalone_ms"] for r in rows], "o-", label="one decision, standalone")
     for size in BATCHES[1:]:
-        ax1.plot(ns, [r[f"batch_{size}_ms_per_estimate"] for r in rows], "s--",
-                 label=f"per estimate, batch {size}")
+        ax1.plot(
+            ns,
+            [r[f"batch_{size}_ms_per_estimate"] for r in rows],
+            "s--",
+            label=f"per estimate, batch {size}",
+        )
     ax1.set_xlabel("N (neurons per PB layer)")
     ax1.set_ylabel("wall time (ms)")
     ax1.set_yscale("log")
     ax1.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     for r in rows:
-        ax2.plot(BATCHES, [r["single_standalone_ms"]] + [r[f"batch_{s}_ms_per_estimate"] for s in BATCHES[1:]],
-                 "o-", label=f"N = {r['n']}")
+        ax2.plot(
+            BATCHES,
+            [r["single_standalone_ms"]] + [r[f"batch_{s}_ms_per_estimate"] for s in BATCHES[1:]],
+            "o-",
+            label=f"N = {r['n']}",
+        )
     ax2.set_xscale("log")
     ax2.set_yscale("log")
     ax2.set_xlabel("batch size (estimates)")

@@ -61,8 +61,10 @@ def main() -> None:
     results = {dt: run(dt) for dt in DTS}
     ref = results[DTS[0]]
     rows = []
-    print("| dt (ms) | accuracy | one winner | k agrees with 0.05 ms | decision agrees | "
-          "latest winner (ms) | latest decision spike (ms) |")
+    print(
+        "| dt (ms) | accuracy | one winner | k agrees with 0.05 ms | decision agrees | "
+        "latest winner (ms) | latest decision spike (ms) |"
+    )
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for dt, r in results.items():
         err = np.abs(r["k"] - r["k_true"])
@@ -77,14 +79,18 @@ def main() -> None:
             "latest_decision_ms": float(np.nanmax(r["first_ms"])),
         }
         rows.append(row)
-        print(f"| {dt} | {row['accuracy']:.4f} | {row['one_winner']:.4f} | {row['k_agree']:.4f} | "
-              f"{row['fired_agree']:.4f} | {row['latest_winner_ms']:.1f} | {row['latest_decision_ms']:.1f} |")
+        print(
+            f"| {dt} | {row['accuracy']:.4f} | {row['one_winner']:.4f} | {row['k_agree']:.4f} | "
+            f"{row['fired_agree']:.4f} | {row['latest_winner_ms']:.1f} | {row['latest_decision_ms']:.1f} |"
+        )
     # The latency of the decision neuron after the winner, per V_th, at the chosen dt.
     for dt, r in results.items():
         lat = r["first_ms"] - r["t_win"]
-        print(f"dt {dt}: latest decision spike after its winner {np.nanmax(lat):.1f} ms; "
-              f"latest decision spike at the 100 ms window's cases {np.nanmax(np.where(r['first_ms'] <= 100, r['first_ms'], np.nan)):.1f} ms; "
-              f"decisions firing after 100 ms: {int(np.sum(r['first_ms'] > 100))}")
+        print(
+            f"dt {dt}: latest decision spike after its winner {np.nanmax(lat):.1f} ms; "
+            f"latest decision spike at the 100 ms window's cases {np.nanmax(np.where(r['first_ms'] <= 100, r['first_ms'], np.nan)):.1f} ms; "
+            f"decisions firing after 100 ms: {int(np.sum(r['first_ms'] > 100))}"
+        )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)

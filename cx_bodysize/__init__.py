@@ -34,6 +34,14 @@ _LAZY = {
     "FanShapedBody": "cx_bodysize.fb",
     "FBParams": "cx_bodysize.fb",
     "CentralComplex": "cx_bodysize.cx",
+    "Experiment": "cx_bodysize.experiment",
+    "Result": "cx_bodysize.experiment",
+    "run_and_write": "cx_bodysize.experiment",
+    "load_config": "cx_bodysize.experiment",
+    "AccuracyConfig": "cx_bodysize.accuracy",
+    "run_parallax_sweep": "cx_bodysize.accuracy",
+    "GapConfig": "cx_bodysize.fly.experiment",
+    "run_gap": "cx_bodysize.fly.experiment",
 }
 
 __all__ = sorted(_LAZY)

@@ -1,22 +1,27 @@
-"""The ``cx-bodysize`` command line.
+"""The cx-bodysize command line.
 
-Every experiment takes ``--seed`` and ``--out DIR`` and writes ``DIR/summary.json`` (last,
-atomically), a tidy CSV and PNG figures. Bad arguments exit with status 2 and one line.
+Every registered experiment is a command (parallax, catch, gap, arena, and any experiment
+another package registers through the entry-point group cx_bodysize.experiments): it takes
+--config FILE, --seed N, --out DIR, --resume, --force and --set KEY=VALUE, and writes
+DIR/config.toml, its tables, its figures and, last, DIR/summary.json. reproduce runs them
+all and writes report.md; sweep runs one over many seeds and configs; cache looks after
+the compiled builds. Bad arguments exit with status 2 and one line.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
+import signal
 import sys
 import time
 from pathlib import Path
 
-#: ``cx_bodysize.engine.ENGINES``, spelled out so that ``--help`` does not import Brian2.
-ENGINE_CHOICES = ("auto", "standalone", "runtime", "numpy", "cython")
-
 __all__ = ["main", "build_parser"]
 
+#: The engine names (``cx_bodysize.engine.ENGINES``, checked equal by the tests).
+ENGINE_CHOICES = ("auto", "standalone", "runtime", "numpy", "cython")
 
 
 class UsageError(Exception):
@@ -28,21 +33,13 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
 def _seed(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer seed, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected a non-negative integer seed, got {text!r}"
+        ) from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected a non-negative integer seed, got {text!r}")
     return value
@@ -58,91 +55,209 @@ def _finite(text: str) -> float:
     return value
 
 
+def _setting(text: str) -> tuple[str, object]:
+    """``KEY=VALUE``, the value read as TOML (a number, a list, true/false, a quoted string),
+    else as a plain string."""
+    import tomllib
+
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key.strip(), value
+
+
+def _add_common(p: argparse.ArgumentParser, *, out_required: bool = False) -> None:
+    p.add_argument(
+        "--config",
+        type=Path,
+        metavar="FILE",
+        help="a TOML config file (configs/*.toml, or a results folder's config.toml)",
+    )
+    p.add_argument(
+        "--seed",
+        type=_seed,
+        default=None,
+        help="the run's seed, an integer >= 0 (default: the file's, else 0)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        required=out_required,
+        metavar="DIR",
+        help="output folder: config.toml, the tables, the figures and summary.json",
+    )
+    p.add_argument(
+        "--set",
+        dest="settings",
+        type=_setting,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="change one config field (dotted for nested ones, e.g. loop.give_up_steps=4); repeatable",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep a finished run in DIR made with the same config and seed",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into a folder that holds another experiment's results",
+    )
+    p.add_argument(
+        "--no-figures", dest="figures", action="store_false", help="skip the PNG figures"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser (exposed for the docs and the tests)."""
-    parser = _Parser(prog="cx-bodysize", description=__doc__.splitlines()[0])
+    """The argument parser (exposed for the docs and the tests); one command per experiment."""
+    from cx_bodysize import experiment
+
+    parser = _Parser(prog="cx-bodysize", description=__doc__.split("\n\n")[1].replace("\n", " "))
     parser.add_argument(
-        "--engine", choices=ENGINE_CHOICES, default=None,
+        "--engine",
+        choices=ENGINE_CHOICES,
+        default=None,
         help="how Brian2 runs the networks (default: $CX_BODYSIZE_ENGINE or auto)",
     )
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser.add_argument(
+        "-q", "--quiet", action="store_true", help="no progress bars or build notices"
+    )
+    sub = parser.add_subparsers(
+        dest="command", required=True, parser_class=_Parser, metavar="COMMAND"
+    )
+    for exp in experiment.experiments():
+        p = sub.add_parser(exp.name, help=exp.title, description=f"{exp.name}: {exp.title}.")
+        _add_common(p)
+        exp.add_arguments(p)
+        if exp.name == "parallax":
+            p.add_argument(
+                "--alpha",
+                type=_finite,
+                help="one estimate: the angle at t1 (rad, or deg with --deg)",
+            )
+            p.add_argument(
+                "--beta",
+                type=_finite,
+                help="one estimate: the angle at t2 (rad, or deg with --deg)",
+            )
+            p.add_argument("--deg", action="store_true", help="--alpha and --beta are in degrees")
+            p.add_argument(
+                "--plot",
+                type=Path,
+                metavar="PNG",
+                help="one estimate: save a raster of both layers",
+            )
+            p.add_argument(
+                "--sweep",
+                action="store_true",
+                help="run the accuracy experiment (the default without --alpha and --beta)",
+            )
 
-    p = sub.add_parser("parallax", help="estimate one distance, or sweep the network's accuracy")
-    p.add_argument("--alpha", type=_finite, help="angle at t1 (rad, or deg with --deg)")
-    p.add_argument("--beta", type=_finite, help="angle at t2 (rad, or deg with --deg)")
-    p.add_argument("--deg", action="store_true", help="angles are in degrees")
-    p.add_argument("--plot", type=Path, help="save a raster of both layers to this PNG")
-    p.add_argument("--sweep", action="store_true", help="run the accuracy sweep instead")
-    p.add_argument("--cases", type=_positive_int, default=240, help="sweep cases (default 240)")
-    p.add_argument("--seed", type=_seed, default=0)
-    p.add_argument("--out", type=Path, help="output folder of the sweep")
+    r = sub.add_parser(
+        "reproduce",
+        help="run every experiment of the paper and write report.md",
+        description="Run every registered experiment's paper runs and write DIR/report.md.",
+    )
+    r.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results"),
+        metavar="DIR",
+        help="output folder (default: ./results)",
+    )
+    r.add_argument("--seed", type=_seed, default=0, help="the seed of every run (default 0)")
+    r.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep experiments that finished before with the same config and seed",
+    )
 
-    c = sub.add_parser("catch", help="catch trials: learn the reach (paper Fig. 5, 8)")
-    tool = c.add_mutually_exclusive_group()
-    tool.add_argument("--tool", dest="tool", action="store_true", default=True,
-                      help="with the 12 cm tool (default)")
-    tool.add_argument("--no-tool", dest="tool", action="store_false", help="without the tool")
-    c.add_argument("--tool-length", type=_finite, default=None, metavar="M",
-                   help="tool length in m, in [0, 0.2] (overrides --tool/--no-tool)")
-    c.add_argument("--balls", type=_positive_int, default=10)
-    c.add_argument("--max-trials", type=_positive_int, default=150)
-    c.add_argument("--noise-px", type=_finite, default=0.0, help="camera centroid noise (px)")
-    c.add_argument("--seed", type=_seed, default=0)
-    c.add_argument("--out", type=Path, required=True)
-    c.add_argument("--animate", action="store_true", help="also write trial.gif")
-
-    g = sub.add_parser("gap", help="Drosophila gap climbing under rearing conditions")
-    g.add_argument("--flies", type=_positive_int, default=40, help="flies per condition")
-    g.add_argument("--seed", type=_seed, default=0)
-    g.add_argument("--out", type=Path, required=True)
-
-    a = sub.add_parser("arena", help="top-view arena: EB memory, FB steering, catches (Fig. 5a, 7, 8a)")
-    atool = a.add_mutually_exclusive_group()
-    atool.add_argument("--tool", dest="tool", action="store_true", default=True,
-                       help="with the 12 cm tool (default)")
-    atool.add_argument("--no-tool", dest="tool", action="store_false", help="without the tool")
-    a.add_argument("--balls", type=_positive_int, default=10)
-    a.add_argument("--seed", type=_seed, default=0)
-    a.add_argument("--out", type=Path, required=True)
-
-    r = sub.add_parser("reproduce", help="run every experiment that exists and write report.md")
-    r.add_argument("--out", type=Path, default=Path("results"), help="default: ./results")
-    r.add_argument("--seed", type=_seed, default=0)
-    r.add_argument("--resume", action="store_true",
-                   help="keep experiments whose summary.json is complete for the same seed")
+    c = sub.add_parser(
+        "cache",
+        help="the compiled builds: info, clear or prune",
+        description="Show, clear or prune the cache of compiled (cpp_standalone) builds.",
+    )
+    c.add_argument("action", choices=("info", "clear", "prune"), help="what to do")
     return parser
 
 
-def _cmd_parallax(args) -> int:
+def _quiet(args) -> bool:
+    return bool(getattr(args, "quiet", False)) or os.environ.get("CX_BODYSIZE_QUIET", "") == "1"
+
+
+def _progress(args) -> bool:
+    return sys.stderr.isatty() and not _quiet(args)
+
+
+def _config_of(exp, args):
+    """The config and seed of an experiment command: defaults < --config < options < --set."""
+    from cx_bodysize import experiment
+    from cx_bodysize.validation import ParamError, replace
+
+    seed = 0
+    config = exp.default_config()
+    if args.config is not None:
+        _, file_seed, config = experiment.load_config(args.config, exp)
+        if file_seed is not None:
+            seed = file_seed
+    changes = {**exp.overrides(args), **dict(args.settings)}
+    if changes:
+        try:
+            config = replace(config, changes, source="the command line")
+        except ParamError as exc:
+            raise UsageError(str(exc)) from None
+    if args.seed is not None:
+        seed = args.seed
+    return config, seed
+
+
+def _cmd_estimate(args) -> int:
+    from cx_bodysize.geometry import validate_angles
     from cx_bodysize.pb import ParallaxNetwork
 
-    if args.sweep:
-        if args.out is None:
-            raise UsageError("parallax --sweep needs --out DIR")
-        return _sweep(args.out, args.seed, args.cases, args.engine)
     if args.alpha is None or args.beta is None:
-        raise UsageError("parallax needs --alpha and --beta (or --sweep --out DIR)")
-    alpha, beta = (math.radians(args.alpha), math.radians(args.beta)) if args.deg else (args.alpha, args.beta)
-    from cx_bodysize.geometry import validate_angles
-
+        raise UsageError(
+            "parallax needs both --alpha and --beta for one estimate (or --out DIR for the sweep)"
+        )
+    if args.deg:  # checked in the unit given, so that the message echoes it
+        for name, v in (("--alpha", args.alpha), ("--beta", args.beta)):
+            if not 0 < v < 180:
+                raise UsageError(f"{name} must lie in (0, 180) deg, got {v:g} deg")
+        if args.beta <= args.alpha:
+            raise UsageError(
+                f"beta must exceed alpha (the target's angle grows as the viewpoint nears it), "
+                f"got --alpha {args.alpha:g} deg, --beta {args.beta:g} deg"
+            )
+    alpha, beta = (
+        (math.radians(args.alpha), math.radians(args.beta)) if args.deg else (args.alpha, args.beta)
+    )
     try:
         validate_angles(alpha, beta)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    if args.plot is not None:
+        from cx_bodysize.io import check_writable_file
+
+        check_writable_file(args.plot, what="--plot")
     net = ParallaxNetwork(engine=args.engine)
     est = net.estimate(alpha, beta)
-    shown = f"{est.k:.4f}" if est.in_range else f"out of range (outside {net.params.k_min:g}..{net.params.k_max:g})"
+    shown = (
+        f"{est.k:.4f}"
+        if est.in_range
+        else f"out of range (outside {net.params.k_min:g}..{net.params.k_max:g})"
+    )
     print(f"network k = {shown}")
     print(f"Eq. 1   k = {est.k_eq1:.4f}")
     print(f"winner = {est.winner}, layer-2 neurons that fired = {est.n_winners}")
     if args.plot is not None:
-        from cx_bodysize.io import ensure_out_dir
         from cx_bodysize.plotting import new_figure, plot_parallax_raster, save_figure
 
-        try:
-            ensure_out_dir(args.plot.parent if str(args.plot.parent) else ".")
-        except ValueError as exc:
-            raise UsageError(str(exc)) from None
         fig, ax = new_figure(figsize=(6, 4))
         plot_parallax_raster(est, params=net.params, ax=ax)
         save_figure(fig, args.plot)
@@ -150,297 +265,157 @@ def _cmd_parallax(args) -> int:
     return 0
 
 
-def _sweep(out: Path, seed: int, cases: int, engine: str | None) -> dict | int:
-    from cx_bodysize.io import ensure_out_dir
-    from cx_bodysize.sweep import SweepConfig, run_parallax_sweep
+def _cmd_experiment(args) -> int:
+    from cx_bodysize import experiment
 
-    try:
-        ensure_out_dir(out)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    s = run_parallax_sweep(SweepConfig(n=cases), seed, out, engine=engine)
-    print(
-        f"parallax sweep: {s['n_cases']} cases, {100 * s['accuracy']:.1f}% within "
-        f"{s['config']['tolerance']}, one winner in {100 * s['one_winner']:.1f}%, "
-        f"max |error| {s['max_abs_error']:.3f}, {s['wall_s']:.2f} s -> {out}"
+    exp = experiment.get(args.command)
+    if (
+        exp.name == "parallax"
+        and not args.sweep
+        and (args.alpha is not None or args.beta is not None or args.plot is not None)
+    ):
+        return _cmd_estimate(args)
+    if args.out is None:
+        raise UsageError(f"{exp.name} needs --out DIR (where its results go)")
+    config, seed = _config_of(exp, args)
+    inputs = {"animate": True} if getattr(args, "animate", False) else None
+    result = experiment.run_and_write(
+        exp,
+        config,
+        seed,
+        args.out,
+        engine=args.engine,
+        resume=args.resume,
+        force=args.force,
+        figures=args.figures,
+        progress=_progress(args),
+        say=print,
+        inputs=inputs,
     )
+    print(exp.headline(result) + f" ({result.summary.get('wall_s', math.nan):.1f} s)")
+    print(f"written to {args.out}")
     return 0
-
-
-def _catch_config(args):
-    from robot_bridge.experiments.catch import CatchConfig
-
-    length = args.tool_length if args.tool_length is not None else (0.12 if args.tool else 0.0)
-    try:
-        return CatchConfig(tool_length_m=length, balls=args.balls, max_trials=args.max_trials,
-                           centroid_noise_px=args.noise_px)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-
-
-def _print_catch(s: dict) -> None:
-    print(
-        f"catch ({s['tool_length_m'] * 100:.0f} cm tool): {s['balls_caught']}/{s['balls']} balls "
-        f"in {s['trials']} trials; V_th {s['v_th_final']:.2f} mV (paper {s['paper']['v_th_final']}); "
-        f"learned reach {s['learned_reach_m']:.3f} m, true {s['true_reach_m']:.3f} m; "
-        f"test accuracy {s['test_accuracy']:.2f}; wall time {s['wall_s']:.1f} s"
-    )
-
-
-def _cmd_catch(args) -> int:
-    from cx_bodysize.io import ensure_out_dir
-    from robot_bridge.experiments.catch import run_catch
-
-    config = _catch_config(args)
-    try:
-        out = ensure_out_dir(args.out)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    s = run_catch(config, args.seed, out, engine=args.engine, progress=sys.stderr.isatty(),
-                  animate=args.animate)
-    _print_catch(s)
-    print(f"written to {out}")
-    return 0
-
-
-def _run_gap(flies: int, seed: int, out: Path, engine: str | None) -> dict:
-    from cx_bodysize.fly.experiment import GapConfig, run_gap
-
-    s = run_gap(GapConfig(flies=flies), seed, out, engine=engine, progress=sys.stderr.isatty())
-    _print_gap(s)
-    return s
-
-
-def _print_gap(s: dict) -> None:
-    c = s["conditions"]
-    print("gap climbing: 50% decision boundary (mm): " + ", ".join(
-        f"{name} {c[name]['boundary_mm']:.2f}" for name in c))
-
-
-def _cmd_gap(args) -> int:
-    from cx_bodysize.io import ensure_out_dir
-
-    try:
-        out = ensure_out_dir(args.out)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    _run_gap(args.flies, args.seed, out, args.engine)
-    print(f"written to {out}")
-    return 0
-
-
-def _run_arena(tool: bool, balls: int, seed: int, out: Path, engine: str | None) -> dict:
-    from robot_bridge.experiments.arena import ArenaConfig, run_arena
-
-    s = run_arena(ArenaConfig(tool_length_m=0.12 if tool else 0.0, balls=balls), seed, out,
-                  engine=engine, progress=sys.stderr.isatty())
-    _print_arena(s)
-    return s
-
-
-def _print_arena(s: dict) -> None:
-    print(f"arena: {s['balls_caught']}/{s['balls']} balls in {s['trials']} trials, "
-          f"V_th {s['v_th_final']:.2f} mV")
-
-
-def _cmd_arena(args) -> int:
-    from cx_bodysize.io import ensure_out_dir
-
-    try:
-        out = ensure_out_dir(args.out)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    _run_arena(args.tool, args.balls, args.seed, out, args.engine)
-    print(f"written to {out}")
-    return 0
-
-
-def _complete(path: Path, seed: int, kind: str) -> dict | None:
-    """A finished experiment's summary, if ``path`` holds one for ``seed``."""
-    from cx_bodysize.io import read_json
-
-    try:
-        data = read_json(path / "summary.json", kind=kind)
-    except ValueError:
-        return None
-    return data if data.get("seed") == seed else None
 
 
 def _cmd_reproduce(args) -> int:
+    from cx_bodysize import __version__, experiment
     from cx_bodysize.io import atomic_write_text, ensure_out_dir
-    from cx_bodysize.sweep import SweepConfig, run_parallax_sweep
-    from robot_bridge.experiments.catch import CatchConfig, run_catch
 
-    try:
-        out = ensure_out_dir(args.out)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+    out = ensure_out_dir(args.out)
+    exps = experiment.experiments()
     print("cx-bodysize reproduce: runs every experiment of the paper:")
-    print("  - the PB parallax accuracy sweep (Eq. 1, 2)")
-    print("  - catch trials with and without the 12 cm tool (Fig. 5b, 8b; Fig. 5a, 8a along the sagittal line)")
-    print("  - Drosophila gap climbing: light- and dark-reared, small and large, PB blocked (Section II)")
-    print("  - the top-view arena with EB memory and FB steering (Fig. 5a, 7, 8a)")
+    for exp in exps:
+        print(f"  - {exp.title}")
     t0 = time.perf_counter()
-    s = (_complete(out / "parallax", args.seed, "parallax_sweep") if args.resume else None) or \
-        run_parallax_sweep(SweepConfig(), args.seed, out / "parallax", engine=args.engine)
-    print(
-        f"parallax sweep: {100 * s['accuracy']:.1f}% of {s['n_cases']} cases within "
-        f"{s['config']['tolerance']} of Eq. 1; one winner in {100 * s['one_winner']:.1f}%"
-    )
-    catches = {}
-    for label, length in (("tool", 0.12), ("no_tool", 0.0)):
-        folder = out / f"catch_{label}"
-        done = _complete(folder, args.seed, "catch") if args.resume else None
-        catches[label] = done or run_catch(
-            CatchConfig(tool_length_m=length), args.seed, folder, engine=args.engine,
-            progress=sys.stderr.isatty(),
-        )
-        _print_catch(catches[label])
-    _compare_figure(catches, out / "threshold_tool_vs_no_tool.png")
-    gap = _complete(out / "gap", args.seed, "gap") if args.resume else None
-    if gap is None:
-        gap = _run_gap(40, args.seed, out / "gap", args.engine)
-    else:
-        _print_gap(gap)
-    arena = _complete(out / "arena", args.seed, "arena") if args.resume else None
-    if arena is None:
-        arena = _run_arena(True, 10, args.seed, out / "arena", args.engine)
-    else:
-        _print_arena(arena)
+    sections: list[str] = []
+    engine = None
+    for exp in exps:
+        results = {}
+        for folder, config in exp.reproduce_runs():
+            r = experiment.run_and_write(
+                exp,
+                config,
+                args.seed,
+                out / folder,
+                engine=args.engine,
+                resume=args.resume,
+                progress=_progress(args),
+                say=print,
+            )
+            results[folder] = r
+            engine = engine or r.summary.get("engine")
+            print(
+                exp.headline(r)
+                + (" (kept from before)" if r.resumed else f" ({r.summary['wall_s']:.1f} s)")
+            )
+        sections += exp.report(results, out)
     wall = time.perf_counter() - t0
-    lines = _report(args.seed, s, catches, gap, arena, wall)
+    lines = [
+        "# cx-bodysize reproduce",
+        "",
+        f"seed {args.seed}, engine {engine}, cx_bodysize {__version__}, {wall:.0f} s in all",
+        "",
+        *sections,
+        "## Not reproduced",
+        "",
+        "- Fig. 9, the real Darwin-OP: there is no hardware here.",
+        "",
+    ]
     atomic_write_text(out / "report.md", "\n".join(lines))
     print(f"report written to {out / 'report.md'} ({wall:.0f} s)")
     return 0
 
 
-def _compare_figure(catches: dict, path: Path) -> None:
-    from cx_bodysize.plotting import new_figure, plot_threshold, save_figure
+def _cmd_cache(args) -> int:
+    from cx_bodysize.engine import compiled
 
-    fig, ax = new_figure(figsize=(5.5, 3.4))
-    for label, color in (("tool", "tab:blue"), ("no_tool", "tab:orange")):
-        c = catches[label]
-        plot_threshold(c["v_th_trace"], ax=ax, v_th_start=c.get("v_th_start", 0.0), color=color,
-                       label=f"{'12 cm tool' if label == 'tool' else 'no tool'}: {c['v_th_final']:.2f} mV")
-        ax.axhline(c["paper"]["v_th_final"], color=color, ls=":", lw=0.8)
-    ax.legend(fontsize=8)
-    ax.set_title("V_th with and without the tool (dotted: the paper's values)")
-    save_figure(fig, path)
-
-
-def _gap_report(gap: dict) -> list[str]:
-    c = gap["conditions"]
-    lines = [
-        "## Drosophila gap climbing (Section II; Pick & Strauss 2005, Krause et al. 2019)",
-        "",
-        "| condition | 50% decision boundary (mm) | attempt rate at the widest gap tested |",
-        "| --- | --- | --- |",
-    ]
-    for name, cond in c.items():
-        lines.append(f"| {name} | {cond['boundary_mm']:.2f} | {cond['attempt_rate'][-1]:.2f} |")
-    lines += ["", "Light-reared large flies decide on wider gaps than small ones; dark-reared "
-              "and PB-blocked flies have one boundary for both sizes (see docs/fly.md).", ""]
-    for name in ("attempt_rate", "failures", "development"):
-        lines += [f"![{name}](gap/{name}.png)", ""]
-    return lines
+    if args.action == "clear":
+        print(f"removed {compiled.clear_cache()} builds from {compiled.cache_dir()}")
+    elif args.action == "prune":
+        print(f"pruned {compiled.prune_cache()} builds from {compiled.cache_dir()}")
+    else:
+        info = compiled.cache_info()
+        print(
+            f"{info['folder']}: {len(info['builds'])} builds, {info['total_mb']:.1f} MB, "
+            f"{info['stale_build_folders']} stale build folders"
+        )
+        for b in info["builds"]:
+            age_days = (time.time() - b["last_used"]) / 86400
+            print(
+                f"  {b['key']}  {b['builder'] or '?'}  batch {b['batch']}  {b['size_mb']:.1f} MB  "
+                f"used {age_days:.1f} days ago{'' if b['valid'] else '  (damaged: rebuilt on use)'}"
+            )
+    return 0
 
 
-def _arena_report(arena: dict) -> list[str]:
-    return [
-        "## The arena: EB spatial memory and FB steering (Fig. 1, 5a, 7)",
-        "",
-        f"With the 12 cm tool: {arena['balls_caught']}/{arena['balls']} balls caught in "
-        f"{arena['trials']} trials, V_th {arena['v_th_final']:.2f} mV.",
-        "",
-        "![trajectory (Fig. 5a)](arena/trajectory.png)",
-        "",
-        "![one target from three starts (Fig. 7)](arena/fig7.png)",
-        "",
-        "![EB raster and decoded bearing](arena/eb_raster.png)",
-        "",
-    ]
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
 
 
-def _report(seed: int, s: dict, catches: dict, gap: dict, arena: dict, wall: float) -> list[str]:
-    t, n = catches["tool"], catches["no_tool"]
-
-    def row(name, key, fmt, paper_t, paper_n):
-        return (f"| {name} | {fmt.format(t[key])} | {paper_t} | {fmt.format(n[key])} | {paper_n} |")
-
-    return [
-        "# cx-bodysize reproduce",
-        "",
-        f"seed {seed}, engine {s['engine']}, {wall:.0f} s in all",
-        "",
-        "## PB parallax network (Section III, Eq. 1 and 2)",
-        "",
-        "| figure | ours | paper |",
-        "| --- | --- | --- |",
-        f"| resolvable k | network range 1..{1 + 0.05 * (s['N'] - 1):.2f}, tested "
-        f"{s['config']['k_lo']}..{s['config']['k_hi']} | 1 to 5.45 in steps of 0.05 |",
-        f"| cases within {s['config']['tolerance']} of Eq. 1 | {100 * s['accuracy']:.1f}% | - |",
-        f"| exactly one layer-2 winner | {100 * s['one_winner']:.1f}% | winner-takes-all |",
-        f"| max abs error | {s['max_abs_error']:.3f} | - |",
-        "",
-        "![decoded k against Eq. 1](parallax/accuracy.png)",
-        "",
-        "![raster of both layers](parallax/raster.png)",
-        "",
-        "## Catch trials (Section IV, Fig. 5 and 8)",
-        "",
-        "| figure | ours, 12 cm tool | paper, tool (Fig. 5) | ours, no tool | paper, no tool (Fig. 8) |",
-        "| --- | --- | --- | --- | --- |",
-        row("balls caught", "balls_caught", "{}", "10", "10"),
-        row("trials", "trials", "{}", "40", "50"),
-        row("V_th settles at (mV)", "v_th_final", "{:.2f}", "1.5", "1.9"),
-        row("true reach (m)", "true_reach_m", "{:.3f}", "0.34", "0.22"),
-        row("learned reach (m)", "learned_reach_m", "{:.3f}", "-", "-"),
-        row("learned boundary k = D/E", "learned_reach_k", "{:.2f}", "-", "-"),
-        row("test accuracy", "test_accuracy", "{:.2f}", "-", "-"),
-        "",
-        "V_th is larger without the tool than with it, as in the paper. Its absolute value "
-        "depends on the decision neuron's drive scale and on the robot's camera geometry "
-        "(k at the reach boundary), which differ from the paper's Webots model; see "
-        "docs/model.md.",
-        "",
-        "![V_th with and without the tool](threshold_tool_vs_no_tool.png)",
-        "",
-        "| | 12 cm tool | no tool |",
-        "| --- | --- | --- |",
-        "| threshold (Fig. 5b / 8b) | ![](catch_tool/threshold.png) | ![](catch_no_tool/threshold.png) |",
-        "| events along the line (Fig. 5a / 8a) | ![](catch_tool/events.png) | ![](catch_no_tool/events.png) |",
-        "| frozen model on the test grid | ![](catch_tool/test.png) | ![](catch_no_tool/test.png) |",
-        "| one decision, all layers | ![](catch_tool/decision_raster.png) | ![](catch_no_tool/decision_raster.png) |",
-        "",
-        *_gap_report(gap),
-        *_arena_report(arena),
-        "",
-    ]
+def _terminate(signum, frame):  # pragma: no cover - needs a signal
+    raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``cx-bodysize``; returns the exit status."""
-    parser = build_parser()
+    previous = signal.signal(signal.SIGTERM, _terminate) if argv is None else None
     try:
+        parser = build_parser()
         args = parser.parse_args(argv)
-        if args.command == "parallax":
-            return _cmd_parallax(args)
-        if args.command == "catch":
-            return _cmd_catch(args)
-        if args.command == "gap":
-            return _cmd_gap(args)
-        if args.command == "arena":
-            return _cmd_arena(args)
+        if _quiet(args):
+            os.environ["CX_BODYSIZE_QUIET"] = "1"
+        if args.engine is not None:
+            from cx_bodysize.engine import resolve_engine
+
+            resolve_engine(args.engine)  # a clear error before any work
         if args.command == "reproduce":
             return _cmd_reproduce(args)
-        raise UsageError(f"unknown command {args.command!r}")  # pragma: no cover
+        if args.command == "cache":
+            return _cmd_cache(args)
+        if args.command == "sweep":  # pragma: no cover - registered by the sweep module
+            from cx_bodysize.sweep import command
+
+            return command(args)
+        return _cmd_experiment(args)
     except UsageError as exc:
-        print(f"cx-bodysize: error: {exc}", file=sys.stderr)
+        print(f"cx-bodysize: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except (ValueError, OSError) as exc:
+        print(f"cx-bodysize: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:  # a failed compiled build, a damaged cache, a full disk
+        print(f"cx-bodysize: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
-        print("cx-bodysize: interrupted; finished files are complete, summary.json only if done",
-              file=sys.stderr)
+        print(
+            "cx-bodysize: interrupted; the files written are complete, summary.json only where a run "
+            "finished (rerun with --resume to keep those)",
+            file=sys.stderr,
+        )
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

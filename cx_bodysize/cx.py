@@ -48,8 +48,15 @@ class CentralComplex:
         Length of the EB cue each time the target is seen.
     """
 
-    def __init__(self, pb: BodySizeModel, fb: FanShapedBody, eb: EllipsoidBody,
-                 decision: BodySizeModel | None = None, *, cue_ms: float = 300.0) -> None:
+    def __init__(
+        self,
+        pb: BodySizeModel,
+        fb: FanShapedBody,
+        eb: EllipsoidBody,
+        decision: BodySizeModel | None = None,
+        *,
+        cue_ms: float = 300.0,
+    ) -> None:
         if not isinstance(pb, BodySizeModel):
             raise ValueError(f"pb must be a BodySizeModel, got {pb!r}")
         if not isinstance(fb, FanShapedBody):

@@ -32,15 +32,26 @@ rotation error.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import brian2 as b2
 import numpy as np
 
 from cx_bodysize import engine as _engine
+from cx_bodysize.engine.network import Built
+from cx_bodysize.engine.runtime import RuntimeRunner
 from cx_bodysize.neurons import IzhikevichParams, make_izhikevich_group
+from cx_bodysize.validation import Validated, param
 
-__all__ = ["ring_neuron", "EBParams", "EBRecord", "EllipsoidBody", "wrap_angle", "population_vector"]
+__all__ = [
+    "ring_neuron",
+    "EBParams",
+    "EBRecord",
+    "EllipsoidBody",
+    "build_eb",
+    "wrap_angle",
+    "population_vector",
+]
 
 
 #: The E-PG / P-EN neuron: Izhikevich's class-1 excitable neuron [Izhikevich 2004, Fig. 1G]
@@ -85,7 +96,7 @@ def population_vector(counts: np.ndarray, angles: np.ndarray) -> tuple[float, fl
 
 
 @dataclass(frozen=True)
-class EBParams:
+class EBParams(Validated):
     """Parameters of the EB ring attractor.
 
     Currents are in mV/ms (the Izhikevich model's unit of input); the class-1 neuron
@@ -149,62 +160,43 @@ class EBParams:
         The neuron type of E-PG and P-EN neurons.
     """
 
-    n_columns: int = 32
-    j_exc: float = 8.0  # mV/ms, J_E
-    kappa: float = 4.0
-    j_inh: float = 3.5  # mV/ms, J_I
-    tau_syn_ms: float = 100.0  # ms
-    gating_alpha: float = 0.5
-    tau_pen_ms: float = 20.0  # ms
-    cue_amp: float = 8.0  # mV/ms, A_cue
-    cue_kappa: float = 4.0
-    w_epg_pen: float = 5.0  # mV/ms
+    n_columns: int = param(32, ge=8)
+    j_exc: float = param(8.0, gt=0)  # mV/ms, J_E
+    kappa: float = param(4.0, gt=0)
+    j_inh: float = param(3.5, ge=0)  # mV/ms, J_I
+    tau_syn_ms: float = param(100.0, gt=0)  # ms
+    gating_alpha: float = param(0.5, gt=0, le=1)
+    tau_pen_ms: float = param(20.0, gt=0)  # ms
+    cue_amp: float = param(8.0, gt=0)  # mV/ms, A_cue
+    cue_kappa: float = param(4.0, gt=0)
+    w_epg_pen: float = param(5.0, gt=0)  # mV/ms
     pen_bias: float = -3.0  # mV/ms
-    turn_drive: float = 4.5  # mV/ms
-    j_pen: float = 8.0  # mV/ms
-    pen_kappa: float = 4.0
-    turn_speed_deg_s: float = 100.0  # deg/s
+    turn_drive: float = param(4.5, gt=0)  # mV/ms
+    j_pen: float = param(8.0, gt=0)  # mV/ms
+    pen_kappa: float = param(4.0, gt=0)
+    turn_speed_deg_s: float = param(100.0, gt=0)  # deg/s
     #: Measured shift of the bump (deg) after driving one P-EN side for each duration
     #: (ms), mean of 6 bearings/directions, seed 3 (``EllipsoidBody.calibrate_rotation``).
-    shift_table_ms: tuple = (0.0, 100.0, 200.0, 400.0, 800.0, 1200.0, 2000.0)
-    shift_table_deg: tuple = (0.0, 25.1, 26.6, 42.4, 70.7, 93.3, 140.0)
-    noise_sigma: float = 0.5  # mV/ms
-    bias_jitter: float = 0.05  # mV/ms
-    decode_window_ms: float = 100.0  # ms
-    min_spikes: int = 5
-    dt_ms: float = 0.5  # ms
+    shift_table_ms: tuple = param(
+        (0.0, 100.0, 200.0, 400.0, 800.0, 1200.0, 2000.0), ge=0, min_items=2, increasing=True
+    )
+    shift_table_deg: tuple = param(
+        (0.0, 25.1, 26.6, 42.4, 70.7, 93.3, 140.0), ge=0, min_items=2, increasing=True
+    )
+    noise_sigma: float = param(0.5, ge=0)  # mV/ms
+    bias_jitter: float = param(0.05, ge=0)  # mV/ms
+    decode_window_ms: float = param(100.0, gt=0)  # ms
+    min_spikes: int = param(5, ge=1)
+    dt_ms: float = param(0.5, gt=0, le=1.0)  # ms
     neuron: IzhikevichParams = field(default=ring_neuron)
 
-    def __post_init__(self) -> None:
-        for name in ("n_columns", "min_spikes"):
-            v = getattr(self, name)
-            lo = 8 if name == "n_columns" else 1
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
-                raise ValueError(f"EBParams.{name} must be an integer >= {lo}, got {v!r}")
-        for f in fields(self):
-            if f.name in ("n_columns", "min_spikes", "neuron", "shift_table_ms", "shift_table_deg"):
-                continue
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ValueError(f"EBParams.{f.name} must be a finite number, got {v!r}")
-        if not 0 < self.gating_alpha <= 1:
-            raise ValueError(f"EBParams.gating_alpha must be in (0, 1], got {self.gating_alpha!r}")
-        for name in ("j_exc", "kappa", "tau_syn_ms", "tau_pen_ms", "cue_amp", "cue_kappa", "w_epg_pen",
-                     "turn_drive", "j_pen", "pen_kappa", "turn_speed_deg_s",
-                     "decode_window_ms", "dt_ms"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"EBParams.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("j_inh", "noise_sigma", "bias_jitter"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"EBParams.{name} must be >= 0, got {getattr(self, name)!r}")
-        ms_t, deg_t = np.asarray(self.shift_table_ms, float), np.asarray(self.shift_table_deg, float)
-        if ms_t.shape != deg_t.shape or ms_t.size < 2 or np.any(np.diff(ms_t) <= 0) \
-                or np.any(np.diff(deg_t) <= 0) or ms_t[0] != 0 or deg_t[0] != 0:
-            raise ValueError("EBParams.shift_table_ms/_deg must be increasing, of one length, from (0, 0)")
-        if self.dt_ms > 1.0:
-            raise ValueError(f"EBParams.dt_ms must be at most 1 ms, got {self.dt_ms!r}")
-        if not isinstance(self.neuron, IzhikevichParams):
-            raise ValueError(f"EBParams.neuron must be IzhikevichParams, got {self.neuron!r}")
+    def _check(self) -> None:
+        ms_t, deg_t = self.shift_table_ms, self.shift_table_deg
+        if len(ms_t) != len(deg_t) or ms_t[0] != 0 or deg_t[0] != 0:
+            raise self.fail(
+                "needs shift_table_ms and shift_table_deg of one length, both from 0, got "
+                f"{ms_t!r} and {deg_t!r}"
+            )
 
     @property
     def angles(self) -> np.ndarray:
@@ -249,10 +241,154 @@ def _validate_bearing(name: str, value: float) -> float:
 
 
 def _validate_duration(duration_ms: float) -> float:
-    if isinstance(duration_ms, bool) or not isinstance(duration_ms, int | float | np.floating | np.integer) \
-            or not math.isfinite(duration_ms) or duration_ms <= 0:
-        raise ValueError(f"duration_ms must be a positive finite number of ms, got duration_ms={duration_ms!r}")
+    if (
+        isinstance(duration_ms, bool)
+        or not isinstance(duration_ms, int | float | np.floating | np.integer)
+        or not math.isfinite(duration_ms)
+        or duration_ms <= 0
+    ):
+        raise ValueError(
+            f"duration_ms must be a positive finite number of ms, got duration_ms={duration_ms!r}"
+        )
     return float(duration_ms)
+
+
+_NOISE_BANK_MS = 4096  # length of the noise bank, ms
+
+
+def build_eb(spec: dict, codeobj_class: type | None) -> Built:
+    """Builder of the EB ring attractor for the engine's runtime runner.
+
+    Parameters
+    ----------
+    spec : dict
+        ``params`` (:class:`EBParams`), ``noise_bank`` (standard normal samples, shape
+        (4096, n_columns), one per ms and column) and ``bias_jitter`` (standard normal, shape
+        (n_columns,)), drawn by the caller from its generator.
+    codeobj_class : type or None
+        Brian2's runtime code-object class.
+
+    Returns
+    -------
+    Built
+        Inputs ``cue`` (E-PG cue current, mV/ms = V/s, per column), ``turn`` (P-EN turn
+        drive per neuron, V/s) and ``t_off`` (the noise bank's offset, s); monitor ``epg``.
+    """
+    p, n = spec["params"], spec["params"].n_columns
+    ms, mV = b2.ms, b2.mV
+    cls = codeobj_class
+    theta = p.angles
+    clock = b2.Clock(p.dt_ms * ms, name="eb_clock")
+    noise = b2.TimedArray(
+        np.asarray(spec["noise_bank"]) * p.noise_sigma * mV / ms, dt=1 * ms, name="eb_noise"
+    )
+    ns = {"tau_syn": p.tau_syn_ms * ms, "eb_noise": noise, "T_bank": _NOISE_BANK_MS * ms}
+    # Each neuron's synaptic gating s (the fraction of its open NMDA-like channels)
+    # decays with tau_syn and rises by alpha (1 - s) per spike: it saturates, which
+    # bounds the bump's rate (Wang 1999; Compte et al. 2000).
+    epg_eqs = """
+    ds/dt = -s/tau_syn : 1
+    I_ee : volt/second
+    I_pe : volt/second
+    t_off : second (shared)
+    """
+    epg = make_izhikevich_group(
+        n,
+        p.neuron,
+        extra_equations=epg_eqs,
+        extra_current="+ I_ee + I_pe + eb_noise((t + t_off) % T_bank, i)",
+        clock=clock,
+        codeobj_class=cls,
+        name="eb_epg",
+    )
+    epg.namespace.update(ns)
+    epg.I_bias = (p.neuron.bias + p.bias_jitter * np.asarray(spec["bias_jitter"])) * mV / ms
+    pen_eqs = """
+    ds/dt = -s/tau_syn : 1
+    I_ep : volt/second
+    """
+    pen = make_izhikevich_group(
+        2 * n,
+        p.neuron,
+        extra_equations=pen_eqs,
+        extra_current="+ I_ep",
+        clock=clock,
+        codeobj_class=cls,
+        name="eb_pen",
+    )
+    pen.namespace.update({**ns, "tau_syn": p.tau_pen_ms * ms})
+    pen.I_bias = (p.neuron.bias + p.pen_bias) * mV / ms
+    gate = {"alpha": p.gating_alpha}
+    g_epg = b2.Synapses(
+        epg,
+        epg,
+        on_pre="s_post += alpha*(1 - s_post)",
+        clock=clock,
+        codeobj_class=cls,
+        namespace=gate,
+        name="eb_epg_gate",
+    )
+    g_epg.connect(j="i")
+    g_pen = b2.Synapses(
+        pen,
+        pen,
+        on_pre="s_post += alpha*(1 - s_post)",
+        clock=clock,
+        codeobj_class=cls,
+        namespace=gate,
+        name="eb_pen_gate",
+    )
+    g_pen.connect(j="i")
+    diff = theta[:, None] - theta[None, :]  # post i, pre j
+    w_ee = p.j_exc * np.exp(p.kappa * (np.cos(diff) - 1.0)) - p.j_inh
+    j = np.arange(n)
+    post_i, pre_j = np.meshgrid(j, j, indexing="ij")
+    s_ee = b2.Synapses(
+        epg,
+        epg,
+        model="w : volt/second\nI_ee_post = w*s_pre : volt/second (summed)",
+        clock=clock,
+        codeobj_class=cls,
+        name="eb_epg_epg",
+    )
+    s_ee.connect(i=pre_j.ravel(), j=post_i.ravel())
+    s_ee.w = w_ee.ravel() * mV / ms
+    s_ep = b2.Synapses(
+        epg,
+        pen,
+        model="w : volt/second\nI_ep_post = w*s_pre : volt/second (summed)",
+        clock=clock,
+        codeobj_class=cls,
+        name="eb_epg_pen",
+    )
+    s_ep.connect(i=np.concatenate([j, j]), j=np.concatenate([j, j + n]))
+    s_ep.w = p.w_epg_pen * mV / ms
+    # P-EN "left" (index j) pushes the bump one column down, "right" (n + j) one up.
+    step = 2.0 * np.pi / n
+    w_l = p.j_pen * np.exp(p.pen_kappa * (np.cos(diff + step) - 1.0))  # centred at j - 1
+    w_r = p.j_pen * np.exp(p.pen_kappa * (np.cos(diff - step) - 1.0))  # centred at j + 1
+    s_pe = b2.Synapses(
+        pen,
+        epg,
+        model="w : volt/second\nI_pe_post = w*s_pre : volt/second (summed)",
+        clock=clock,
+        codeobj_class=cls,
+        name="eb_pen_epg",
+    )
+    s_pe.connect(
+        i=np.concatenate([pre_j.ravel(), n + pre_j.ravel()]),
+        j=np.concatenate([post_i.ravel(), post_i.ravel()]),
+    )
+    s_pe.w = np.concatenate([w_l.ravel(), w_r.ravel()]) * mV / ms
+    mon = b2.SpikeMonitor(epg, codeobj_class=cls, name="eb_spikes")
+    net = b2.Network(epg, pen, g_epg, g_pen, s_ee, s_ep, s_pe, mon)
+    return Built(
+        net,
+        0 * ms,
+        {"cue": (epg, "I"), "turn": (pen, "I"), "t_off": (epg, "t_off")},
+        {"epg": mon},
+        objects={"epg": epg, "pen": pen, "clock": clock},
+    )
 
 
 class EllipsoidBody:
@@ -282,98 +418,44 @@ class EllipsoidBody:
     0.27...
     """
 
-    _NOISE_BANK_MS = 4096  # length of the noise bank, ms
+    _NOISE_BANK_MS = _NOISE_BANK_MS
 
-    def __init__(self, params: EBParams | None = None, *, seed: int | np.random.Generator | None = None,
-                 engine: str | None = None) -> None:
+    def __init__(
+        self,
+        params: EBParams | None = None,
+        *,
+        seed: int | np.random.Generator | None = None,
+        engine: str | None = None,
+    ) -> None:
         self.params = EBParams() if params is None else params
         if not isinstance(self.params, EBParams):
             raise ValueError(f"params must be EBParams, got {params!r}")
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self.engine = _engine.runtime_engine(engine)
-        self._cls = _engine.codeobj_class(self.engine)
-        self._build()
+        n = self.params.n_columns
+        # The noise bank and the per-neuron bias jitter are drawn here, from the EB's own
+        # generator, and handed to the builder (the run offsets come later from it too).
+        bank = self.rng.standard_normal((_NOISE_BANK_MS, n))
+        jitter = self.rng.standard_normal(n)
+        spec = {"params": self.params, "noise_bank": bank, "bias_jitter": jitter}
+        self._runner = RuntimeRunner(build_eb, spec, _engine.codeobj_class(self.engine))
+        objs = self._runner.built.objects
+        self.net = self._runner.built.network
+        self.epg, self.pen, self.mon = objs["epg"], objs["pen"], self._runner.built.monitors["epg"]
         self.last: EBRecord | None = None
 
     def __repr__(self) -> str:
-        b = "none" if self.last is None or not self.last.has_bump else f"{math.degrees(self.last.bearing):.1f} deg"
+        b = (
+            "none"
+            if self.last is None or not self.last.has_bump
+            else f"{math.degrees(self.last.bearing):.1f} deg"
+        )
         return f"EllipsoidBody(n_columns={self.params.n_columns}, bump={b}, engine={self.engine!r})"
-
-    # --- construction ------------------------------------------------------------------
-    def _build(self) -> None:
-        p, n = self.params, self.params.n_columns
-        ms, mV = b2.ms, b2.mV
-        cls = self._cls
-        theta = p.angles
-        clock = b2.Clock(p.dt_ms * ms, name="eb_clock")
-        bank = self.rng.standard_normal((self._NOISE_BANK_MS, n))
-        self._noise = b2.TimedArray(bank * p.noise_sigma * mV / ms, dt=1 * ms, name="eb_noise")
-        ns = {"tau_syn": p.tau_syn_ms * ms, "eb_noise": self._noise, "T_bank": self._NOISE_BANK_MS * ms}
-        # Each neuron's synaptic gating s (the fraction of its open NMDA-like channels)
-        # decays with tau_syn and rises by alpha (1 - s) per spike: it saturates, which
-        # bounds the bump's rate (Wang 1999; Compte et al. 2000).
-        epg_eqs = """
-        ds/dt = -s/tau_syn : 1
-        I_ee : volt/second
-        I_pe : volt/second
-        t_off : second (shared)
-        """
-        self.epg = make_izhikevich_group(
-            n, p.neuron, extra_equations=epg_eqs,
-            extra_current="+ I_ee + I_pe + eb_noise((t + t_off) % T_bank, i)",
-            clock=clock, codeobj_class=cls, name="eb_epg",
-        )
-        self.epg.namespace.update(ns)
-        self.epg.I_bias = (p.neuron.bias + p.bias_jitter * self.rng.standard_normal(n)) * mV / ms
-        pen_eqs = """
-        ds/dt = -s/tau_syn : 1
-        I_ep : volt/second
-        """
-        self.pen = make_izhikevich_group(
-            2 * n, p.neuron, extra_equations=pen_eqs, extra_current="+ I_ep",
-            clock=clock, codeobj_class=cls, name="eb_pen",
-        )
-        self.pen.namespace.update({**ns, "tau_syn": p.tau_pen_ms * ms})
-        self.pen.I_bias = (p.neuron.bias + p.pen_bias) * mV / ms
-        gate = {"alpha": p.gating_alpha}
-        self.g_epg = b2.Synapses(self.epg, self.epg, on_pre="s_post += alpha*(1 - s_post)",
-                                 clock=clock, codeobj_class=cls, namespace=gate, name="eb_epg_gate")
-        self.g_epg.connect(j="i")
-        self.g_pen = b2.Synapses(self.pen, self.pen, on_pre="s_post += alpha*(1 - s_post)",
-                                 clock=clock, codeobj_class=cls, namespace=gate, name="eb_pen_gate")
-        self.g_pen.connect(j="i")
-        diff = theta[:, None] - theta[None, :]  # post i, pre j
-        w_ee = p.j_exc * np.exp(p.kappa * (np.cos(diff) - 1.0)) - p.j_inh
-        j = np.arange(n)
-        post_i, pre_j = np.meshgrid(j, j, indexing="ij")
-        self.s_ee = b2.Synapses(self.epg, self.epg, model="w : volt/second\nI_ee_post = w*s_pre : volt/second (summed)",
-                                clock=clock, codeobj_class=cls, name="eb_epg_epg")
-        self.s_ee.connect(i=pre_j.ravel(), j=post_i.ravel())
-        self.s_ee.w = w_ee.ravel() * mV / ms
-        self.s_ep = b2.Synapses(self.epg, self.pen, model="w : volt/second\nI_ep_post = w*s_pre : volt/second (summed)",
-                                clock=clock, codeobj_class=cls, name="eb_epg_pen")
-        self.s_ep.connect(i=np.concatenate([j, j]), j=np.concatenate([j, j + n]))
-        self.s_ep.w = p.w_epg_pen * mV / ms
-        # P-EN "left" (index j) pushes the bump one column down, "right" (n + j) one up.
-        step = 2.0 * np.pi / n
-        w_l = p.j_pen * np.exp(p.pen_kappa * (np.cos(diff + step) - 1.0))  # centred at j - 1
-        w_r = p.j_pen * np.exp(p.pen_kappa * (np.cos(diff - step) - 1.0))  # centred at j + 1
-        self.s_pe = b2.Synapses(self.pen, self.epg, model="w : volt/second\nI_pe_post = w*s_pre : volt/second (summed)",
-                                clock=clock, codeobj_class=cls, name="eb_pen_epg")
-        self.s_pe.connect(i=np.concatenate([pre_j.ravel(), n + pre_j.ravel()]),
-                          j=np.concatenate([post_i.ravel(), post_i.ravel()]))
-        self.s_pe.w = np.concatenate([w_l.ravel(), w_r.ravel()]) * mV / ms
-        self.mon = b2.SpikeMonitor(self.epg, codeobj_class=cls, name="eb_spikes")
-        self.net = b2.Network(self.epg, self.pen, self.g_epg, self.g_pen, self.s_ee, self.s_ep, self.s_pe,
-                              self.mon)
-        self._cue_profile = None
-        self.net.store("init")
-        self._t0_ms = 0.0  # EB time at the last reset (the monitor is cleared there)
 
     # --- running -----------------------------------------------------------------------
     def reset(self) -> None:
         """Back to the silent ring (no bump), clock and spike record cleared."""
-        self.net.restore("init")
+        self._runner.reset()
         self.last = None
 
     @property
@@ -387,8 +469,9 @@ class EllipsoidBody:
         b = _validate_bearing("bearing_rad", bearing_rad)
         return p.cue_amp * np.exp(p.cue_kappa * (np.cos(p.angles - b) - 1.0))
 
-    def run(self, duration_ms: float, *, cue_bearing_rad: float | None = None,
-            turn_direction: int = 0) -> EBRecord:
+    def run(
+        self, duration_ms: float, *, cue_bearing_rad: float | None = None, turn_direction: int = 0
+    ) -> EBRecord:
         """Run one phase with constant inputs.
 
         Parameters
@@ -406,7 +489,6 @@ class EllipsoidBody:
         """
         d = _validate_duration(duration_ms)
         p, n = self.params, self.params.n_columns
-        mV, ms = b2.mV, b2.ms
         cue = np.zeros(n) if cue_bearing_rad is None else self.cue_current(cue_bearing_rad)
         if turn_direction not in (-1, 0, 1):
             raise ValueError(f"turn_direction must be -1, 0 or 1, got {turn_direction!r}")
@@ -415,11 +497,14 @@ class EllipsoidBody:
             drive[:n] = p.turn_drive
         elif turn_direction < 0:
             drive[n:] = p.turn_drive
-        self.epg.I = cue * mV / ms
-        self.pen.I = drive * mV / ms
-        self.epg.t_off = float(self.rng.uniform(0, self._NOISE_BANK_MS)) * ms
+        t_off = float(self.rng.uniform(0, _NOISE_BANK_MS)) * b2.ms
         t_start = self.time_ms
-        _engine.run_network(self.net, round(d / p.dt_ms) * p.dt_ms * ms)
+        mV, ms = b2.mV, b2.ms
+        self._runner.run(
+            {"cue": cue * mV / ms, "turn": drive * mV / ms, "t_off": t_off},
+            duration=round(d / p.dt_ms) * p.dt_ms * ms,
+            reset=False,
+        )
         self.last = self._decode(t_start)
         return self.last
 
@@ -446,17 +531,21 @@ class EllipsoidBody:
         """
         t = _validate_bearing("turn_rad", turn_rad)
         p = self.params
-        duration = float(np.interp(abs(math.degrees(t)), p.shift_table_deg, p.shift_table_ms,
-                                   right=np.nan))
+        duration = float(
+            np.interp(abs(math.degrees(t)), p.shift_table_deg, p.shift_table_ms, right=np.nan)
+        )
         if not math.isfinite(duration):  # beyond the table: extend at its last slope
-            slope = (p.shift_table_ms[-1] - p.shift_table_ms[-2]) / (p.shift_table_deg[-1] - p.shift_table_deg[-2])
+            slope = (p.shift_table_ms[-1] - p.shift_table_ms[-2]) / (
+                p.shift_table_deg[-1] - p.shift_table_deg[-2]
+            )
             duration = p.shift_table_ms[-1] + slope * (abs(math.degrees(t)) - p.shift_table_deg[-1])
         if duration < self.params.dt_ms:
             return self.last if self.last is not None else self._decode(self.time_ms)
         return self.run(duration, turn_direction=1 if t > 0 else -1)
 
-    def calibrate_rotation(self, durations_ms=(100.0, 200.0, 400.0, 800.0, 1200.0),
-                           bearings_deg=(0.0, 100.0, -60.0)) -> np.ndarray:
+    def calibrate_rotation(
+        self, durations_ms=(100.0, 200.0, 400.0, 800.0, 1200.0), bearings_deg=(0.0, 100.0, -60.0)
+    ) -> np.ndarray:
         """Measure the bump's shift (deg) for each P-EN drive duration, both directions.
 
         Returns the mean shift per duration, shape (len(durations_ms),); the ring is reset
@@ -482,7 +571,9 @@ class EllipsoidBody:
         """All E-PG spikes since the last reset: (column indices, times in ms)."""
         return np.asarray(self.mon.i[:], dtype=int), np.asarray(self.mon.t[:] / b2.ms, dtype=float)
 
-    def decode(self, t_end_ms: float | None = None, window_ms: float | None = None) -> tuple[float, float, int]:
+    def decode(
+        self, t_end_ms: float | None = None, window_ms: float | None = None
+    ) -> tuple[float, float, int]:
         """Population-vector bearing of the E-PG spikes in a window ending at ``t_end_ms``.
 
         Returns

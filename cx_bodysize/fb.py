@@ -34,23 +34,26 @@ See ``docs/central_complex.md`` for the parameters and the measured choice rates
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import brian2 as b2
 import numpy as np
 
 from cx_bodysize import engine as _engine
 from cx_bodysize.eb import wrap_angle
+from cx_bodysize.engine.network import Built
+from cx_bodysize.engine.runtime import RuntimeRunner
 from cx_bodysize.neurons import IzhikevichParams, class_1, make_izhikevich_group
+from cx_bodysize.validation import Validated, param
 
-__all__ = ["FBParams", "SteerCommand", "Choice", "FanShapedBody", "FEATURES"]
+__all__ = ["FBParams", "SteerCommand", "Choice", "FanShapedBody", "FEATURES", "build_fb"]
 
 #: The visual features the FB can learn about (colours of the balls).
 FEATURES = ("red", "blue")
 
 
 @dataclass(frozen=True)
-class FBParams:
+class FBParams(Validated):
     """Parameters of the FB's steering and visual-learning circuits.
 
     Attributes
@@ -98,46 +101,30 @@ class FBParams:
     """
 
     steer_offset: float = 2.0  # mV/ms, I_0
-    steer_gain: float = 14.0  # mV/ms, g_s
-    steer_window_ms: float = 150.0  # ms
-    max_turn_steps: int = 3
-    feature_drive: float = 10.0  # mV/ms
-    w_unit: float = 40.0  # mV/ms
-    tau_syn_ms: float = 10.0  # ms
-    w_init: float = 0.5
-    w_max: float = 1.0
-    w_lateral: float = 20.0  # mV/ms
-    choice_noise: float = 0.5  # mV/ms
-    choice_window_ms: float = 150.0  # ms
-    learning_rate: float = 0.1
+    steer_gain: float = param(14.0, gt=0)  # mV/ms, g_s
+    steer_window_ms: float = param(150.0, gt=0)  # ms
+    max_turn_steps: int = param(3, ge=1)
+    feature_drive: float = param(10.0, ge=0)  # mV/ms
+    w_unit: float = param(40.0, ge=0)  # mV/ms
+    tau_syn_ms: float = param(10.0, gt=0)  # ms
+    w_init: float = param(0.5, ge=0)
+    w_max: float = param(1.0, gt=0)
+    w_lateral: float = param(20.0, ge=0)  # mV/ms
+    choice_noise: float = param(0.5, ge=0)  # mV/ms
+    choice_window_ms: float = param(150.0, gt=0)  # ms
+    learning_rate: float = param(0.1, ge=0)
     reward_baseline: float = 0.5
-    tau_elig_ms: float = 20.0  # ms
-    elig_norm: float = 5.0
-    max_objects: int = 4
-    dt_ms: float = 0.5  # ms
+    tau_elig_ms: float = param(20.0, gt=0)  # ms
+    elig_norm: float = param(5.0, gt=0)
+    max_objects: int = param(4, ge=1)
+    dt_ms: float = param(0.5, gt=0)  # ms
     neuron: IzhikevichParams = field(default=class_1)
 
-    def __post_init__(self) -> None:
-        for name in ("max_turn_steps", "max_objects"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"FBParams.{name} must be a positive integer, got {v!r}")
-        for f in fields(self):
-            if f.name in ("max_turn_steps", "max_objects", "neuron"):
-                continue
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ValueError(f"FBParams.{f.name} must be a finite number, got {v!r}")
-            if f.name not in ("steer_offset", "reward_baseline") and v < 0:
-                raise ValueError(f"FBParams.{f.name} must be >= 0, got {v!r}")
-        for name in ("steer_gain", "steer_window_ms", "choice_window_ms", "tau_syn_ms",
-                     "tau_elig_ms", "elig_norm", "w_max", "dt_ms"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"FBParams.{name} must be > 0, got {getattr(self, name)!r}")
-        if not 0 <= self.w_init <= self.w_max:
-            raise ValueError(f"FBParams needs 0 <= w_init <= w_max, got {self.w_init!r}, {self.w_max!r}")
-        if not isinstance(self.neuron, IzhikevichParams):
-            raise ValueError(f"FBParams.neuron must be IzhikevichParams, got {self.neuron!r}")
+    def _check(self) -> None:
+        if not self.w_init <= self.w_max:
+            raise self.fail(
+                f"needs 0 <= w_init <= w_max, got w_init={self.w_init!r}, w_max={self.w_max!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -198,6 +185,97 @@ def _features_array(features, n_features: int, max_objects: int) -> np.ndarray:
     return f.astype(bool)
 
 
+def build_fb(spec: dict, codeobj_class: type | None) -> Built:
+    """Builder of the FB's steering and visual-learning circuits for the runtime runner.
+
+    Parameters
+    ----------
+    spec : dict
+        ``params`` (:class:`FBParams`) and ``n_features`` (visual features per object).
+    codeobj_class : type or None
+        Brian2's runtime code-object class.
+
+    Returns
+    -------
+    Built
+        Inputs ``steer_I`` (the two steering neurons), ``feature_I`` (feature neurons,
+        object-major), ``choice_I`` (choice neurons) in V/s (= mV/ms) and ``w`` (the
+        feature -> choice weights, V/s per spike); monitors ``steer`` and ``choice``.
+    """
+    p = spec["params"]
+    ms, mV = b2.ms, b2.mV
+    cls = codeobj_class
+    clock = b2.Clock(p.dt_ms * ms, name="fb_clock")
+    steer_group = make_izhikevich_group(
+        2, p.neuron, clock=clock, codeobj_class=cls, name="fb_steer"
+    )
+    steer_mon = b2.SpikeMonitor(steer_group, codeobj_class=cls, name="fb_steer_spikes")
+    n_obj, n_feat = p.max_objects, int(spec["n_features"])
+    ns = {"tau_syn": p.tau_syn_ms * ms, "tau_e": p.tau_elig_ms * ms}
+    feat_group = make_izhikevich_group(
+        n_obj * n_feat, p.neuron, clock=clock, codeobj_class=cls, name="fb_features"
+    )
+    syn_eqs = "dI_syn/dt = -I_syn/tau_syn : volt/second\n"
+    choice_group = make_izhikevich_group(
+        n_obj,
+        p.neuron,
+        extra_equations=syn_eqs,
+        extra_current="+ I_syn",
+        clock=clock,
+        codeobj_class=cls,
+        name="fb_choice",
+    )
+    choice_group.namespace.update(ns)
+    s_fc = b2.Synapses(
+        feat_group,
+        choice_group,
+        model="""w : volt/second
+        elig : 1
+        dapre/dt = -apre/tau_e : 1 (event-driven)
+        dapost/dt = -apost/tau_e : 1 (event-driven)
+        """,
+        on_pre="I_syn_post += w\napre += 1\nelig += apost",
+        on_post="apost += 1\nelig += apre",
+        clock=clock,
+        codeobj_class=cls,
+        namespace=ns,
+        name="fb_feature_choice",
+    )
+    pre = np.arange(n_obj * n_feat)
+    s_fc.connect(i=pre, j=pre // n_feat)
+    s_cc = b2.Synapses(
+        choice_group,
+        choice_group,
+        on_pre="I_syn_post -= w_lat",
+        clock=clock,
+        codeobj_class=cls,
+        namespace={"w_lat": p.w_lateral * mV / ms},
+        name="fb_choice_choice",
+    )
+    s_cc.connect(condition="i != j")
+    choice_mon = b2.SpikeMonitor(choice_group, codeobj_class=cls, name="fb_choice_spikes")
+    net = b2.Network(steer_group, steer_mon, feat_group, choice_group, s_fc, s_cc, choice_mon)
+    inputs = {
+        "steer_I": (steer_group, "I"),
+        "feature_I": (feat_group, "I"),
+        "choice_I": (choice_group, "I"),
+        "w": (s_fc, "w"),
+    }
+    objects = {
+        "steer": steer_group,
+        "features": feat_group,
+        "choice": choice_group,
+        "feature_choice": s_fc,
+    }
+    return Built(
+        net,
+        p.choice_window_ms * ms,
+        inputs,
+        {"steer": steer_mon, "choice": choice_mon},
+        objects=objects,
+    )
+
+
 class FanShapedBody:
     """The FB: steering towards a remembered bearing, and learning which colour pays.
 
@@ -212,8 +290,14 @@ class FanShapedBody:
         Names of the visual features (default: red, blue).
     """
 
-    def __init__(self, params: FBParams | None = None, *, seed: int | np.random.Generator | None = None,
-                 engine: str | None = None, features: tuple[str, ...] = FEATURES) -> None:
+    def __init__(
+        self,
+        params: FBParams | None = None,
+        *,
+        seed: int | np.random.Generator | None = None,
+        engine: str | None = None,
+        features: tuple[str, ...] = FEATURES,
+    ) -> None:
         self.params = FBParams() if params is None else params
         if not isinstance(self.params, FBParams):
             raise ValueError(f"params must be FBParams, got {params!r}")
@@ -222,9 +306,21 @@ class FanShapedBody:
         self.features = tuple(features)
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self.engine = _engine.runtime_engine(engine)
-        self._cls = _engine.codeobj_class(self.engine)
         self.weights = np.full(len(self.features), self.params.w_init, dtype=float)
-        self._build()
+        spec = {"params": self.params, "n_features": len(self.features)}
+        self._runner = RuntimeRunner(build_fb, spec, _engine.codeobj_class(self.engine))
+        self.net = self._runner.built.network
+        objs = self._runner.built.objects
+        self.steer_group, self.feat_group, self.choice_group = (
+            objs["steer"],
+            objs["features"],
+            objs["choice"],
+        )
+        self.s_fc = objs["feature_choice"]
+        self.steer_mon, self.choice_mon = (
+            self._runner.built.monitors["steer"],
+            self._runner.built.monitors["choice"],
+        )
 
     def __repr__(self) -> str:
         w = ", ".join(f"{n}={v:.2f}" for n, v in zip(self.features, self.weights, strict=True))
@@ -233,44 +329,6 @@ class FanShapedBody:
     def reset(self) -> None:
         """Back to neutral weights (what visual learning learned is forgotten)."""
         self.weights[:] = self.params.w_init
-
-    def _build(self) -> None:
-        p = self.params
-        ms, mV = b2.ms, b2.mV
-        cls = self._cls
-        clock = b2.Clock(p.dt_ms * ms, name="fb_clock")
-        self.steer_group = make_izhikevich_group(2, p.neuron, clock=clock, codeobj_class=cls, name="fb_steer")
-        self.steer_mon = b2.SpikeMonitor(self.steer_group, codeobj_class=cls, name="fb_steer_spikes")
-        n_obj, n_feat = p.max_objects, len(self.features)
-        ns = {"tau_syn": p.tau_syn_ms * ms, "tau_e": p.tau_elig_ms * ms}
-        self.feat_group = make_izhikevich_group(n_obj * n_feat, p.neuron, clock=clock, codeobj_class=cls,
-                                                name="fb_features")
-        syn_eqs = "dI_syn/dt = -I_syn/tau_syn : volt/second\n"
-        self.choice_group = make_izhikevich_group(n_obj, p.neuron, extra_equations=syn_eqs,
-                                                  extra_current="+ I_syn", clock=clock,
-                                                  codeobj_class=cls, name="fb_choice")
-        self.choice_group.namespace.update(ns)
-        self.s_fc = b2.Synapses(
-            self.feat_group, self.choice_group,
-            model="""w : volt/second
-            elig : 1
-            dapre/dt = -apre/tau_e : 1 (event-driven)
-            dapost/dt = -apost/tau_e : 1 (event-driven)
-            """,
-            on_pre="I_syn_post += w\napre += 1\nelig += apost",
-            on_post="apost += 1\nelig += apre",
-            clock=clock, codeobj_class=cls, namespace=ns, name="fb_feature_choice",
-        )
-        pre = np.arange(n_obj * n_feat)
-        self.s_fc.connect(i=pre, j=pre // n_feat)
-        self.s_cc = b2.Synapses(self.choice_group, self.choice_group, on_pre="I_syn_post -= w_lat",
-                                clock=clock, codeobj_class=cls,
-                                namespace={"w_lat": p.w_lateral * mV / ms}, name="fb_choice_choice")
-        self.s_cc.connect(condition="i != j")
-        self.choice_mon = b2.SpikeMonitor(self.choice_group, codeobj_class=cls, name="fb_choice_spikes")
-        self.net = b2.Network(self.steer_group, self.steer_mon, self.feat_group, self.choice_group,
-                              self.s_fc, self.s_cc, self.choice_mon)
-        self.net.store("init")
 
     # --- orientation control -----------------------------------------------------------
     def steering_currents(self, error_rad: float) -> tuple[float, float]:
@@ -297,15 +355,20 @@ class FanShapedBody:
             If either angle is not finite.
         """
         for name, v in (("target_bearing_rad", target_bearing_rad), ("heading_rad", heading_rad)):
-            if isinstance(v, bool) or not isinstance(v, int | float | np.floating) or not math.isfinite(v):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float | np.floating)
+                or not math.isfinite(v)
+            ):
                 raise ValueError(f"{name} must be a finite number of radians, got {name}={v!r}")
         p = self.params
         err = float(wrap_angle(float(target_bearing_rad) - float(heading_rad)))
         left, right = self.steering_currents(err)
-        self.net.restore("init")
-        self.steer_group.I = np.array([left, right]) * b2.mV / b2.ms
-        self.feat_group.I = 0 * b2.mV / b2.ms
-        _engine.run_network(self.net, p.steer_window_ms * b2.ms)
+        mV, ms = b2.mV, b2.ms
+        self._runner.run(
+            {"steer_I": np.array([left, right]) * mV / ms, "feature_I": 0 * mV / ms},
+            duration=p.steer_window_ms * ms,
+        )
         counts = np.bincount(np.asarray(self.steer_mon.i[:], dtype=int), minlength=2)
         diff = int(counts[0]) - int(counts[1])
         steps = int(np.sign(diff)) * min(abs(diff), p.max_turn_steps)
@@ -332,12 +395,15 @@ class FanShapedBody:
         drive[:n_obj] = f * p.feature_drive
         noise = np.zeros(p.max_objects)
         noise[:n_obj] = p.choice_noise * self.rng.standard_normal(n_obj)
-        self.net.restore("init")
-        self.steer_group.I = 0 * mV / ms
-        self.feat_group.I = drive.ravel() * mV / ms
-        self.choice_group.I = noise * mV / ms
-        self.s_fc.w = np.tile(self.weights, p.max_objects) * p.w_unit * mV / ms
-        _engine.run_network(self.net, p.choice_window_ms * ms)
+        self._runner.run(
+            {
+                "steer_I": 0 * mV / ms,
+                "feature_I": drive.ravel() * mV / ms,
+                "choice_I": noise * mV / ms,
+                "w": np.tile(self.weights, p.max_objects) * p.w_unit * mV / ms,
+            },
+            duration=p.choice_window_ms * ms,
+        )
         i = np.asarray(self.choice_mon.i[:], dtype=int)
         t = np.asarray(self.choice_mon.t[:] / ms, dtype=float)
         first = np.full(n_obj, np.nan)
@@ -379,5 +445,7 @@ class FanShapedBody:
         if choice.index is None:
             return self.weights.copy()
         e = np.minimum(choice.eligibility / p.elig_norm, 1.0)
-        self.weights = np.clip(self.weights + p.learning_rate * (reward - p.reward_baseline) * e, 0.0, p.w_max)
+        self.weights = np.clip(
+            self.weights + p.learning_rate * (reward - p.reward_baseline) * e, 0.0, p.w_max
+        )
         return self.weights.copy()

@@ -18,6 +18,7 @@ where D is the distance from the *second* position P2 to the target, in units of
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -59,10 +60,10 @@ def validate_angles(alpha: float, beta: float) -> tuple[float, float]:
     """
     out = []
     for name, value in (("alpha", alpha), ("beta", beta)):
-        try:
-            x = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} must be a number in radians, got {value!r}") from None
+        # Booleans and strings are not angles, though float() would take them.
+        if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+            raise ValueError(f"{name} must be a number in radians, got {name}={value!r}")
+        x = float(value)
         if not math.isfinite(x):
             raise ValueError(f"{name} must be finite, got {name}={x!r}")
         if not 0.0 < x < math.pi:

@@ -27,7 +27,10 @@ __all__ = [
     "write_json",
     "read_json",
     "write_csv",
+    "read_toml",
+    "write_toml",
     "ensure_out_dir",
+    "check_writable_file",
     "to_jsonable",
     "RowLog",
 ]
@@ -44,6 +47,8 @@ def ensure_out_dir(path: str | os.PathLike) -> Path:
     ValueError
         If the path exists and is not a folder, or cannot be created or written.
     """
+    if str(path) == "":
+        raise ValueError("out must name a folder, got an empty path ('')")
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise ValueError(f"out must be a folder, but {str(p)!r} is a file")
@@ -56,14 +61,48 @@ def ensure_out_dir(path: str | os.PathLike) -> Path:
     return p
 
 
+def check_writable_file(path: str | os.PathLike, *, what: str = "file") -> Path:
+    """Check, before any work, that a file can be written at ``path`` (its folder is created).
+
+    Raises
+    ------
+    ValueError
+        Naming the path and why it cannot be written.
+    """
+    p = Path(path)
+    if str(path) == "" or p.name == "":
+        raise ValueError(f"{what} must name a file, got {str(path)!r}")
+    if p.is_dir():
+        raise ValueError(f"{what} {str(p)!r} is a folder, not a file")
+    folder = ensure_out_dir(p.parent if str(p.parent) else ".")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".check", dir=folder)
+    except OSError as exc:
+        raise ValueError(f"cannot write {what} {str(p)!r}: {exc.strerror}") from None
+    os.close(fd)
+    os.unlink(tmp)
+    return p
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename.
+
+    The file gets the user's usual mode (0644 under a 022 umask), not the 0600 of a
+    temporary file.
+    """
     p = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
+            os.fchmod(fh.fileno(), 0o666 & ~_umask())
             os.fsync(fh.fileno())
         os.replace(tmp, p)
     except BaseException:
@@ -152,6 +191,46 @@ def write_csv(
     return atomic_write_text(path, buf.getvalue())
 
 
+def read_toml(path: str | os.PathLike) -> dict[str, Any]:
+    """Read a TOML file.
+
+    Raises
+    ------
+    ValueError
+        For a missing or unreadable file, or invalid TOML (with the line), naming the path.
+    """
+    import tomllib
+
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"cannot read {str(p)!r}: {exc.strerror}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{str(p)!r} is not valid TOML: {exc}") from None
+
+
+def write_toml(path: str | os.PathLike, data: Mapping[str, Any], *, header: str = "") -> Path:
+    """Write ``data`` (plain values, nested tables) as TOML, atomically, after ``header``
+    (comment lines)."""
+    import tomli_w
+
+    def clean(v: Any) -> Any:
+        if isinstance(v, Mapping):
+            return {str(k): clean(x) for k, x in v.items() if x is not None}
+        if isinstance(v, list | tuple):
+            return [clean(x) for x in v]
+        if isinstance(v, np.generic):
+            return v.item()
+        return v
+
+    body = tomli_w.dumps(clean(dict(data)))
+    lead = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
+    return atomic_write_text(path, lead + body)
+
+
 class RowLog:
     """A tidy CSV appended and flushed row by row, so an interrupted run keeps its rows.
 
@@ -183,6 +262,15 @@ class RowLog:
         self.rows.append(dict(row))
         if self._fh is not None:
             self._writer.writerow({c: to_jsonable(row.get(c)) for c in self.columns})
+            self._fh.flush()
+
+    def extend(self, rows) -> None:
+        """Record many rows, then flush them to disk once."""
+        for row in rows:
+            self.rows.append(dict(row))
+            if self._fh is not None:
+                self._writer.writerow({c: to_jsonable(row.get(c)) for c in self.columns})
+        if self._fh is not None:
             self._fh.flush()
 
     def close(self) -> None:

@@ -8,17 +8,17 @@ It knows nothing of robots: ``robot_bridge.loop`` feeds it angles and outcomes.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from cx_bodysize.geometry import validate_angles
 from cx_bodysize.io import read_json, write_json
-from cx_bodysize.neurons import IzhikevichParams
 from cx_bodysize.output import DecisionNeuron, DecisionParams
 from cx_bodysize.pb import ParallaxEstimate, ParallaxNetwork, ParallaxParams
 from cx_bodysize.plasticity import Outcome, PlasticityParams, classify, update_threshold
+from cx_bodysize.validation import from_dict, to_dict
 
 __all__ = ["Decision", "BodySizeModel", "DEFAULT_PB_PARAMS"]
 
@@ -70,12 +70,15 @@ class Decision:
         return self.fired or self.explore
 
 
-def _pb_from_dict(d: dict) -> ParallaxParams:
-    return ParallaxParams(**{**d, "neuron": IzhikevichParams(**d["neuron"])})
-
-
-def _decision_from_dict(d: dict) -> DecisionParams:
-    return DecisionParams(**{**d, "neuron": IzhikevichParams(**d["neuron"])})
+def _check_state(v_th, trials, context: str) -> None:
+    if (
+        isinstance(v_th, bool)
+        or not isinstance(v_th, int | float | np.floating)
+        or not math.isfinite(v_th)
+    ):
+        raise ValueError(f"{context}: v_th must be a finite number (mV), got v_th={v_th!r}")
+    if isinstance(trials, bool) or not isinstance(trials, int | np.integer) or trials < 0:
+        raise ValueError(f"{context}: trials must be an integer >= 0, got trials={trials!r}")
 
 
 class BodySizeModel:
@@ -159,13 +162,20 @@ class BodySizeModel:
         """The PB network with the decision neuron as its readout (built on first use)."""
         if self._net is None:
             self._net = ParallaxNetwork(
-                self.pb_params, engine=self._engine,
+                self.pb_params,
+                engine=self._engine,
                 readout=DecisionNeuron(self.decision_params),
             )
         return self._net
 
-    def decide(self, alpha: float, beta: float, *, explore: bool | None = None,
-               stop_early: bool | None = None) -> Decision:
+    def decide(
+        self,
+        alpha: float,
+        beta: float,
+        *,
+        explore: bool | None = None,
+        stop_early: bool | None = None,
+    ) -> Decision:
         """Decide whether a target seen at (alpha, beta) is reachable.
 
         Parameters
@@ -187,8 +197,13 @@ class BodySizeModel:
             explore = (not fired) and bool(self.rng.random() < self.plasticity.explore_prob)
         spikes = est.readout["spike_times_ms"][0]
         return Decision(
-            alpha=a, beta=b, k=est.k, winner=est.winner, fired=fired,
-            explore=bool(explore) and not fired, v_th=self.v_th,
+            alpha=a,
+            beta=b,
+            k=est.k,
+            winner=est.winner,
+            fired=fired,
+            explore=bool(explore) and not fired,
+            v_th=self.v_th,
             output_spikes=np.asarray(spikes if spikes is not None else [], dtype=float),
             estimate=est,
         )
@@ -236,7 +251,9 @@ class BodySizeModel:
         ndarray of bool, shape (n,)
         """
         v = self.v_th if v_th is None else float(v_th)
-        return np.asarray(self.network.run_batch(alphas, betas, v_th=v).readout["fired"], dtype=bool)
+        return np.asarray(
+            self.network.run_batch(alphas, betas, v_th=v).readout["fired"], dtype=bool
+        )
 
     def boundary_k(self, v_th: float | None = None, alpha: float = math.radians(45.0)) -> float:
         """The decision boundary in k = D/E: midway between the last firing and first silent k.
@@ -261,8 +278,14 @@ class BodySizeModel:
 
     def copy(self) -> BodySizeModel:
         """An independent copy (V_th, trials, RNG state); the built network is shared."""
-        new = BodySizeModel(self.pb_params, self.decision_params, self.plasticity,
-                            engine=self._engine, network=self._net, stop_early=self.stop_early)
+        new = BodySizeModel(
+            self.pb_params,
+            self.decision_params,
+            self.plasticity,
+            engine=self._engine,
+            network=self._net,
+            stop_early=self.stop_early,
+        )
         new.v_th, new.trials = self.v_th, self.trials
         new.rng.bit_generator.state = self.rng.bit_generator.state
         return new
@@ -273,14 +296,22 @@ class BodySizeModel:
         return {
             "v_th": self.v_th,
             "trials": self.trials,
-            "pb_params": asdict(self.pb_params),
-            "decision_params": asdict(self.decision_params),
-            "plasticity": asdict(self.plasticity),
+            "pb_params": to_dict(self.pb_params),
+            "decision_params": to_dict(self.decision_params),
+            "plasticity": to_dict(self.plasticity),
             "rng_state": self.rng.bit_generator.state,
         }
 
     def save(self, path: str | Path) -> Path:
-        """Write the model as JSON (schema-tagged), atomically."""
+        """Write the model as JSON (schema-tagged), atomically.
+
+        Raises
+        ------
+        ValueError
+            If V_th is not finite or the trial count is not a whole number >= 0 (such a
+            file could not be loaded again); nothing is written then.
+        """
+        _check_state(self.v_th, self.trials, f"cannot save {self!r}")
         return write_json(path, self.to_dict(), kind=_KIND)
 
     @classmethod
@@ -293,23 +324,21 @@ class BodySizeModel:
             For a missing, corrupt or foreign file, or invalid contents, naming what is wrong.
         """
         data = read_json(path, kind=_KIND)
+        where = str(path)
         try:
             model = cls(
-                _pb_from_dict(data["pb_params"]),
-                _decision_from_dict(data["decision_params"]),
-                PlasticityParams(**data["plasticity"]),
+                from_dict(ParallaxParams, data["pb_params"], source=where, prefix="pb_params."),
+                from_dict(
+                    DecisionParams, data["decision_params"], source=where, prefix="decision_params."
+                ),
+                from_dict(PlasticityParams, data["plasticity"], source=where, prefix="plasticity."),
                 engine=engine,
             )
             v_th = data["v_th"]
             trials = data["trials"]
         except KeyError as exc:
-            raise ValueError(f"{str(path)!r} lacks the field {exc.args[0]!r}") from None
-        except TypeError as exc:
-            raise ValueError(f"{str(path)!r} has invalid parameters: {exc}") from None
-        if isinstance(v_th, bool) or not isinstance(v_th, int | float) or not math.isfinite(v_th):
-            raise ValueError(f"{str(path)!r} has an invalid v_th={v_th!r}")
-        if isinstance(trials, bool) or not isinstance(trials, int) or trials < 0:
-            raise ValueError(f"{str(path)!r} has an invalid trials={trials!r}")
+            raise ValueError(f"{where!r} lacks the field {exc.args[0]!r}") from None
+        _check_state(v_th, trials, f"{where!r} has an invalid state")
         model.v_th = float(v_th)
         model.trials = trials
         state = data.get("rng_state")

@@ -18,7 +18,6 @@ compare neighbours.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,6 +26,7 @@ import brian2 as b2
 import numpy as np
 
 from cx_bodysize import engine as _engine
+from cx_bodysize.validation import Validated, param
 
 __all__ = [
     "IzhikevichParams",
@@ -41,7 +41,7 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class IzhikevichParams:
+class IzhikevichParams(Validated):
     """Parameters of one Izhikevich neuron type.
 
     Attributes
@@ -70,32 +70,22 @@ class IzhikevichParams:
         The preset's name (``"class_1"``, ``"class_2"``), used to find its protocol.
     """
 
-    a: float
-    b: float
-    c_mV: float
-    d: float
-    v0_mV: float
+    a: float = param(gt=0)
+    b: float = param()
+    c_mV: float = param()
+    d: float = param()
+    v0_mV: float = param()
     bias: float = 0.0
-    p2: float = 0.04
+    p2: float = param(0.04, gt=0)
     p1: float = 5.0
     p0: float = 140.0
     v_peak_mV: float = 30.0
     name: str = "izhikevich"
 
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            if f.name == "name":
-                continue
-            value = getattr(self, f.name)
-            if not isinstance(value, int | float) or not math.isfinite(value):
-                raise ValueError(f"IzhikevichParams.{f.name} must be a finite number, got {value!r}")
-        if self.a <= 0:
-            raise ValueError(f"IzhikevichParams.a must be > 0 (1/ms), got a={self.a!r}")
-        if self.p2 <= 0:
-            raise ValueError(f"IzhikevichParams.p2 must be > 0, got p2={self.p2!r}")
+    def _check(self) -> None:
         if self.c_mV >= self.v_peak_mV:
-            raise ValueError(
-                f"IzhikevichParams.c_mV must be below v_peak_mV={self.v_peak_mV!r}, got {self.c_mV!r}"
+            raise self.fail(
+                f"needs c_mV below v_peak_mV={self.v_peak_mV!r}, got c_mV={self.c_mV!r}"
             )
 
     @property
@@ -109,9 +99,7 @@ class_1 = IzhikevichParams(
     a=0.02, b=-0.1, c_mV=-55.0, d=6.0, v0_mV=-60.0, bias=0.0, p1=4.1, p0=108.0, name="class_1"
 )
 #: Class 2 excitable [Izhikevich 2004, Fig. 1H]: starts firing at a non-zero rate.
-class_2 = IzhikevichParams(
-    a=0.2, b=0.26, c_mV=-65.0, d=0.0, v0_mV=-64.0, bias=-0.5, name="class_2"
-)
+class_2 = IzhikevichParams(a=0.2, b=0.26, c_mV=-65.0, d=0.0, v0_mV=-64.0, bias=-0.5, name="class_2")
 #: The presets by name, for ``preset="class_1"`` or ``"class_2"``.
 PRESETS: dict[str, IzhikevichParams] = {"class_1": class_1, "class_2": class_2}
 
@@ -128,7 +116,10 @@ def _resolve(preset: IzhikevichParams | str) -> IzhikevichParams:
 
 
 def izhikevich_equations(
-    extra_current: str = "", *, clamp_when_refractory: bool = False, shared: bool = False,
+    extra_current: str = "",
+    *,
+    clamp_when_refractory: bool = False,
+    shared: bool = False,
     once: bool = False,
 ) -> str:
     """Brian2 equations of the Izhikevich model, with units.
@@ -260,7 +251,9 @@ def make_izhikevich_group(
     group = b2.NeuronGroup(
         int(n),
         izhikevich_equations(
-            extra_current, clamp_when_refractory=refractory is not None, shared=shared_params,
+            extra_current,
+            clamp_when_refractory=refractory is not None,
+            shared=shared_params,
             once=once,
         )
         + extra_equations,

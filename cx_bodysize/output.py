@@ -25,17 +25,35 @@ With V_th = 0 (the paper's initial value) the farthest winner still gets
 from __future__ import annotations
 
 import logging
-import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import brian2 as b2
 import numpy as np
 
 from cx_bodysize.neurons import IzhikevichParams, class_2, make_izhikevich_group
+from cx_bodysize.validation import Validated, from_dict, param, to_dict
 
 __all__ = ["DecisionParams", "DecisionNeuron"]
 
 _DRIVE_CODE = "I_D_post = clip(w_drive, I_D_post, inf*mV/ms)"
+
+
+def _real_array(name: str, value) -> np.ndarray:
+    """``value`` as a float array; ValueError for non-real or non-finite values."""
+    try:
+        v = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{name} must be real and finite (mV), got {name}={value!r}: {exc}"
+        ) from None
+    if v.dtype == bool or not (
+        np.issubdtype(v.dtype, np.integer) or np.issubdtype(v.dtype, np.floating)
+    ):
+        raise ValueError(f"{name} must be real and finite (mV), got {name}={value!r}")
+    v = v.astype(float)
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be finite (mV), got {name}={value!r}")
+    return v
 
 
 class _MaxIsOrderFree(logging.Filter):
@@ -53,7 +71,7 @@ logging.getLogger("brian2.codegen.generators.base").addFilter(_MaxIsOrderFree())
 
 
 @dataclass(frozen=True)
-class DecisionParams:
+class DecisionParams(Validated):
     """Parameters of the decision neuron.
 
     Attributes
@@ -69,20 +87,10 @@ class DecisionParams:
         The neuron type (class 2, as the PB layers).
     """
 
-    g_A: float = 1.0  # 1/ms, the paper's g_A
-    g_D: float = 4.0  # mV/ms
-    drive_offset: float = 1.0  # mV/ms
+    g_A: float = param(1.0, gt=0)  # 1/ms, the paper's g_A
+    g_D: float = param(4.0, gt=0)  # mV/ms
+    drive_offset: float = param(1.0, gt=0)  # mV/ms
     neuron: IzhikevichParams = field(default=class_2)
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            if f.name == "neuron":
-                continue
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"DecisionParams.{f.name} must be a finite number > 0, got {v!r}")
-        if not isinstance(self.neuron, IzhikevichParams):
-            raise ValueError(f"DecisionParams.neuron must be IzhikevichParams, got {self.neuron!r}")
 
     def drive(self, winner: np.ndarray | int, n: int) -> np.ndarray:
         """I_D in mV/ms for 0-based winner indices of an N-neuron layer 2."""
@@ -101,17 +109,30 @@ class DecisionNeuron:
     """A readout for :class:`~cx_bodysize.pb.ParallaxNetwork`: one decision neuron per estimate.
 
     Its per-run input is ``v_th`` (mV), scalar or one value per estimate (:meth:`inputs`).
-    The group's shared ``stop_enabled`` (0 or 1) tells a compiled single run whether to end
-    at the neuron's first spike (:class:`~cx_bodysize.pb.ParallaxNetwork`, ``stop_early``).
-    It reports
-    ``fired`` (bool), ``n_spikes`` and ``first_spike_ms`` per estimate, and for small
-    batches (under 64) each estimate's spike times in ms (``spike_times_ms``, else None).
+    It reports ``fired`` (bool), ``n_spikes`` and ``first_spike_ms`` per estimate, and for
+    small batches (under 64) each estimate's spike times in ms (``spike_times_ms``, else
+    None). It has a spec (:meth:`to_spec`), so the compiled engine builds it.
     """
+
+    #: The decision group's per-run variables.
+    input_variables = ("V_th",)
 
     def __init__(self, params: DecisionParams | None = None) -> None:
         self.params = DecisionParams() if params is None else params
         if not isinstance(self.params, DecisionParams):
             raise ValueError(f"params must be DecisionParams, got {params!r}")
+
+    def __repr__(self) -> str:
+        return f"DecisionNeuron({self.params!r})"
+
+    def to_spec(self) -> dict:
+        """This readout as plain data, for compiled builds (:meth:`from_spec` reads it back)."""
+        return {"factory": "cx_bodysize.output:DecisionNeuron", "params": to_dict(self.params)}
+
+    @classmethod
+    def from_spec(cls, spec: dict) -> DecisionNeuron:
+        """The readout of :meth:`to_spec`."""
+        return cls(from_dict(DecisionParams, spec["params"]))
 
     def build(self, pb_params, layer2, clock, codeobj_class, batch: int) -> _State:
         """Create one decision neuron per estimate and its synapses from layer 2.
@@ -128,8 +149,14 @@ class DecisionNeuron:
         stop_enabled : 1 (shared)
         """
         group = make_izhikevich_group(
-            batch, p.neuron, extra_equations=eqs, extra_current="+ I_D + I_A",
-            clock=clock, codeobj_class=codeobj_class, name="decision", shared_params=True,
+            batch,
+            p.neuron,
+            extra_equations=eqs,
+            extra_current="+ I_D + I_A",
+            clock=clock,
+            codeobj_class=codeobj_class,
+            name="decision",
+            shared_params=True,
         )
         group.namespace["g_A"] = p.g_A / ms
         # Each layer-2 neuron of an estimate projects to that estimate's decision neuron;
@@ -137,8 +164,13 @@ class DecisionNeuron:
         # current proportional to the index"). The larger drive wins if two layer-2 neurons
         # fire in one step, whatever the order of execution.
         syn = b2.Synapses(
-            layer2, group, model="w_drive : volt/second", on_pre=_DRIVE_CODE,
-            clock=clock, codeobj_class=codeobj_class, name="pb_to_decision",
+            layer2,
+            group,
+            model="w_drive : volt/second",
+            on_pre=_DRIVE_CODE,
+            clock=clock,
+            codeobj_class=codeobj_class,
+            name="pb_to_decision",
         )
         pre = np.arange(n * batch)
         syn.connect(i=pre, j=pre // n)
@@ -146,11 +178,13 @@ class DecisionNeuron:
         mon = b2.SpikeMonitor(group, codeobj_class=codeobj_class, name="decision_spikes")
         return _State([group, syn, mon], group, mon)
 
-    def inputs(self, v_th=0.0) -> dict:
+    def inputs(self, batch: int | None = None, v_th=0.0) -> dict:
         """The per-run variables of the decision group, in SI base units.
 
         Parameters
         ----------
+        batch : int, optional
+            Estimates in the run (``v_th`` is broadcast to it); None only checks ``v_th``.
         v_th : float or array_like of float, mV
             V_th of every estimate, or one value per estimate.
 
@@ -158,11 +192,33 @@ class DecisionNeuron:
         -------
         dict
             ``{"V_th": values in volt}``.
+
+        Raises
+        ------
+        ValueError
+            If ``v_th`` is not real and finite, or does not fit the batch.
         """
-        v = np.asarray(v_th, dtype=float)
-        if not np.all(np.isfinite(v)):
-            raise ValueError(f"v_th must be finite, got v_th={v_th!r}")
+        v = _real_array("v_th", v_th)
+        if batch is not None:
+            try:
+                v = np.broadcast_to(v, (batch,))
+            except ValueError:
+                raise ValueError(
+                    f"v_th must be a scalar or one value per estimate ({batch}), "
+                    f"got shape {v.shape}"
+                ) from None
         return {"V_th": v * 1e-3}
+
+    @staticmethod
+    def per_case_inputs(total: int, v_th=0.0) -> dict:
+        """``v_th`` (mV) as one value per case, shape (total,), for chunked batches."""
+        v = _real_array("v_th", v_th)
+        try:
+            return {"v_th": np.broadcast_to(v, (total,))}
+        except ValueError:
+            raise ValueError(
+                f"v_th must be a scalar or one value per estimate ({total}), got shape {v.shape}"
+            ) from None
 
     @staticmethod
     def collect_spikes(i: np.ndarray, t: np.ndarray, batch: int) -> dict:

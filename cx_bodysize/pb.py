@@ -25,18 +25,22 @@ See ``docs/model.md`` for how the paper's relative weights map onto currents, an
 
 from __future__ import annotations
 
+import importlib
 import logging
 import math
 from collections import OrderedDict
-from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 
 import brian2 as b2
 import numpy as np
 
 from cx_bodysize import engine as _engine
+from cx_bodysize.engine.batching import equal_chunks, parallel_map, plan_chunks
+from cx_bodysize.engine.network import Built
 from cx_bodysize.geometry import parallax_ratio, validate_angles
 from cx_bodysize.neurons import IzhikevichParams, class_2, make_izhikevich_group
+from cx_bodysize.validation import Validated, from_dict, param, to_dict
 
 _log = logging.getLogger(__name__)
 
@@ -50,7 +54,7 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class ParallaxParams:
+class ParallaxParams(Validated):
     """Parameters of the parallax distance network.
 
     The paper fixes N, the gains and the relative weights; the current scales are ours,
@@ -93,51 +97,34 @@ class ParallaxParams:
         Neuron type of both layers (the paper: Izhikevich class II).
     """
 
-    n: int = 90  # N
-    gain_offset: float = 1.0  # G_1
-    gain_step: float = 0.05  # G_{i+1} - G_i
-    w_exc: float = 2.0  # W_exc
-    w_inh: float = -1.0  # W_inh
-    w_inh_last: float = -3.0  # W_inh on the last layer-2 neuron
-    w_lateral: float = -1.0  # layer-2 mutual inhibition
-    input_scale: float = 100.0  # mV/ms per unit gain
+    n: int = param(90, ge=3)  # N
+    gain_offset: float = param(1.0, gt=0)  # G_1
+    gain_step: float = param(0.05, gt=0)  # G_{i+1} - G_i
+    w_exc: float = param(2.0, gt=0)  # W_exc
+    w_inh: float = param(-1.0, le=0)  # W_inh
+    w_inh_last: float = param(-3.0, le=0)  # W_inh on the last layer-2 neuron
+    w_lateral: float = param(-1.0, le=0)  # layer-2 mutual inhibition
+    input_scale: float = param(100.0, gt=0)  # mV/ms per unit gain
     layer1_offset: float = 0.25  # mV/ms
-    weight_unit: float = 1.0  # mV/ms per unit weight
-    tau_syn_ms: float = 100.0  # ms
-    tau_in_ms: float = 1.0  # ms
-    t1_ms: float = 2.0  # ms
-    t2_ms: float = 4.0  # ms
-    window_ms: float = 50.0  # ms
-    dt_ms: float = 0.1  # ms
+    weight_unit: float = param(1.0, gt=0)  # mV/ms per unit weight
+    tau_syn_ms: float = param(100.0, gt=0)  # ms
+    tau_in_ms: float = param(1.0, gt=0)  # ms
+    t1_ms: float = param(2.0, ge=0)  # ms
+    t2_ms: float = param(4.0, ge=0)  # ms
+    window_ms: float = param(50.0, gt=0)  # ms
+    dt_ms: float = param(0.1, gt=0)  # ms
     neuron: IzhikevichParams = field(default=class_2)
 
-    def __post_init__(self) -> None:
-        if isinstance(self.n, bool) or not isinstance(self.n, int | np.integer) or self.n < 3:
-            raise ValueError(f"ParallaxParams.n must be an integer >= 3, got n={self.n!r}")
-        for f in fields(self):
-            if f.name in ("n", "neuron"):
-                continue
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise ValueError(f"ParallaxParams.{f.name} must be a finite number, got {value!r}")
-        for name in ("gain_offset", "gain_step", "input_scale", "weight_unit", "tau_syn_ms",
-                     "tau_in_ms", "window_ms", "dt_ms"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"ParallaxParams.{name} must be > 0, got {getattr(self, name)!r}")
-        if self.w_exc <= 0:
-            raise ValueError(f"ParallaxParams.w_exc must be > 0 (excitatory), got {self.w_exc!r}")
-        for name in ("w_inh", "w_inh_last", "w_lateral"):
-            if getattr(self, name) > 0:
-                raise ValueError(f"ParallaxParams.{name} must be <= 0 (inhibitory), got {getattr(self, name)!r}")
-        if not 0 <= self.t1_ms <= self.t2_ms < self.window_ms:
-            raise ValueError(
-                "ParallaxParams needs 0 <= t1_ms <= t2_ms < window_ms, got "
+    def _check(self) -> None:
+        if not self.t1_ms <= self.t2_ms < self.window_ms:
+            raise self.fail(
+                "needs 0 <= t1_ms <= t2_ms < window_ms, got "
                 f"t1_ms={self.t1_ms!r}, t2_ms={self.t2_ms!r}, window_ms={self.window_ms!r}"
             )
         if self.dt_ms > self.tau_in_ms:
-            raise ValueError(f"ParallaxParams.dt_ms={self.dt_ms!r} exceeds tau_in_ms={self.tau_in_ms!r}")
-        if not isinstance(self.neuron, IzhikevichParams):
-            raise ValueError(f"ParallaxParams.neuron must be IzhikevichParams, got {self.neuron!r}")
+            raise self.fail(
+                f"needs dt_ms <= tau_in_ms, got dt_ms={self.dt_ms!r}, tau_in_ms={self.tau_in_ms!r}"
+            )
 
     @property
     def gains(self) -> np.ndarray:
@@ -247,19 +234,44 @@ class ParallaxBatch:
         return np.isfinite(self.k)
 
 
-def validate_angle_arrays(alphas: Sequence[float], betas: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+def _angle_array(name: str, values) -> np.ndarray:
+    if isinstance(values, str | bytes | dict) or (
+        not hasattr(values, "__len__") and not np.isscalar(values)
+    ):
+        raise ValueError(
+            f"{name} must be an array_like of angles in rad, got {type(values).__name__} {values!r}"
+        )
+    try:
+        x = np.asarray(values)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be an array_like of angles in rad: {exc}") from None
+    if x.dtype == bool or not (
+        np.issubdtype(x.dtype, np.integer) or np.issubdtype(x.dtype, np.floating)
+    ):
+        raise ValueError(f"{name} must hold real numbers (rad), got an array of {x.dtype}")
+    if x.ndim > 1:
+        raise ValueError(f"{name} must be one-dimensional, got shape {x.shape}")
+    return np.atleast_1d(x.astype(float))
+
+
+def validate_angle_arrays(
+    alphas: Sequence[float], betas: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray]:
     """Check arrays of parallax angles; ValueError names the first bad element.
 
-    ``alphas`` and ``betas`` are array_like of float in rad, one length; returned as
-    flat float arrays.
+    ``alphas`` and ``betas`` are array_like of real numbers in rad, one-dimensional, of one
+    length; returned as float arrays. Booleans, complex numbers, strings, dicts,
+    generators and arrays of other shapes are refused.
     """
-    a = np.asarray(alphas, dtype=float).ravel()
-    b = np.asarray(betas, dtype=float).ravel()
+    a = _angle_array("alphas", alphas)
+    b = _angle_array("betas", betas)
     if a.shape != b.shape:
         raise ValueError(f"alphas and betas must have one length, got {a.size} and {b.size}")
     if a.size == 0:
         raise ValueError("alphas and betas are empty")
-    bad = ~(np.isfinite(a) & np.isfinite(b) & (a > 0) & (a < np.pi) & (b > 0) & (b < np.pi) & (b > a))
+    bad = ~(
+        np.isfinite(a) & np.isfinite(b) & (a > 0) & (a < np.pi) & (b > 0) & (b < np.pi) & (b > a)
+    )
     if bad.any():
         i = int(np.argmax(bad))
         try:
@@ -269,7 +281,9 @@ def validate_angle_arrays(alphas: Sequence[float], betas: Sequence[float]) -> tu
     return a, b
 
 
-def afferent_gains(gains: np.ndarray, alphas: np.ndarray, betas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def afferent_gains(
+    gains: np.ndarray, alphas: np.ndarray, betas: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Layer 1's input gains for a batch: sin(alpha) and G_i sin(beta - alpha), shape (batch*N,)."""
     return (
         np.repeat(np.sin(alphas), len(gains)),
@@ -312,22 +326,41 @@ class _Objects:
         # below the boundary, which layer 2 compares between neighbours. All neurons of a
         # layer are one type, so their parameters are shared (one value per group).
         self.l1 = make_izhikevich_group(
-            n * batch, p.neuron, extra_equations=l1_eqs, extra_current="+ I_vis",
-            clock=clock, codeobj_class=cls, name="pb_layer1", shared_params=True, once=True,
+            n * batch,
+            p.neuron,
+            extra_equations=l1_eqs,
+            extra_current="+ I_vis",
+            clock=clock,
+            codeobj_class=cls,
+            name="pb_layer1",
+            shared_params=True,
+            once=True,
         )
         self.l1.namespace.update(namespace)
         self.l1.I_bias = (p.neuron.bias + p.layer1_offset) * mV / ms
         l2_eqs = "dI_syn/dt = -I_syn/tau_syn : volt/second\n"
         self.l2 = make_izhikevich_group(
-            n * batch, p.neuron, extra_equations=l2_eqs, extra_current="+ I_syn",
-            clock=clock, codeobj_class=cls, name="pb_layer2", shared_params=True,
+            n * batch,
+            p.neuron,
+            extra_equations=l2_eqs,
+            extra_current="+ I_syn",
+            clock=clock,
+            codeobj_class=cls,
+            name="pb_layer2",
+            shared_params=True,
         )
         self.l2.namespace.update(namespace)
         offsets = (np.arange(batch) * n)[:, None]
         pre, post, w = connectivity(p)
         self.s12 = b2.Synapses(
-            self.l1, self.l2, model="w : 1", on_pre="I_syn_post += w*weight_unit",
-            clock=clock, codeobj_class=cls, namespace=namespace, name="pb_l1_l2",
+            self.l1,
+            self.l2,
+            model="w : 1",
+            on_pre="I_syn_post += w*weight_unit",
+            clock=clock,
+            codeobj_class=cls,
+            namespace=namespace,
+            name="pb_l1_l2",
         )
         self.s12.connect(i=(offsets + pre).ravel(), j=(offsets + post).ravel())
         self.s12.w = np.tile(w, batch)
@@ -335,8 +368,14 @@ class _Objects:
         lat_pre = np.concatenate([j, j + 1])
         lat_post = np.concatenate([j + 1, j])
         self.s22 = b2.Synapses(
-            self.l2, self.l2, model="w : 1", on_pre="I_syn_post += w*weight_unit",
-            clock=clock, codeobj_class=cls, namespace=namespace, name="pb_l2_l2",
+            self.l2,
+            self.l2,
+            model="w : 1",
+            on_pre="I_syn_post += w*weight_unit",
+            clock=clock,
+            codeobj_class=cls,
+            namespace=namespace,
+            name="pb_l2_l2",
         )
         self.s22.connect(i=(offsets + lat_pre).ravel(), j=(offsets + lat_post).ravel())
         self.s22.w = p.w_lateral
@@ -356,68 +395,60 @@ class _Objects:
         self.duration = p.window_ms * ms
         self.gains = p.gains
 
-    def inputs(self, alphas: np.ndarray, betas: np.ndarray, readout_inputs: dict | None) -> dict:
-        """The per-run values, by ``(group, variable)``: plain floats in SI base units."""
-        g_inh, g_exc = afferent_gains(self.gains, alphas, betas)
-        values = {(self.l1, "g_inh"): g_inh, (self.l1, "g_exc"): g_exc}
-        if self.readout is not None:
-            group = self.readout_state.group
-            for name, v in self.readout.inputs(**(readout_inputs or {})).items():
-                values[(group, name)] = np.broadcast_to(np.asarray(v, dtype=float), (self.batch,))
-        return values
+
+#: The PB network's builder, for :func:`cx_bodysize.engine.runner`.
+BUILDER = "cx_bodysize.pb:build_network"
 
 
-class _RuntimeBuilt:
-    """One PB network on Brian2's runtime, built once and reset with store()/restore()."""
-
-    def __init__(self, params: ParallaxParams, batch: int, cls: type, readout=None) -> None:
-        self.objects = o = _Objects(params, batch, cls, readout)
-        self.batch = batch
-        self.readout = readout
-        self.stop_early = False
-        if batch == 1 and readout is not None:
-            monitor = o.readout_state.monitor
-            net = o.net
-
-            # Checked every millisecond of network time: with stop_early, the run ends at
-            # the end of the step in which the readout neuron has fired.
-            def _stop_when_decided():
-                if self.stop_early and monitor.num_spikes:
-                    net.stop()
-
-            o.net.add(b2.NetworkOperation(
-                _stop_when_decided, clock=b2.Clock(1 * b2.ms, name="pb_stop_clock"), name="pb_stop",
-            ))
-        o.net.store("init")
-
-    def run(self, alphas: np.ndarray, betas: np.ndarray, readout_inputs: dict | None = None,
-            stop_early: bool = False) -> dict:
-        """Reset and run one decision window for ``batch`` estimates (already validated).
-
-        Returns (indices, times in ms) of the spikes of ``"pb_spikes2"``, with a readout
-        ``"readout"``, and for single estimates ``"pb_spikes1"``.
-        """
-        o = self.objects
-        o.net.restore("init")
-        self.stop_early = stop_early
-        for (group, name), values in o.inputs(alphas, betas, readout_inputs).items():
-            group.variables[name].set_value(values)
-        _engine.run_network(o.net, o.duration)
-        monitors = {"pb_spikes2": o.m2}
-        if o.m1 is not None:
-            monitors["pb_spikes1"] = o.m1
-        if self.readout is not None:
-            monitors["readout"] = o.readout_state.monitor
-        return {
-            key: (np.asarray(m.i[:], dtype=int), np.asarray(m.t_[:], dtype=float) * 1e3)
-            for key, m in monitors.items()
-        }
+def _readout_from_spec(spec):
+    """A readout from its spec (``{"factory": "pkg.module:Class", "params": {...}}``), or the
+    readout object itself (runtime only)."""
+    if spec is None or not isinstance(spec, Mapping):
+        return spec
+    module, name = spec["factory"].split(":")
+    cls = getattr(importlib.import_module(module), name)  # a registry by name, not an import
+    return cls.from_spec(spec)
 
 
-def _standalone_built(params, batch, readout):
-    from cx_bodysize import standalone
+def build_network(spec: Mapping, codeobj_class: type | None) -> Built:
+    """Builder of the PB network (and its readout) for the engine.
 
-    return standalone.PBProject.get(params, batch, readout)
+    Parameters
+    ----------
+    spec : mapping
+        ``params`` (a :class:`ParallaxParams` as a dict, or the object), ``batch`` (copies
+        of the network, one per estimate) and ``readout`` (None, a readout's spec from its
+        ``to_spec()``, or, on the runtime only, the readout object).
+    codeobj_class : type or None
+        Brian2 code-object class (None: the device's default).
+
+    Returns
+    -------
+    Built
+        Inputs ``g_inh`` and ``g_exc`` (layer 1's afferent gains, sin(alpha) and
+        G_i sin(beta - alpha), one per neuron and estimate) and the readout's; monitors
+        ``pb_spikes2`` (layer 2), ``pb_spikes1`` (layer 1, single estimates only) and
+        ``readout``; a single estimate with a readout may stop at the readout's first spike.
+    """
+    raw = spec["params"]
+    params = raw if isinstance(raw, ParallaxParams) else from_dict(ParallaxParams, raw)
+    batch = int(spec["batch"])
+    readout = _readout_from_spec(spec.get("readout"))
+    o = _Objects(params, batch, codeobj_class, readout)
+    inputs = {"g_inh": (o.l1, "g_inh"), "g_exc": (o.l1, "g_exc")}
+    monitors = {"pb_spikes2": o.m2}
+    if o.m1 is not None:
+        monitors["pb_spikes1"] = o.m1
+    stop_on = None
+    if readout is not None:
+        group = o.readout_state.group
+        inputs.update({name: (group, name) for name in readout.input_variables})
+        monitors["readout"] = o.readout_state.monitor
+        stop_on = "readout" if batch == 1 else None
+    objects = {"layer1": o.l1, "layer2": o.l2, "l1_l2": o.s12, "l2_l2": o.s22, "clock": o.clock}
+    if readout is not None:
+        objects["readout"] = o.readout_state.group
+    return Built(o.net, o.duration, inputs, monitors, stop_on, objects)
 
 
 def _first_spikes(indices: np.ndarray, times_ms: np.ndarray, n: int, batch: int):
@@ -447,7 +478,7 @@ class ParallaxNetwork:
         Network parameters; the defaults are the paper's (N = 90, G_i = 0.05 (i-1) + 1).
     engine : {"auto", "standalone", "runtime", "numpy", "cython"}, optional
         How Brian2 runs it (:mod:`cx_bodysize.engine`). ``"standalone"`` compiles the
-        network once per batch size (:data:`cx_bodysize.standalone.SIZES`) into a cache
+        network once per batch size (:data:`cx_bodysize.engine.batching.SIZES`) into a cache
         shared by all processes; the runtime engines build it once per batch size in this
         process and reset it with ``store()``/``restore()``.
     max_chunk : int
@@ -457,17 +488,17 @@ class ParallaxNetwork:
         A circuit driven by layer 2 and simulated in the same run, such as the decision
         neuron of :mod:`cx_bodysize.output`. It provides ``build(params, layer2, clock,
         codeobj_class, batch)`` returning a state with ``objects``, ``group`` and
-        ``monitor`` (a SpikeMonitor of ``group``), ``inputs(**inputs)`` giving the values
-        of ``group``'s per-run variables (in SI base units), and ``collect_spikes(i, t_ms,
-        batch) -> dict`` of per-estimate arrays. The standalone engine compiles the
-        readouts it knows (:class:`~cx_bodysize.output.DecisionNeuron`); with another
-        readout the network runs on the runtime.
+        ``monitor`` (a SpikeMonitor of ``group``), ``input_variables`` (the names of
+        ``group``'s per-run variables), ``inputs(**inputs)`` giving their values (in SI
+        base units), and ``collect_spikes(i, t_ms, batch) -> dict`` of per-estimate arrays.
+        A readout with ``to_spec()`` (and the class method ``from_spec``) can be compiled;
+        another runs on the runtime.
     stop_early : bool
         The default of :meth:`estimate`'s ``stop_early``.
 
     Notes
     -----
-    Brian2's global preferences, device and clock are never changed: standalone builds
+    Brian2's global preferences, device and clock are never changed: compiled builds
     happen in a child process.
 
     Examples
@@ -498,35 +529,64 @@ class ParallaxNetwork:
         if not isinstance(stop_early, bool):
             raise ValueError(f"stop_early must be True or False, got stop_early={stop_early!r}")
         self.engine = _engine.resolve_engine(engine)
-        if self.engine == "standalone":
-            from cx_bodysize import standalone
-
-            if not standalone.supports(readout):
-                _log.info("no compiled form of readout %r: the PB network runs on the runtime", readout)
-                self.engine = _engine.runtime_engine("runtime")
-        self.max_chunk = max_chunk
         self.readout = readout
+        self._readout_spec = readout
+        if readout is not None and hasattr(readout, "to_spec"):
+            self._readout_spec = readout.to_spec()
+        if self.engine == "standalone" and not _compiled_spec(self._spec(1)):
+            _log.info("no compiled form of readout %r: the PB network runs on the runtime", readout)
+            self.engine = _engine.runtime_engine("runtime")
+        self.max_chunk = max_chunk
         self.stop_early = stop_early
-        self._cls = _engine.codeobj_class(self.engine)
-        self._built: OrderedDict[int, object] = OrderedDict()
+        self._runners: OrderedDict[int, object] = OrderedDict()
 
     def __repr__(self) -> str:
         p = self.params
         return f"ParallaxNetwork(N={p.n}, k in [{p.k_min:g}, {p.k_max:g}], engine={self.engine!r})"
 
+    def _spec(self, batch: int) -> dict:
+        return {"params": to_dict(self.params), "batch": int(batch), "readout": self._readout_spec}
+
     def _network(self, batch: int):
-        built = self._built.get(batch)
-        if built is None:
-            if self.engine == "standalone":
-                built = _standalone_built(self.params, batch, self.readout)
-            else:
-                built = _RuntimeBuilt(self.params, batch, self._cls, self.readout)
-            self._built[batch] = built
-            while len(self._built) > self._CACHE_SIZE:
-                self._built.popitem(last=False)
+        runner = self._runners.get(batch)
+        if runner is None:
+            runner = _engine.runner(BUILDER, self._spec(batch), self.engine)
+            self._runners[batch] = runner
+            while len(self._runners) > self._CACHE_SIZE:
+                self._runners.popitem(last=False)
         else:
-            self._built.move_to_end(batch)
-        return built
+            self._runners.move_to_end(batch)
+        return runner
+
+    def brian_objects(self) -> dict:
+        """The Brian2 objects of a single-estimate network on the runtime, by name.
+
+        ``network`` (the ``brian2.Network``), ``layer1``, ``layer2``, ``l1_l2``, ``l2_l2``,
+        ``clock`` and, with a readout, ``readout``: to attach a ``StateMonitor`` (add it to
+        ``network``) before the next :meth:`estimate`. Only the runtime engines have them.
+
+        Raises
+        ------
+        ValueError
+            On the compiled engine (its objects live in a binary).
+        """
+        runner = self._network(1)
+        built = getattr(runner, "built", None)
+        if built is None:
+            raise ValueError(
+                "the compiled engine keeps no Brian2 objects in this process; "
+                "use ParallaxNetwork(engine='runtime') to reach them"
+            )
+        return {"network": built.network, **built.objects}
+
+    def _inputs(
+        self, alphas: np.ndarray, betas: np.ndarray, readout_inputs: dict, batch: int
+    ) -> dict:
+        g_inh, g_exc = afferent_gains(self.params.gains, alphas, betas)
+        values = {"g_inh": g_inh, "g_exc": g_exc}
+        if self.readout is not None:
+            values.update(self.readout.inputs(batch=batch, **readout_inputs))
+        return values
 
     def _collect(self, spikes: dict, batch: int) -> dict:
         if self.readout is None:
@@ -534,8 +594,19 @@ class ParallaxNetwork:
         i, t = spikes["readout"]
         return self.readout.collect_spikes(i, t, batch)
 
-    def estimate(self, alpha: float, beta: float, *, stop_early: bool | None = None,
-                 **readout_inputs) -> ParallaxEstimate:
+    def _check_readout_inputs(self, readout_inputs: dict) -> None:
+        if self.readout is None:
+            if readout_inputs:
+                raise ValueError(
+                    f"this network has no readout, so it takes no {', '.join(sorted(readout_inputs))}; "
+                    "give ParallaxNetwork a readout (e.g. DecisionNeuron()) or use BodySizeModel"
+                )
+            return
+        self.readout.inputs(**readout_inputs)  # bad inputs fail before anything is built
+
+    def estimate(
+        self, alpha: float, beta: float, *, stop_early: bool | None = None, **readout_inputs
+    ) -> ParallaxEstimate:
         """Estimate k = D/E from one pair of angles.
 
         Parameters
@@ -560,11 +631,12 @@ class ParallaxNetwork:
         stop = self.stop_early if stop_early is None else stop_early
         if not isinstance(stop, bool | np.bool_):
             raise ValueError(f"stop_early must be True or False, got stop_early={stop_early!r}")
-        if self.readout is not None:
-            self.readout.inputs(**readout_inputs)  # bad inputs fail before anything is built
-        built = self._network(1)
-        spikes = built.run(np.array([a]), np.array([b]), {k: np.atleast_1d(v) for k, v in readout_inputs.items()},
-                           stop_early=bool(stop) and self.readout is not None)
+        self._check_readout_inputs(readout_inputs)
+        runner = self._network(1)
+        spikes = runner.run(
+            self._inputs(np.array([a]), np.array([b]), readout_inputs, 1),
+            stop_early=bool(stop) and self.readout is not None,
+        )
         n = self.params.n
         i2, t2 = spikes["pb_spikes2"]
         winner, _, n_win = _first_spikes(i2, t2, n, 1)
@@ -586,10 +658,7 @@ class ParallaxNetwork:
     def _plan(self, total: int) -> list[int]:
         """Chunk sizes for ``total`` estimates: each a size the engine runs in one go."""
         if self.engine != "standalone":
-            n_chunks = -(-total // self.max_chunk)
-            return [-(-total // n_chunks)] * n_chunks
-        from cx_bodysize.standalone import plan_chunks
-
+            return equal_chunks(total, self.max_chunk)
         return plan_chunks(total)
 
     def run_batch(
@@ -607,13 +676,15 @@ class ParallaxNetwork:
         alphas, betas : array_like of float, rad, shape (n,)
             Angle pairs, each valid as for :meth:`estimate`.
         **readout_inputs
-            Per-estimate inputs of the readout circuit: scalars or arrays of shape (n,).
+            Per-estimate inputs of the readout circuit: scalars or arrays of shape (n,)
+            (the readout says which; see its ``inputs``).
         """
         a, b = validate_angle_arrays(alphas, betas)
         total = a.size
-        extra = {key: np.broadcast_to(np.asarray(v, dtype=float), a.shape) for key, v in readout_inputs.items()}
-        if self.readout is not None:
-            self.readout.inputs(**readout_inputs)  # bad inputs fail before anything is built
+        self._check_readout_inputs(readout_inputs)
+        per_case = (
+            {} if self.readout is None else self.readout.per_case_inputs(total, **readout_inputs)
+        )
         sizes = self._plan(total)
         bounds, lo = [], 0
         for size in sizes:
@@ -626,17 +697,17 @@ class ParallaxNetwork:
             pad = size - (hi - lo)
 
             def chunk(x):
-                return np.concatenate([x[lo:hi], np.repeat(x[lo:lo + 1], pad)])
+                return np.concatenate([x[lo:hi], np.repeat(x[lo : lo + 1], pad, axis=0)])
 
-            spikes = built[size].run(chunk(a), chunk(b), {key: chunk(v) for key, v in extra.items()})
+            spikes = runners[size].run(
+                self._inputs(chunk(a), chunk(b), {k: chunk(v) for k, v in per_case.items()}, size)
+            )
             w, t, m = _first_spikes(*spikes["pb_spikes2"], n, size)
             out = {key: np.asarray(v)[: hi - lo] for key, v in self._collect(spikes, size).items()}
             return w[: hi - lo], t[: hi - lo], m[: hi - lo], out
 
-        built = {size: self._network(size) for size in sorted(set(sizes))}  # before any thread
+        runners = {size: self._network(size) for size in sorted(set(sizes))}  # before any thread
         if self.engine == "standalone" and len(bounds) > 1:
-            from cx_bodysize.standalone import parallel_map
-
             results = parallel_map(one, bounds)
         else:
             results = [one(bound) for bound in bounds]
@@ -661,3 +732,9 @@ class ParallaxNetwork:
         See :meth:`run_batch` for the winners and their timing.
         """
         return self.run_batch(alphas, betas).k
+
+
+def _compiled_spec(spec: dict) -> bool:
+    from cx_bodysize.engine.compiled import is_plain
+
+    return is_plain(spec)

@@ -17,9 +17,10 @@ with no attempt gives no feedback (``Outcome.UNTESTED_GIVE_UP``) and changes not
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from enum import Enum
+
+from cx_bodysize.validation import Validated, param
 
 __all__ = ["Outcome", "PlasticityParams", "classify", "update_threshold"]
 
@@ -37,6 +38,9 @@ class Outcome(Enum):
     INCORRECT_GIVE_UP = "incorrect_give_up"
     #: Silent and no attempt made: no feedback, V_th unchanged.
     UNTESTED_GIVE_UP = "untested_give_up"
+    #: No usable parallax (the target out of view, or beta <= alpha): no decision was
+    #: made, V_th unchanged.
+    NO_PARALLAX = "no_parallax"
 
     @property
     def delta_sign(self) -> int:
@@ -45,7 +49,7 @@ class Outcome(Enum):
 
 
 @dataclass(frozen=True)
-class PlasticityParams:
+class PlasticityParams(Validated):
     """Parameters of the threshold rule.
 
     Attributes
@@ -59,19 +63,9 @@ class PlasticityParams:
         Probability of an exploratory attempt after a silent decision.
     """
 
-    delta_v_th: float = 0.1  # mV, dV_th
+    delta_v_th: float = param(0.1, gt=0)  # mV, dV_th
     v_th_init: float = 0.0  # mV
-    explore_prob: float = 0.1
-
-    def __post_init__(self) -> None:
-        for name in ("delta_v_th", "v_th_init", "explore_prob"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ValueError(f"PlasticityParams.{name} must be a finite number, got {v!r}")
-        if self.delta_v_th <= 0:
-            raise ValueError(f"PlasticityParams.delta_v_th must be > 0 mV, got {self.delta_v_th!r}")
-        if not 0.0 <= self.explore_prob <= 1.0:
-            raise ValueError(f"PlasticityParams.explore_prob must be in [0, 1], got {self.explore_prob!r}")
+    explore_prob: float = param(0.1, ge=0, le=1)
 
 
 def classify(fired: bool, attempted: bool, success: bool | None) -> Outcome:
@@ -87,7 +81,9 @@ def classify(fired: bool, attempted: bool, success: bool | None) -> Outcome:
         Whether the attempt took the ball (judged by the camera); None when not attempted.
     """
     if fired and not attempted:
-        raise ValueError("a fired decision is always followed by an attempt (attempted=False given)")
+        raise ValueError(
+            "a fired decision is always followed by an attempt (attempted=False given)"
+        )
     if attempted and success is None:
         raise ValueError("an attempted trial needs success=True or False, got None")
     if not attempted:

@@ -1,27 +1,50 @@
 """robot_bridge: the body - a pymunk side-view Darwin-OP for cx_bodysize.
 
 The robot faces +x on the ground y = 0, in SI units. `CatchScene` is the entry point for
-catch trials; `darwin`, `camera`, `world` and `behaviours` are its parts and `viz` draws it.
+catch trials; `kinematics` (no pymunk), `darwin`, `camera`, `world` and `behaviours` are
+its parts, `loop` closes it with the brain, `arena` is the top view, `viz` draws it, and
+`experiments` holds the catch and arena experiments (registered with cx_bodysize through
+the entry-point group ``cx_bodysize.experiments``).
+
+The public names are imported lazily, so that ``import robot_bridge.kinematics`` loads
+neither pymunk nor Brian2.
 """
 
-from robot_bridge.behaviours import BehaviourParams
-from robot_bridge.camera import CameraParams, Detection, PinholeCamera
-from robot_bridge.darwin import DarwinOP, DarwinOPParams, Posture, RobotFellError
-from robot_bridge.scene import CatchScene, ParallaxAcquisition, bench_attempt_catch
-from robot_bridge.world import BallParams, World
+from __future__ import annotations
 
-__all__ = [
-    "BallParams",
-    "BehaviourParams",
-    "CameraParams",
-    "CatchScene",
-    "DarwinOP",
-    "DarwinOPParams",
-    "Detection",
-    "ParallaxAcquisition",
-    "PinholeCamera",
-    "Posture",
-    "RobotFellError",
-    "World",
-    "bench_attempt_catch",
-]
+import importlib
+
+_LAZY = {
+    "ArenaParams": "robot_bridge.arena",
+    "TopViewArena": "robot_bridge.arena",
+    "BehaviourParams": "robot_bridge.behaviours",
+    "CameraParams": "robot_bridge.camera",
+    "Detection": "robot_bridge.camera",
+    "PinholeCamera": "robot_bridge.camera",
+    "DarwinOP": "robot_bridge.darwin",
+    "RobotFellError": "robot_bridge.darwin",
+    "DarwinOPParams": "robot_bridge.kinematics",
+    "Posture": "robot_bridge.kinematics",
+    "CatchLoop": "robot_bridge.loop",
+    "LoopParams": "robot_bridge.loop",
+    "CatchScene": "robot_bridge.scene",
+    "ParallaxAcquisition": "robot_bridge.scene",
+    "bench_attempt_catch": "robot_bridge.scene",
+    "BallParams": "robot_bridge.world",
+    "World": "robot_bridge.world",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'robot_bridge' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

@@ -67,9 +67,21 @@ class ArenaParams:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not math.isfinite(v)
+                or v < 0
+            ):
                 raise ValueError(f"ArenaParams.{f.name} must be a finite number >= 0, got {v!r}")
-        for name in ("size_m", "turn_step_deg", "step_length_m", "fov_deg", "width_px", "ball_radius_m"):
+        for name in (
+            "size_m",
+            "turn_step_deg",
+            "step_length_m",
+            "fov_deg",
+            "width_px",
+            "ball_radius_m",
+        ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"ArenaParams.{name} must be > 0, got {getattr(self, name)!r}")
         if not 0 < self.fov_deg < 180:
@@ -141,7 +153,9 @@ class TopViewArena:
         If the pose is not finite or lies outside the floor.
     """
 
-    def __init__(self, params: ArenaParams | None = None, pose=(1.0, 1.0, 0.0), *, seed=None) -> None:
+    def __init__(
+        self, params: ArenaParams | None = None, pose=(1.0, 1.0, 0.0), *, seed=None
+    ) -> None:
         self.params = ArenaParams() if params is None else params
         if not isinstance(self.params, ArenaParams):
             raise ValueError(f"params must be ArenaParams, got {params!r}")
@@ -179,7 +193,11 @@ class TopViewArena:
             wholly on the floor).
         """
         for name, v in (("x", x), ("y", y)):
-            if isinstance(v, bool) or not isinstance(v, int | float | np.floating) or not math.isfinite(v):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float | np.floating)
+                or not math.isfinite(v)
+            ):
                 raise ValueError(f"ball {name} must be a finite number of metres, got {name}={v!r}")
         if not self.inside(x, y, self.params.ball_radius_m):
             raise ValueError(
@@ -212,7 +230,10 @@ class TopViewArena:
         p = self.params
         total = 0.0
         for _ in range(abs(int(steps))):
-            total += math.copysign(math.radians(p.turn_step_deg) * (1 + p.turn_noise * self.rng.standard_normal()), steps)
+            total += math.copysign(
+                math.radians(p.turn_step_deg) * (1 + p.turn_noise * self.rng.standard_normal()),
+                steps,
+            )
         self.heading = wrap(self.heading + total)
         return total
 
@@ -251,7 +272,9 @@ class TopViewArena:
             az = self.bearing(ball)
             if abs(az) > math.radians(p.fov_deg) / 2:
                 continue
-            column = p.width_px / 2 - f * math.tan(az) + p.azimuth_noise_px * self.rng.standard_normal()
+            column = (
+                p.width_px / 2 - f * math.tan(az) + p.azimuth_noise_px * self.rng.standard_normal()
+            )
             if not 0 <= column <= p.width_px:
                 continue
             d = max(self.distance_m(ball), p.ball_radius_m)
@@ -259,7 +282,9 @@ class TopViewArena:
             out.append(Sighting(ball, math.atan((p.width_px / 2 - column) / f), column, width))
         return out
 
-    def random_position(self, rng: np.random.Generator, min_distance_m: float = 0.4) -> tuple[float, float]:
+    def random_position(
+        self, rng: np.random.Generator, min_distance_m: float = 0.4
+    ) -> tuple[float, float]:
         """A random ball position (m) inside the margins, at least ``min_distance_m`` (m) from the robot."""
         p = self.params
         for _ in range(1000):

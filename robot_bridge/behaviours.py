@@ -1,9 +1,9 @@
 """Motor programs of the robot: stand, crouch, look, approach and reach.
 
-Each program drives the servo targets over time and steps the scene's physics; none of
-them reads the ball's physical state. They act on any object with the attributes of
-`robot_bridge.CatchScene` used here: ``robot`` (a `DarwinOP`), ``step(n)``, ``dt_s``,
-``step_rng`` (a `numpy.random.Generator`), ``step_noise`` and ``detect()``.
+Each program drives the servo targets over time and steps the physics; none of them reads
+the ball's physical state. They drive any object with the attributes of the `Body`
+protocol below (`robot_bridge.CatchScene` is one): a `DarwinOP` to command, a physics
+clock to step, the behaviour's parameters, the step noise and the camera.
 
 Walking is quasi-static: Darwin-OP's gait is not simulated. During a step the whole robot
 is carried forward, in its current posture, in small increments at walking speed while the
@@ -13,44 +13,76 @@ pushed by them, and one that is not is never touched.
 
 from __future__ import annotations
 
-import functools
 import math
-from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
+from cx_bodysize.validation import Validated, param
 from robot_bridge.camera import Detection
-from robot_bridge.darwin import (
+from robot_bridge.darwin import DarwinOP, RobotFellError
+from robot_bridge.kinematics import (
     CROUCH,
-    JOINT_LIMITS_RAD,
     REACH_READY,
     REACH_UP,
     STAND,
-    DarwinOPParams,
     Posture,
-    RobotFellError,
+    arm_ik,
     forward_kinematics,
+    reach_near_posture,
+    reach_swing_angle,
+    tip_position,
 )
 
-if TYPE_CHECKING:  # pragma: no cover
-    from robot_bridge.scene import CatchScene
-
 __all__ = [
+    "Body",
     "BehaviourParams",
     "approach",
     "crouch",
     "look",
     "move_to",
     "reach",
-    "reach_near_posture",
-    "reach_swing_angle",
     "stand",
 ]
 
 
+class Body(Protocol):
+    """What the motor programs drive.
+
+    Attributes
+    ----------
+    robot : DarwinOP
+        The robot whose servo targets the programs set (and whose ``posture_name`` they
+        keep).
+    behaviour : BehaviourParams
+        Timing and sizes of the programs.
+    dt_s : float, s
+        The physics step.
+    time_s : float, s
+        Simulated time (for error messages).
+    step_rng : numpy.random.Generator
+        Draws the step-length noise.
+    step_noise : float
+        Relative standard deviation of a step's length.
+    """
+
+    robot: DarwinOP
+    behaviour: BehaviourParams
+    dt_s: float
+    time_s: float
+    step_rng: np.random.Generator
+    step_noise: float
+
+    def step(self, n: int = 1) -> None:
+        """Advance the physics by ``n`` steps of ``dt_s``."""
+
+    def detect(self) -> Detection:
+        """Image the scene from the camera and detect the ball."""
+
+
 @dataclass(frozen=True)
-class BehaviourParams:
+class BehaviourParams(Validated):
     """Timing and sizes of the motor programs.
 
     Parameters
@@ -87,41 +119,30 @@ class BehaviourParams:
         ball (7 cm for the 3.5 cm ball) by the tip's radius.
     """
 
-    step_length_m: float = 0.025  # m
-    step_duration_s: float = 0.3  # s
-    posture_time_s: float = 0.6  # s
-    settle_s: float = 0.15  # s
-    look_time_s: float = 0.12  # s
-    look_iterations: int = 2
-    reach_fold_s: float = 0.5  # s
-    reach_descend_s: float = 0.3  # s
-    reach_sweep_s: float = 0.8  # s
-    reach_lift_s: float = 0.25  # s
-    reach_lean_s: float = 0.3  # s
-    reach_arm_s: float = 0.3  # s
-    tip_clearance_m: float = 0.04  # m
-    tip_hover_m: float = 0.09  # m
+    step_length_m: float = param(0.025, gt=0)  # m
+    step_duration_s: float = param(0.3, gt=0)  # s
+    posture_time_s: float = param(0.6, gt=0)  # s
+    settle_s: float = param(0.15, ge=0)  # s
+    look_time_s: float = param(0.12, gt=0)  # s
+    look_iterations: int = param(2, ge=1)
+    reach_fold_s: float = param(0.5, gt=0)  # s
+    reach_descend_s: float = param(0.3, gt=0)  # s
+    reach_sweep_s: float = param(0.8, gt=0)  # s
+    reach_lift_s: float = param(0.25, gt=0)  # s
+    reach_lean_s: float = param(0.3, gt=0)  # s
+    reach_arm_s: float = param(0.3, gt=0)  # s
+    tip_clearance_m: float = param(0.04, ge=0)  # m
+    tip_hover_m: float = param(0.09, gt=0)  # m
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{f.name} must be a finite number, got {f.name}={value!r}")
-            if f.name in ("settle_s", "tip_clearance_m"):
-                if value < 0:
-                    raise ValueError(f"{f.name} must be >= 0, got {f.name}={value!r}")
-            elif value <= 0:
-                raise ValueError(f"{f.name} must be > 0, got {f.name}={value!r}")
-        if int(self.look_iterations) != self.look_iterations:
-            raise ValueError(f"look_iterations must be an integer, got {self.look_iterations!r}")
+    def _check(self) -> None:
         if self.tip_hover_m <= self.tip_clearance_m:
-            raise ValueError(
-                "tip_hover_m must exceed tip_clearance_m, got "
+            raise self.fail(
+                "needs tip_hover_m > tip_clearance_m, got "
                 f"tip_hover_m={self.tip_hover_m!r}, tip_clearance_m={self.tip_clearance_m!r}"
             )
 
 
-def _check_upright(scene: CatchScene, program: str) -> None:
+def _check_upright(scene: Body, program: str) -> None:
     """Raise `RobotFellError` if the robot is not upright (cheap; see `DarwinOP.is_upright`)."""
     robot = scene.robot
     if not robot.is_upright():
@@ -133,11 +154,11 @@ def _check_upright(scene: CatchScene, program: str) -> None:
         )
 
 
-def _steps(scene: CatchScene, duration_s: float) -> int:
+def _steps(scene: Body, duration_s: float) -> int:
     return max(1, int(round(duration_s / scene.dt_s)))
 
 
-def move_to(scene: CatchScene, posture: Posture, duration_s: float, settle_s: float = 0.0) -> None:
+def move_to(scene: Body, posture: Posture, duration_s: float, settle_s: float = 0.0) -> None:
     """Drive the servo targets smoothly to ``posture`` over ``duration_s`` (s), then hold.
 
     The targets follow a smoothstep in joint space from the current targets; the servos
@@ -157,24 +178,29 @@ def _with_neck(posture: Posture, neck: float) -> Posture:
     return posture._replace(neck=neck)
 
 
-def _change_posture(scene: CatchScene, posture: Posture, name: str) -> None:
+def _change_posture(scene: Body, posture: Posture, name: str) -> None:
     """Move into ``posture`` keeping the head's current tilt, checking uprightness around it."""
     _check_upright(scene, name)
-    move_to(scene, _with_neck(posture, scene.robot.targets.neck), scene.behaviour.posture_time_s, scene.behaviour.settle_s)
-    scene.posture_name = name
+    move_to(
+        scene,
+        _with_neck(posture, scene.robot.targets.neck),
+        scene.behaviour.posture_time_s,
+        scene.behaviour.settle_s,
+    )
+    scene.robot.posture_name = name
     _check_upright(scene, name)
 
 
-def stand(scene: CatchScene) -> None:
-    """Stand up (posture `darwin.STAND`), keeping the head's current tilt.
+def stand(scene: Body) -> None:
+    """Stand up (posture `kinematics.STAND`), keeping the head's current tilt.
 
     Raises `RobotFellError` if the robot is not upright before or after.
     """
     _change_posture(scene, STAND, "stand")
 
 
-def crouch(scene: CatchScene) -> None:
-    """Crouch (posture `darwin.CROUCH`), keeping the head's current tilt.
+def crouch(scene: Body) -> None:
+    """Crouch (posture `kinematics.CROUCH`), keeping the head's current tilt.
 
     Raises `RobotFellError` if the robot is not upright before or after.
     """
@@ -185,7 +211,7 @@ def crouch(scene: CatchScene) -> None:
 _SEARCH_PITCHES = tuple(math.radians(d) for d in (-35.0, -62.0, -10.0, -80.0))
 
 
-def look(scene: CatchScene) -> Detection:
+def look(scene: Body) -> Detection:
     """Turn the head until the ball is centred in the image, and return the last detection.
 
     Head tracking from the image alone: the neck turns by the ball's angle from the optical
@@ -200,7 +226,9 @@ def look(scene: CatchScene) -> Detection:
     if not det.visible or det.clipped:
         for pitch in _SEARCH_PITCHES:
             torso = robot.bodies["torso"].angle
-            move_to(scene, _with_neck(robot.targets, pitch - torso), b.look_time_s, b.look_time_s / 2)
+            move_to(
+                scene, _with_neck(robot.targets, pitch - torso), b.look_time_s, b.look_time_s / 2
+            )
             det = scene.detect()
             if det.visible and not det.clipped:
                 break
@@ -208,14 +236,19 @@ def look(scene: CatchScene) -> Detection:
             return det
     for _ in range(int(b.look_iterations)):
         error = det.elevation_rad - robot.head_pitch()
-        move_to(scene, _with_neck(robot.targets, robot.targets.neck + error), b.look_time_s, b.look_time_s / 2)
+        move_to(
+            scene,
+            _with_neck(robot.targets, robot.targets.neck + error),
+            b.look_time_s,
+            b.look_time_s / 2,
+        )
         det = scene.detect()
         if not det.visible:
             break
     return det
 
 
-def approach(scene: CatchScene, steps: int) -> float:
+def approach(scene: Body, steps: int) -> float:
     """Walk ``steps`` steps forward (+x), standing; return the distance walked (m).
 
     Each step is ``step_length_m * (1 + step_noise * N(0, 1))`` long (never negative),
@@ -226,12 +259,14 @@ def approach(scene: CatchScene, steps: int) -> float:
         raise ValueError(f"steps must be a non-negative integer, got steps={steps!r}")
     b = scene.behaviour
     _check_upright(scene, "approach")
-    if scene.posture_name != "stand":
+    if scene.robot.posture_name != "stand":
         stand(scene)
     n = _steps(scene, b.step_duration_s)
     walked = 0.0
     for _ in range(int(steps)):
-        length = b.step_length_m * (1.0 + scene.step_noise * float(scene.step_rng.standard_normal()))
+        length = b.step_length_m * (
+            1.0 + scene.step_noise * float(scene.step_rng.standard_normal())
+        )
         length = max(0.0, length)
         for _ in range(n):
             scene.robot.translate(length / n)
@@ -243,109 +278,7 @@ def approach(scene: CatchScene, steps: int) -> float:
     return walked
 
 
-def _arm_ik(
-    params: DarwinOPParams, shoulder: tuple[float, float], torso_angle: float, target: tuple[float, float]
-) -> tuple[float, float]:
-    """Shoulder and elbow joint angles (rad) putting the arm's tip at ``target``.
-
-    Elbow-flexed branch (forearm turned forward of the upper arm). A target out of reach
-    gives the straight arm pointing at it; one too close is moved outwards along the ground
-    until the elbow's range can reach it.
-    """
-    lo_e, hi_e = JOINT_LIMITS_RAD["elbow"]
-    l1 = params.upper_arm_length_m
-    l2 = params.forearm_length_m + params.tool_length_m + _tip_radius(params)
-    sx, sy = shoulder
-    tx, ty = target
-    h = sy - ty
-    d_min = math.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * math.cos(hi_e))
-    if math.hypot(tx - sx, h) < d_min:
-        tx = sx + math.sqrt(max(d_min**2 - h**2, 0.0))
-    dx, dy = tx - sx, ty - sy
-    d = math.hypot(dx, dy)
-    phi = math.atan2(dx, -dy)  # direction from hanging straight down, CCW (forward) positive
-    if d >= l1 + l2:
-        elbow = 0.0
-    else:
-        c = (d**2 - l1**2 - l2**2) / (2 * l1 * l2)
-        elbow = min(hi_e, math.acos(max(-1.0, min(1.0, c))))
-    upper = phi - math.atan2(l2 * math.sin(elbow), l1 + l2 * math.cos(elbow))
-    return upper - torso_angle, elbow
-
-
-def reach_swing_angle(scene: CatchScene) -> float:
-    """Shoulder joint angle (rad) at the far end of the reach: tip `tip_clearance_m` above ground.
-
-    The straight arm in `darwin.REACH_UP`; computed from the robot's own kinematics (arm and
-    tool length), not from the ball.
-    """
-    p = scene.robot.params
-    fk = forward_kinematics(p, REACH_UP)
-    shoulder_y = float(fk["upper_arm"][0][1])
-    torso = fk["torso"][1]
-    length = p.arm_length_m + _tip_radius(p)
-    c = (shoulder_y - scene.behaviour.tip_clearance_m) / length
-    world = math.acos(min(1.0, max(-1.0, c)))  # arm angle from hanging straight down
-    return world - torso  # child (arm) minus parent (torso); torso angle is negative
-
-
-@functools.lru_cache(maxsize=64)
-def reach_near_posture(params: DarwinOPParams, behaviour: BehaviourParams) -> tuple[Posture, float]:
-    """Body posture and tip position for the start of the sweep, at the toes.
-
-    The tip must come down above the toes (from `tip_hover_m` to `tip_clearance_m`) with
-    the arm alone. Its reachable set is the ring between the folded arm (elbow at its
-    limit) and the straight arm around the shoulder, about 10 cm wide with the 12 cm
-    tool, so the shoulder must be at the right height: the body is chosen from the
-    postures between `darwin.REACH_UP` (u = 0) and `darwin.STAND` (u = 1), and the tip's
-    vertical line from 2 cm behind the toes forward: the line closest to the toes that lies
-    at least 1 cm inside the ring. Pure kinematics: no ball information.
-
-    Parameters
-    ----------
-    params : DarwinOPParams
-    behaviour : BehaviourParams
-
-    Returns
-    -------
-    posture : Posture
-        Body posture (its arm angles are replaced by inverse kinematics during the reach).
-    dx_m : float, m
-        Horizontal position of the tip's descent line relative to the toes (<= 0).
-
-    Notes
-    -----
-    For long tools (about 0.17 m and more) no line at the toes fits: the descent is
-    further forward and the ground between the toes and it is not swept (docs/robot.md,
-    "Known limitations").
-    """
-    hi_e = JOINT_LIMITS_RAD["elbow"][1]
-    l1 = params.upper_arm_length_m
-    l2 = params.forearm_length_m + params.tool_length_m + _tip_radius(params)
-    d_min = math.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * math.cos(hi_e))
-    d_max = l1 + l2
-    candidates = []
-    for u in np.linspace(0.0, 1.0, 41):
-        body = REACH_UP.lerp(STAND, float(u))
-        sx, sy = forward_kinematics(params, body)["upper_arm"][0]
-        for dx in np.arange(-0.02, 0.2001, 0.005):
-            x = params.ankle_to_toe_m + dx
-            margin = min(
-                math.hypot(x - sx, sy - behaviour.tip_hover_m) - d_min,
-                d_max - math.hypot(x - sx, sy - behaviour.tip_clearance_m),
-            )
-            candidates.append((margin, float(u), float(dx)))
-    # The descent line closest to the toes that lies well inside the ring (1 cm, for the
-    # servos' lag), else the one deepest inside it.
-    fitting = [c for c in candidates if c[0] >= 0.01]
-    if fitting:
-        best = min(fitting, key=lambda c: (max(c[2], 0.0), -c[0]))
-    else:
-        best = max(candidates)
-    return REACH_UP.lerp(STAND, best[1]), best[2]
-
-
-def reach(scene: CatchScene) -> None:
+def reach(scene: Body) -> None:
     """Reach forward and down with the arm (and tool), sweeping the ground outwards.
 
     Starts from the crouch (crouching first if needed) and ends in the same crouch with the
@@ -359,7 +292,7 @@ def reach(scene: CatchScene) -> None:
     1. fold: rise to `reach_near_posture` and bring the tip to `tip_hover_m` above the
        toes, keeping it above any ball (`reach_fold_s`);
     2. descend to `tip_clearance_m` above the ground at the toes (`reach_descend_s`);
-    3. sweep outwards along the ground while squatting and leaning into `darwin.REACH_UP`,
+    3. sweep outwards along the ground while squatting and leaning into `kinematics.REACH_UP`,
        to the straight arm (`reach_sweep_s`): the farthest point, which sets the reach;
     4. lift the tip off the ground (`reach_lift_s`), lean back to the crouch with the arm
        raised (`reach_lean_s`), lower the arm (`reach_arm_s`) and settle.
@@ -371,16 +304,21 @@ def reach(scene: CatchScene) -> None:
     robot = scene.robot
     p = robot.params
     _check_upright(scene, "reach")
-    if scene.posture_name != "crouch":
+    if scene.robot.posture_name != "crouch":
         crouch(scene)
     home = robot.targets
     ankle_x = float(robot.bodies["foot"].position.x)
     toe_x = ankle_x + p.ankle_to_toe_m
-    near, near_dx = reach_near_posture(p, b)
+    near, near_dx = reach_near_posture(p, b.tip_hover_m, b.tip_clearance_m)
     near = _with_neck(near, home.neck)
     up = _with_neck(REACH_UP, home.neck)
-    far = _tip_position(p, forward_kinematics(p, up._replace(shoulder=reach_swing_angle(scene)), ankle_x))
-    home_tip = _tip_position(p, forward_kinematics(p, home, ankle_x))
+    far = tip_position(
+        p,
+        forward_kinematics(
+            p, up._replace(shoulder=reach_swing_angle(p, b.tip_clearance_m)), ankle_x
+        ),
+    )
+    home_tip = tip_position(p, forward_kinematics(p, home, ankle_x))
     hover = np.array([toe_x + near_dx, b.tip_hover_m])
     ground = np.array([toe_x + near_dx, b.tip_clearance_m])
     lifted = np.array([far[0] - b.tip_hover_m / 3, far[1] + b.tip_hover_m])
@@ -394,7 +332,7 @@ def reach(scene: CatchScene) -> None:
 
 
 def _tip_path(
-    scene: CatchScene,
+    scene: Body,
     ankle_x: float,
     body_from: Posture,
     body_to: Posture,
@@ -416,16 +354,6 @@ def _tip_path(
         body = body_from.lerp(body_to, s)
         fk = forward_kinematics(p, body, ankle_x)
         tx, ty = tip_from + (tip_to - tip_from) * s
-        shoulder, elbow = _arm_ik(p, tuple(fk["upper_arm"][0]), fk["torso"][1], (tx, ty))
+        shoulder, elbow = arm_ik(p, tuple(fk["upper_arm"][0]), fk["torso"][1], (tx, ty))
         robot.set_targets(body._replace(shoulder=shoulder, elbow=elbow))
         scene.step(1)
-
-
-def _tip_radius(params: DarwinOPParams) -> float:
-    return params.tool_radius_m if params.tool_length_m > 0 else params.limb_radius_m
-
-
-def _tip_position(params: DarwinOPParams, fk) -> np.ndarray:
-    pos, ang = fk["forearm"]
-    length = params.forearm_length_m + params.tool_length_m + _tip_radius(params)
-    return pos + np.array([math.sin(ang) * length, -math.cos(ang) * length])

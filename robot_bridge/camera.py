@@ -21,10 +21,12 @@ has no perspective bias.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+
+from cx_bodysize.validation import Validated, check_number, param
 
 __all__ = ["CameraParams", "Detection", "PinholeCamera"]
 
@@ -34,7 +36,7 @@ _RED = np.array([0.9, 0.05, 0.05])  # the ball's colour; chroma R - (G + B)/2 = 
 
 
 @dataclass(frozen=True)
-class CameraParams:
+class CameraParams(Validated):
     """Optics of the Darwin-OP head camera.
 
     Parameters
@@ -51,29 +53,11 @@ class CameraParams:
         A row belongs to the blob if its red coverage exceeds this fraction.
     """
 
-    width_px: int = 320
-    height_px: int = 240
-    hfov_deg: float = 58.0
-    vfov_deg: float = 46.0
-    min_chroma: float = 1e-3
-
-    def __post_init__(self) -> None:
-        for name in ("width_px", "height_px"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {name}={value!r}")
-        if self.height_px < 2:
-            raise ValueError(f"height_px must be at least 2, got height_px={self.height_px!r}")
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not isinstance(value, (int, float, np.integer, np.floating)) or not math.isfinite(value):
-                raise ValueError(f"{f.name} must be a finite number, got {f.name}={value!r}")
-        for name in ("hfov_deg", "vfov_deg"):
-            value = getattr(self, name)
-            if not 0.0 < value < 180.0:
-                raise ValueError(f"{name} must lie in (0, 180) deg, got {name}={value!r}")
-        if not 0.0 < self.min_chroma < 1.0:
-            raise ValueError(f"min_chroma must lie in (0, 1), got min_chroma={self.min_chroma!r}")
+    width_px: int = param(320, ge=1)  # px
+    height_px: int = param(240, ge=2)  # px
+    hfov_deg: float = param(58.0, gt=0, lt=180)  # deg
+    vfov_deg: float = param(46.0, gt=0, lt=180)  # deg
+    min_chroma: float = param(1e-3, gt=0, lt=1)
 
     @property
     def focal_px(self) -> float:
@@ -130,11 +114,9 @@ class PinholeCamera:
         rng: np.random.Generator | int | None = None,
     ) -> None:
         self.params = params if params is not None else CameraParams()
-        if not math.isfinite(centroid_noise_px) or centroid_noise_px < 0:
-            raise ValueError(
-                f"centroid_noise_px must be >= 0, got centroid_noise_px={centroid_noise_px!r}"
-            )
-        self.centroid_noise_px = float(centroid_noise_px)
+        self.centroid_noise_px = check_number(
+            "PinholeCamera", "centroid_noise_px", centroid_noise_px, ge=0
+        )
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         h = self.params.height_px
         self._cy = h / 2

@@ -19,17 +19,32 @@ and the network's spike (fire or not) becomes a motor program.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 from cx_bodysize.model import BodySizeModel
-from robot_bridge import behaviours
+from cx_bodysize.plasticity import Outcome, classify
+from cx_bodysize.validation import Validated, param
 
 __all__ = ["LoopParams", "CatchLoop", "TRIAL_COLUMNS", "network_angles"]
 
 #: Columns of a trial row (trials.csv).
 TRIAL_COLUMNS = (
-    "trial", "ball", "distance_m", "alpha", "beta", "E_m", "k", "k_eq1", "fired",
-    "explore", "attempted", "success", "outcome", "v_th", "robot_x_m", "ball_x_m",
+    "trial",
+    "ball",
+    "distance_m",
+    "alpha",
+    "beta",
+    "E_m",
+    "k",
+    "k_eq1",
+    "fired",
+    "explore",
+    "attempted",
+    "success",
+    "outcome",
+    "v_th",
+    "robot_x_m",
+    "ball_x_m",
 )
 
 
@@ -52,7 +67,7 @@ def network_angles(alpha: float, beta: float) -> tuple[float, float] | None:
 
 
 @dataclass(frozen=True)
-class LoopParams:
+class LoopParams(Validated):
     """Sizes of the closed loop's actions.
 
     Attributes
@@ -79,23 +94,11 @@ class LoopParams:
         Approaches in a row with the ball out of view before the trial is abandoned.
     """
 
-    min_ball_px: float = 24.0  # px
-    far_approach_steps: int = 5
-    give_up_steps: int = 6
-    after_failure_steps: int = 0
-    max_blind_moves: int = 5
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.min_ball_px, int | float) and math.isfinite(self.min_ball_px)
-                and self.min_ball_px >= 0):
-            raise ValueError(f"LoopParams.min_ball_px must be a finite number >= 0, got {self.min_ball_px!r}")
-        for f in fields(self):
-            if f.name == "min_ball_px":
-                continue
-            v = getattr(self, f.name)
-            lo = 0 if f.name == "after_failure_steps" else 1
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                raise ValueError(f"LoopParams.{f.name} must be an integer >= {lo}, got {v!r}")
+    min_ball_px: float = param(24.0, ge=0)  # px
+    far_approach_steps: int = param(5, ge=1)
+    give_up_steps: int = param(6, ge=1)
+    after_failure_steps: int = param(0, ge=0)
+    max_blind_moves: int = param(5, ge=1)
 
 
 class CatchLoop:
@@ -112,8 +115,9 @@ class CatchLoop:
         Apply Eq. 3 after each trial (False: a frozen model, no exploration).
     """
 
-    def __init__(self, scene, model: BodySizeModel, params: LoopParams | None = None, *,
-                 learn: bool = True) -> None:
+    def __init__(
+        self, scene, model: BodySizeModel, params: LoopParams | None = None, *, learn: bool = True
+    ) -> None:
         self.scene = scene
         self.model = model
         self.params = LoopParams() if params is None else params
@@ -135,7 +139,7 @@ class CatchLoop:
         while True:
             if self.scene.posture_name != "stand":
                 self.scene.stand()
-            det = behaviours.look(self.scene)
+            det = self.scene.look()
             if not det.visible:
                 blind += 1
                 if blind > self.params.max_blind_moves:
@@ -158,25 +162,44 @@ class CatchLoop:
             raise RuntimeError(f"ball {self.ball} is out of view; the trial cannot be run")
         alpha, beta, E = self.scene.acquire_parallax()
         row = {
-            "trial": self.trial, "ball": self.ball,
+            "trial": self.trial,
+            "ball": self.ball,
             "distance_m": self.scene.ball_distance_m,  # ground truth, for the record only
-            "alpha": alpha, "beta": beta, "E_m": E,
+            "alpha": alpha,
+            "beta": beta,
+            "E_m": E,
         }
         angles = network_angles(alpha, beta)
         if angles is None:
             # No usable parallax (e.g. noise made beta <= alpha): treat as too far.
-            row.update(k=math.nan, k_eq1=math.nan, fired=False, explore=False, attempted=False,
-                       success=None, outcome="no_parallax")
+            row.update(
+                k=math.nan,
+                k_eq1=math.nan,
+                fired=False,
+                explore=False,
+                attempted=False,
+                success=None,
+                outcome=Outcome.NO_PARALLAX.value,
+            )
             self.scene.approach(self.params.give_up_steps)
         else:
             decision = self.model.decide(*angles, explore=None if self.learn else False)
             self.last_decision = decision
             success = self.scene.attempt_catch() if decision.reach else None
-            outcome = self.model.learn(decision, success) if self.learn else None
+            # A frozen model learns nothing, but its trial is labelled the same way.
+            outcome = (
+                self.model.learn(decision, success)
+                if self.learn
+                else classify(decision.fired, decision.reach, success)
+            )
             row.update(
-                k=decision.k, k_eq1=decision.estimate.k_eq1, fired=decision.fired,
-                explore=decision.explore, attempted=decision.reach, success=success,
-                outcome=None if outcome is None else outcome.value,
+                k=decision.k,
+                k_eq1=decision.estimate.k_eq1,
+                fired=decision.fired,
+                explore=decision.explore,
+                attempted=decision.reach,
+                success=success,
+                outcome=outcome.value,
             )
             if success:
                 self.ball += 1

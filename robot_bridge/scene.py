@@ -16,10 +16,12 @@ import time
 import numpy as np
 import pymunk
 
+from cx_bodysize.validation import check_int, check_number
 from robot_bridge import behaviours
 from robot_bridge.behaviours import BehaviourParams
 from robot_bridge.camera import CameraParams, Detection, PinholeCamera
-from robot_bridge.darwin import STAND, DarwinOP, DarwinOPParams, RobotFellError
+from robot_bridge.darwin import DarwinOP, RobotFellError
+from robot_bridge.kinematics import STAND, DarwinOPParams
 from robot_bridge.world import BallParams, World
 
 __all__ = ["CatchScene", "ParallaxAcquisition", "RobotFellError", "bench_attempt_catch"]
@@ -114,25 +116,20 @@ class CatchScene:
         behaviour: BehaviourParams | None = None,
     ) -> None:
         base = params if params is not None else DarwinOPParams()
+        tool_length_m = check_number("CatchScene", "tool_length_m", tool_length_m, ge=0, le=0.5)
         self.params = dataclasses.replace(base, tool_length_m=tool_length_m)
         self.camera_params = camera_params if camera_params is not None else CameraParams()
         self.ball_params = ball_params if ball_params is not None else BallParams()
         self.behaviour = behaviour if behaviour is not None else BehaviourParams()
-        for name, value, lo in (
-            ("step_noise", step_noise, 0.0),
-            ("centroid_noise_px", centroid_noise_px, 0.0),
-        ):
-            if not math.isfinite(value) or value < lo:
-                raise ValueError(f"{name} must be a finite number >= 0, got {name}={value!r}")
-        for name, value in (("motion_threshold_px", motion_threshold_px), ("dt_s", dt_s)):
-            if not math.isfinite(value) or value <= 0:
-                raise ValueError(f"{name} must be a finite number > 0, got {name}={value!r}")
-        if dt_s > 0.01:
-            raise ValueError(f"dt_s must be at most 0.01 s for stable servos, got dt_s={dt_s!r}")
-        if isinstance(frames_per_look, bool) or not isinstance(frames_per_look, int) or frames_per_look < 1:
-            raise ValueError(f"frames_per_look must be a positive integer, got frames_per_look={frames_per_look!r}")
+        step_noise = check_number("CatchScene", "step_noise", step_noise, ge=0)
+        centroid_noise_px = check_number("CatchScene", "centroid_noise_px", centroid_noise_px, ge=0)
+        motion_threshold_px = check_number(
+            "CatchScene", "motion_threshold_px", motion_threshold_px, gt=0
+        )
+        dt_s = check_number("CatchScene", "dt_s", dt_s, gt=0, le=0.01)  # stable servos
+        frames_per_look = check_int("CatchScene", "frames_per_look", frames_per_look, ge=1)
         self.frames_per_look = frames_per_look
-        self._check_ball_distance(ball_distance_m)
+        ball_distance_m = self._check_ball_distance(ball_distance_m)
         self.step_noise = float(step_noise)
         self.centroid_noise_px = float(centroid_noise_px)
         self.motion_threshold_px = float(motion_threshold_px)
@@ -142,18 +139,20 @@ class CatchScene:
         self.camera = PinholeCamera(self.camera_params, self.centroid_noise_px)
         self.time_s = 0.0
         self.last_acquisition: ParallaxAcquisition | None = None
+        self._observers: list[tuple[int, object]] = []
+        self._steps_taken = 0
         self.reset()
 
     # --- set-up ----------------------------------------------------------------------------
-    def _check_ball_distance(self, d: float) -> None:
+    def _check_ball_distance(self, d: float) -> float:
         r = self.ball_params.radius_m
-        if not isinstance(d, (int, float, np.floating)) or not math.isfinite(d):
-            raise ValueError(f"ball_distance_m must be a finite number, got ball_distance_m={d!r}")
+        d = check_number("CatchScene", "ball_distance_m", d)
         if d < r:
             raise ValueError(
-                f"ball_distance_m must be at least the ball radius ({r} m) so the ball is not "
-                f"inside the robot's foot, got ball_distance_m={d!r}"
+                f"CatchScene.ball_distance_m must be at least the ball radius ({r} m) so the ball is "
+                f"not inside the robot's foot, got {d!r}"
             )
+        return d
 
     def reset(self) -> None:
         """Back to the start: standing at x = 0, the first ball, fresh random streams.
@@ -167,29 +166,75 @@ class CatchScene:
         # pymunk's default slop (0.1) assumes pixels; in metres it would allow 10 cm overlap.
         self.space.collision_slop = 5e-4
         self.robot = DarwinOP(self.space, self.params, STAND, 0.0)
-        self.world = World(self.space, self.ball_params, self.robot.toe_x() + self.initial_ball_distance_m)
-        ss = self.seed if isinstance(self.seed, np.random.SeedSequence) else np.random.SeedSequence(self.seed)
+        self.world = World(
+            self.space, self.ball_params, self.robot.toe_x() + self.initial_ball_distance_m
+        )
+        ss = (
+            self.seed
+            if isinstance(self.seed, np.random.SeedSequence)
+            else np.random.SeedSequence(self.seed)
+        )
         step_ss, cam_ss = ss.spawn(2)
         self.step_rng = np.random.default_rng(step_ss)
         self.camera.rng = np.random.default_rng(cam_ss)
-        self.posture_name = "stand"
         self.time_s = 0.0
+        self._steps_taken = 0
         self.last_acquisition = None
         self.step(int(round(0.2 / self.dt_s)))
 
     def place_ball(self, distance_m: float) -> None:
         """Put a new ball at rest ``distance_m`` (m) from the toes (a caught ball is replaced)."""
-        self._check_ball_distance(distance_m)
+        distance_m = self._check_ball_distance(distance_m)
         self.world.place_ball(self.robot.toe_x() + distance_m)
 
     # --- physics ---------------------------------------------------------------------------
+    @property
+    def posture_name(self) -> str:
+        """The named posture the robot is in: ``"stand"``, ``"crouch"`` (after a reach too)."""
+        return self.robot.posture_name
+
     def step(self, n: int = 1) -> None:
-        """Advance the physics by ``n`` fixed steps of ``dt_s``, servos and rolling included."""
-        for _ in range(int(n)):
+        """Advance the physics by ``n`` fixed steps of ``dt_s``, servos and rolling included.
+
+        Observers (:meth:`observe`) are called after the steps they asked for.
+        """
+        n = int(n)
+        if not self._observers:
+            for _ in range(n):
+                self.robot.update_servos()
+                self.space.step(self.dt_s)
+                self.world.damp_ball(self.dt_s)
+            self.time_s += n * self.dt_s
+            self._steps_taken += n
+            return
+        for _ in range(n):
             self.robot.update_servos()
             self.space.step(self.dt_s)
             self.world.damp_ball(self.dt_s)
-        self.time_s += n * self.dt_s
+            self.time_s += self.dt_s
+            self._steps_taken += 1
+            for every, fn in self._observers:
+                if self._steps_taken % every == 0:
+                    fn(self)
+
+    def observe(self, fn, every_s: float | None = None):
+        """Call ``fn(scene)`` after every physics step, or every ``every_s`` (s) of simulated
+        time; returns a function that stops it (for an animation, a logger, a probe)."""
+        every = (
+            1
+            if every_s is None
+            else max(
+                1, int(round(check_number("CatchScene", "every_s", every_s, gt=0) / self.dt_s))
+            )
+        )
+        entry = (every, fn)
+        self._observers.append(entry)
+
+        def stop() -> None:
+            if entry in self._observers:
+                self._observers.remove(entry)
+
+        return stop
 
     # --- ground truth (evaluation only) ----------------------------------------------------
     @property
@@ -232,6 +277,13 @@ class CatchScene:
             self.world.ball_position(),
             self.world.radius_m,
         )
+
+    def look(self) -> Detection:
+        """Turn the head until the ball is centred in the image; the last detection.
+
+        See `behaviours.look`: it may be ``Detection.not_visible()``.
+        """
+        return behaviours.look(self)
 
     @property
     def ball_visible(self) -> bool:
@@ -357,13 +409,14 @@ class CatchScene:
         """
         return self.robot.is_upright()
 
-    @property
-    def fallen(self) -> bool:
-        """True if the robot is not upright (tipped over, or its state is not finite)."""
-        return not self.robot.is_upright()
 
-
-def _touches(params: DarwinOPParams, ball_params: BallParams, behaviour: BehaviourParams, dt_s: float, d: float) -> bool:
+def _touches(
+    params: DarwinOPParams,
+    ball_params: BallParams,
+    behaviour: BehaviourParams,
+    dt_s: float,
+    d: float,
+) -> bool:
     scene = CatchScene(
         params.tool_length_m,
         d,
@@ -384,7 +437,9 @@ def _touches(params: DarwinOPParams, ball_params: BallParams, behaviour: Behavio
 
 
 @functools.lru_cache(maxsize=64)
-def _true_reach(params: DarwinOPParams, ball_params: BallParams, behaviour: BehaviourParams, dt_s: float) -> float:
+def _true_reach(
+    params: DarwinOPParams, ball_params: BallParams, behaviour: BehaviourParams, dt_s: float
+) -> float:
     # A coarse sweep finds the farthest touched ball (the zone right at the toes may be out
     # of reach for a long tool), then bisection refines the boundary beyond it.
     grid = np.arange(max(ball_params.radius_m, 0.04), params.arm_length_m + 0.3, 0.02)
@@ -428,4 +483,9 @@ def bench_attempt_catch(n: int = 20, tool_length_m: float = 0.0, seed: int = 0) 
         scene.attempt_catch()
         times.append(time.perf_counter() - t0)
     ms = np.array(times) * 1e3
-    return {"mean_ms": float(ms.mean()), "max_ms": float(ms.max()), "min_ms": float(ms.min()), "n": int(n)}
+    return {
+        "mean_ms": float(ms.mean()),
+        "max_ms": float(ms.max()),
+        "min_ms": float(ms.min()),
+        "n": int(n),
+    }

@@ -54,10 +54,19 @@ def draw(scene: CatchScene, ax: Axes | None = None, *, rays: bool = True) -> Axe
             b = body.local_to_world(shape.b)
             width_pt = 2 * shape.radius * 72 / 0.0254 * _points_per_metre(ax)
             color = "tab:orange" if shape.radius < robot.params.limb_radius_m else "0.25"
-            ax.plot([a.x, b.x], [a.y, b.y], color=color, lw=max(width_pt, 1.5), solid_capstyle="round", zorder=3)
+            ax.plot(
+                [a.x, b.x],
+                [a.y, b.y],
+                color=color,
+                lw=max(width_pt, 1.5),
+                solid_capstyle="round",
+                zorder=3,
+            )
         elif isinstance(shape, pymunk.Poly):
             pts = [body.local_to_world(v) for v in shape.get_vertices()]
-            ax.add_patch(Polygon([(p.x, p.y) for p in pts], closed=True, fc="0.55", ec="0.2", zorder=2))
+            ax.add_patch(
+                Polygon([(p.x, p.y) for p in pts], closed=True, fc="0.55", ec="0.2", zorder=2)
+            )
     ax.add_patch(Circle(tuple(ball), scene.world.radius_m, fc="red", ec="darkred", zorder=4))
     cam = robot.camera_position()
     ax.plot(*cam, "o", color="tab:blue", ms=4, zorder=5)
@@ -65,18 +74,38 @@ def draw(scene: CatchScene, ax: Axes | None = None, *, rays: bool = True) -> Axe
     if rays:
         if acq is not None:
             for p, label in ((acq.p1, "t1 (stand)"), (acq.p2, "t2 (crouch)")):
-                ax.plot([p[0], acq.ball[0]], [p[1], acq.ball[1]], "--", color="tab:blue", lw=0.8, zorder=1)
+                ax.plot(
+                    [p[0], acq.ball[0]],
+                    [p[1], acq.ball[1]],
+                    "--",
+                    color="tab:blue",
+                    lw=0.8,
+                    zorder=1,
+                )
                 ax.plot(*p, "o", mfc="none", color="tab:blue", ms=5)
                 ax.annotate(label, p, textcoords="offset points", xytext=(-55, 4), fontsize=7)
             ax.plot([acq.p1[0], acq.p2[0]], [acq.p1[1], acq.p2[1]], color="tab:green", lw=1.5)
             mid = 0.5 * (np.array(acq.p1) + np.array(acq.p2))
-            ax.annotate(f"E = {acq.E_m * 100:.1f} cm", mid, textcoords="offset points", xytext=(-62, 0), fontsize=7, color="tab:green")
+            ax.annotate(
+                f"E = {acq.E_m * 100:.1f} cm",
+                mid,
+                textcoords="offset points",
+                xytext=(-62, 0),
+                fontsize=7,
+                color="tab:green",
+            )
         else:
             ax.plot([cam[0], ball[0]], [cam[1], ball[1]], "--", color="tab:blue", lw=0.8)
         pitch = robot.head_pitch()
         half = math.radians(scene.camera_params.vfov_deg) / 2
         for a in (pitch - half, pitch + half):
-            ax.plot([cam[0], cam[0] + 0.12 * math.cos(a)], [cam[1], cam[1] + 0.12 * math.sin(a)], color="tab:blue", lw=0.5, alpha=0.6)
+            ax.plot(
+                [cam[0], cam[0] + 0.12 * math.cos(a)],
+                [cam[1], cam[1] + 0.12 * math.sin(a)],
+                color="tab:blue",
+                lw=0.5,
+                alpha=0.6,
+            )
     ax.annotate(
         f"ball {scene.ball_distance_m * 100:.1f} cm from the toes",
         (ball[0], 2 * scene.world.radius_m),

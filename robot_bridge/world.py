@@ -9,10 +9,12 @@ one while the ball is on the ground; without it a touched ball would roll for ev
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import pymunk
+
+from cx_bodysize.validation import Validated, param
 
 __all__ = ["BallParams", "World"]
 
@@ -22,7 +24,7 @@ BALL_CATEGORY = 0b0100
 
 
 @dataclass(frozen=True)
-class BallParams:
+class BallParams(Validated):
     """The red ball and the ground it rests on.
 
     Parameters
@@ -41,26 +43,12 @@ class BallParams:
         Friction coefficient of the ground.
     """
 
-    radius_m: float = 0.035  # m
-    mass_kg: float = 0.05  # kg
-    friction: float = 0.5
-    elasticity: float = 0.2
-    rolling_decay_per_s: float = 1.5  # 1/s
-    ground_friction: float = 1.0
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{f.name} must be a finite number, got {f.name}={value!r}")
-        for name in ("radius_m", "mass_kg"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be > 0, got {name}={getattr(self, name)!r}")
-        for name in ("friction", "rolling_decay_per_s", "ground_friction"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {name}={getattr(self, name)!r}")
-        if not 0.0 <= self.elasticity <= 1.0:
-            raise ValueError(f"elasticity must lie in [0, 1], got elasticity={self.elasticity!r}")
+    radius_m: float = param(0.035, gt=0)  # m
+    mass_kg: float = param(0.05, gt=0)  # kg
+    friction: float = param(0.5, ge=0)
+    elasticity: float = param(0.2, ge=0, le=1)
+    rolling_decay_per_s: float = param(1.5, ge=0)  # 1/s
+    ground_friction: float = param(1.0, ge=0)
 
 
 class World:
@@ -76,11 +64,15 @@ class World:
         Initial horizontal position of the ball's centre; it rests on the ground.
     """
 
-    def __init__(self, space: pymunk.Space, params: BallParams | None = None, ball_x_m: float = 0.5):
+    def __init__(
+        self, space: pymunk.Space, params: BallParams | None = None, ball_x_m: float = 0.5
+    ):
         self.space = space
         self.params = params if params is not None else BallParams()
         p = self.params
-        ground = pymunk.Poly(space.static_body, [(-1e3, -1.0), (1e3, -1.0), (1e3, 0.0), (-1e3, 0.0)])
+        ground = pymunk.Poly(
+            space.static_body, [(-1e3, -1.0), (1e3, -1.0), (1e3, 0.0), (-1e3, 0.0)]
+        )
         ground.friction = p.ground_friction
         ground.elasticity = 0.0
         ground.filter = pymunk.ShapeFilter(categories=GROUND_CATEGORY)

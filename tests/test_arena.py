@@ -28,7 +28,9 @@ def test_turn_and_walk_move_the_pose():
     assert a.y > 1.2 and abs(a.x - 1.0) < 0.1
 
 
-@pytest.mark.parametrize("pos", [(2.5, 1.0), (-0.1, 0.5), (1.0, 2.01), (math.nan, 1.0), (1.0, math.inf)])
+@pytest.mark.parametrize(
+    "pos", [(2.5, 1.0), (-0.1, 0.5), (1.0, 2.01), (math.nan, 1.0), (1.0, math.inf)]
+)
 def test_ball_outside_the_arena_raises(pos):
     a = TopViewArena(seed=0)
     with pytest.raises(ValueError, match="arena|finite"):
@@ -61,7 +63,7 @@ def test_arena_run_catches_balls_and_writes_files(short_run):
 
 def test_robot_searches_for_balls_out_of_view(short_run):
     s, _ = short_run
-    events = [e for e in s["events"] if e["run"] == "learning"]
+    events = [e for e in s.events if e["run"] == "learning"]
     assert any(e["event"] == "search" for e in events)
 
 
@@ -70,10 +72,10 @@ def test_fig7_no_fired_not_taken_after_learning(short_run):
     assert s["fig7"]["fig7_learning"]["fired_not_taken"] > 0
     assert s["fig7"]["fig7_after"]["fired_not_taken"] == 0
     assert s["fig7"]["fig7_after"]["caught"] == 3
-    # The frozen run labels its events from what the robot did, as the learning run does:
-    # its three catches appear as "taken", so a "fired and not taken" would appear too.
-    after = [e for e in s["events"] if e["run"] == "fig7_after"]
-    assert sum(e["event"] == "taken" for e in after) == 3
+    # The frozen run labels its decisions with their Outcome, as the learning run does:
+    # its three catches appear as correct attempts, so a "fired and not taken" would appear too.
+    after = [e for e in s.events if e["run"] == "fig7_after"]
+    assert sum(e.get("outcome") == "correct_attempt" for e in after) == 3
 
 
 @pytest.mark.slow

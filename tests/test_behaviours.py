@@ -5,7 +5,6 @@ import pytest
 
 from robot_bridge import behaviours
 from robot_bridge.behaviours import BehaviourParams
-from robot_bridge.darwin import DarwinOPParams
 from robot_bridge.scene import CatchScene
 
 
@@ -19,7 +18,7 @@ def test_approach_steps_forward_about_2_5_cm_with_seeded_noise():
     assert walked != c.approach(20)
     assert walked == pytest.approx(20 * 0.025, rel=0.1)
     assert a.ball_distance_m == pytest.approx(d0 - walked, abs=2e-3)
-    assert not a.fallen
+    assert a.is_upright()
 
 
 def test_noise_free_steps_are_exact():
@@ -66,7 +65,7 @@ def test_reach_leaves_a_far_ball_alone_and_returns_to_the_crouch():
     s.reach()
     assert np.allclose(s.world.ball_position(), before[0], atol=1e-6)
     assert np.allclose(s.robot.camera_position(), before[1], atol=2e-3)
-    assert not s.fallen
+    assert s.is_upright()
 
 
 def test_reach_moves_a_near_ball():
@@ -89,15 +88,9 @@ def test_reach_sweeps_from_the_toes_and_pushes_balls_away(tool):
         assert s.is_upright()
 
 
-def test_near_posture_puts_the_descent_at_the_toes_for_short_tools():
-    for tool in (0.0, 0.06, 0.12):
-        _, dx = behaviours.reach_near_posture(DarwinOPParams(tool_length_m=tool), BehaviourParams())
-        assert -0.02 <= dx <= 0.0, tool
-    _, dx = behaviours.reach_near_posture(DarwinOPParams(tool_length_m=0.2), BehaviourParams())
-    assert dx > 0.05  # documented limitation of long tools
-
-
-@pytest.mark.parametrize("field, value", [("step_length_m", -0.02), ("look_iterations", 0), ("tip_hover_m", 0.01)])
+@pytest.mark.parametrize(
+    "field, value", [("step_length_m", -0.02), ("look_iterations", 0), ("tip_hover_m", 0.01)]
+)
 def test_bad_behaviour_parameters_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         BehaviourParams(**{field: value})

@@ -45,7 +45,9 @@ def test_ball_is_a_run_of_red_pixels_and_size_shrinks_with_distance():
 def test_sub_pixel_centroid_moves_smoothly():
     cam = PinholeCamera()
     c = np.array([0.0, 0.3])
-    rows = [cam.look(c, -0.2, np.array([0.8 + dx, R]), R).centroid_px for dx in np.linspace(0, 0.01, 6)]
+    rows = [
+        cam.look(c, -0.2, np.array([0.8 + dx, R]), R).centroid_px for dx in np.linspace(0, 0.01, 6)
+    ]
     steps = np.diff(rows)
     assert np.all(steps < 0)  # farther ball -> higher in the image (smaller row)
     assert np.all(np.abs(steps) < 1.0)  # less than a pixel per 2 mm, not quantised to whole rows
@@ -67,8 +69,14 @@ def test_ball_behind_camera_is_not_visible():
 
 def test_noise_is_seeded_and_has_the_requested_spread():
     c, ball = np.array([0.0, 0.3]), np.array([0.6, R])
-    a = [PinholeCamera(centroid_noise_px=0.5, rng=7).look(c, -0.4, ball, R).centroid_px for _ in range(1)]
-    b = [PinholeCamera(centroid_noise_px=0.5, rng=7).look(c, -0.4, ball, R).centroid_px for _ in range(1)]
+    a = [
+        PinholeCamera(centroid_noise_px=0.5, rng=7).look(c, -0.4, ball, R).centroid_px
+        for _ in range(1)
+    ]
+    b = [
+        PinholeCamera(centroid_noise_px=0.5, rng=7).look(c, -0.4, ball, R).centroid_px
+        for _ in range(1)
+    ]
     assert a == b
     cam = PinholeCamera(centroid_noise_px=0.5, rng=1)
     exact = PinholeCamera().look(c, -0.4, ball, R).centroid_px

@@ -67,18 +67,19 @@ def test_learned_reach_is_right_to_ten_percent_over_seeds(tool):
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", SEEDS)
 def test_relearns_when_the_tool_is_removed(seed):
-    trained = result(seed, True)["model"]
+    trained = result(seed, True).model
     model = trained.copy()
     v_before = model.v_th
-    r = run_catch(CatchConfig(tool_length_m=0.0, max_trials=30), seed + 100, model=model,
-                  figures=False)
+    r = run_catch(
+        CatchConfig(tool_length_m=0.0, max_trials=30), seed + 100, model=model, figures=False
+    )
     assert r["v_th_start"] == pytest.approx(v_before)
     assert max(r["v_th_trace"][:30]) > v_before + 0.2
 
 
 def test_every_trial_is_recorded_and_learning_uses_only_the_camera(tmp_path):
     r = run_catch(CatchConfig(tool_length_m=0.12, balls=2, max_trials=40), 11, tmp_path)
-    rows = r["trial_rows"]
+    rows = r.trial_rows
     assert len(rows) == r["trials"]
     lines = (tmp_path / "trials.csv").read_text().splitlines()
     assert len(lines) == r["trials"] + 1
@@ -93,7 +94,15 @@ def test_every_trial_is_recorded_and_learning_uses_only_the_camera(tmp_path):
         step = round(after - before, 9)
         expected = {"incorrect_attempt": 0.1, "incorrect_give_up": -0.1}.get(row["outcome"], 0.0)
         assert step == pytest.approx(expected)
-    for name in ("summary.json", "threshold.png", "events.png", "test.png", "decision_raster.png"):
+    for name in (
+        "summary.json",
+        "config.toml",
+        "model.json",
+        "threshold.png",
+        "events.png",
+        "test.png",
+        "decision_raster.png",
+    ):
         assert (tmp_path / name).stat().st_size > 100
     assert math.isfinite(r["true_reach_m"])
 

@@ -56,7 +56,7 @@ def test_sweep_writes_summary_last_and_consistent(tmp_path, capsys):
     out = tmp_path / "sweep"
     assert main(["parallax", "--sweep", "--cases", "60", "--seed", "3", "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["kind"] == "parallax_sweep" and summary["seed"] == 3
+    assert summary["kind"] == "parallax" and summary["seed"] == 3
     rows = (out / "trials.csv").read_text().splitlines()
     assert len(rows) == 61
     assert summary["accuracy"] >= 0.95
@@ -76,12 +76,22 @@ def test_reproduce_writes_the_report_of_every_experiment(tmp_path, capsys):
         shutil.copytree(done, out)
     assert main(["reproduce", "--out", str(out), "--resume"]) == 0
     report = (out / "report.md").read_text()
-    for figure in ("parallax/accuracy.png", "catch_tool/threshold.png",
-                   "catch_no_tool/threshold.png", "gap/attempt_rate.png", "arena/trajectory.png"):
+    for figure in (
+        "parallax/accuracy.png",
+        "catch_tool/threshold.png",
+        "catch_no_tool/threshold.png",
+        "gap/attempt_rate.png",
+        "arena/trajectory.png",
+    ):
         assert figure in report
         assert (out / figure).stat().st_size > 1000, figure
-    for kind, folder in (("parallax_sweep", "parallax"), ("catch", "catch_tool"),
-                         ("catch", "catch_no_tool"), ("gap", "gap"), ("arena", "arena")):
+    for kind, folder in (
+        ("parallax", "parallax"),
+        ("catch", "catch_tool"),
+        ("catch", "catch_no_tool"),
+        ("gap", "gap"),
+        ("arena", "arena"),
+    ):
         assert json.loads((out / folder / "summary.json").read_text())["kind"] == kind
     assert "Not yet reproduced" not in report
 
@@ -90,9 +100,9 @@ def test_reproduce_writes_the_report_of_every_experiment(tmp_path, capsys):
     "argv, match",
     [
         (["catch", "--tool-length", "0.5", "--out", "OUT"], "tool_length_m"),
-        (["catch", "--balls", "0", "--out", "OUT"], "--balls"),
+        (["catch", "--balls", "0", "--out", "OUT"], "CatchConfig.balls"),
         (["catch", "--tool", "--no-tool", "--out", "OUT"], "not allowed with"),
-        (["gap", "--flies", "-3", "--out", "OUT"], "--flies"),
+        (["gap", "--flies", "-3", "--out", "OUT"], "GapConfig.flies"),
         (["arena", "--balls", "x", "--out", "OUT"], "--balls"),
     ],
 )

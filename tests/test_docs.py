@@ -34,8 +34,17 @@ UNIT = re.compile(
     r"N m|Hz|m/s|mm/s|rad/s|metres?|seconds?|millimetres?)(?![\w])"
 )
 UNIT_SUFFIX = re.compile(r"_(m|mm|cm|ms|s|px|deg|rad|mV|hz|kg|nm|rad_s|mm_s|m_s2)$", re.IGNORECASE)
-PHYSICAL_NAMES = {"alpha", "beta", "alphas", "betas", "v_th", "current", "duration", "distance", "angle"}
-
+PHYSICAL_NAMES = {
+    "alpha",
+    "beta",
+    "alphas",
+    "betas",
+    "v_th",
+    "current",
+    "duration",
+    "distance",
+    "angle",
+}
 
 
 def _modules() -> list:
@@ -43,7 +52,10 @@ def _modules() -> list:
     for package in PACKAGES:
         pkg = importlib.import_module(package)
         mods.append(pkg)
-        mods += [importlib.import_module(m.name) for m in pkgutil.walk_packages(pkg.__path__, package + ".")]
+        mods += [
+            importlib.import_module(m.name)
+            for m in pkgutil.walk_packages(pkg.__path__, package + ".")
+        ]
     return mods
 
 
@@ -51,7 +63,11 @@ def _attr_docs(module) -> set[str]:
     """Names of module-level assignments with a ``#:`` comment or a docstring (as autodoc)."""
     from sphinx.pycode import ModuleAnalyzer
 
-    return {name for (scope, name) in ModuleAnalyzer.for_module(module.__name__).find_attr_docs() if not scope}
+    return {
+        name
+        for (scope, name) in ModuleAnalyzer.for_module(module.__name__).find_attr_docs()
+        if not scope
+    }
 
 
 def _public_objects():
@@ -67,8 +83,14 @@ def _public_objects():
                 home = target.__module__
                 key = f"{home}.{target.__qualname__}"
             else:  # a constant: its home is the module that documents it
-                home = next((m.__name__ for m in modules if name in docs[m.__name__]
-                             and getattr(m, name, None) is obj), mod.__name__)
+                home = next(
+                    (
+                        m.__name__
+                        for m in modules
+                        if name in docs[m.__name__] and getattr(m, name, None) is obj
+                    ),
+                    mod.__name__,
+                )
                 key = f"{home}.{name}"
             if key not in seen:
                 seen.add(key)
@@ -102,8 +124,11 @@ def _missing_docstrings() -> set[str]:
             if inspect.isclass(target):
                 missing |= {f"{key}.{n}" for n, f in _members(target) if not inspect.getdoc(f)}
                 if dataclasses.is_dataclass(target):
-                    missing |= {f"{key}: field {f.name}" for f in dataclasses.fields(target)
-                                if not re.search(rf"\b{re.escape(f.name)}\b", doc)}
+                    missing |= {
+                        f"{key}: field {f.name}"
+                        for f in dataclasses.fields(target)
+                        if not re.search(rf"\b{re.escape(f.name)}\b", doc)
+                    }
         elif not attr_doc:
             missing.add(key)
     return missing
@@ -112,7 +137,9 @@ def _missing_docstrings() -> set[str]:
 def test_every_public_name_has_a_docstring():
     """Modules, classes, functions, methods, dataclass fields, and constants (``#:``)."""
     new = sorted(_missing_docstrings())
-    assert not new, "public names without a docstring (or a #: comment for constants):\n  " + "\n  ".join(new)
+    assert not new, (
+        "public names without a docstring (or a #: comment for constants):\n  " + "\n  ".join(new)
+    )
 
 
 def _entry(doc: str, name: str) -> str | None:
@@ -124,7 +151,7 @@ def _entry(doc: str, name: str) -> str | None:
             continue
         indent = len(m.group(1))
         block = [line]
-        for nxt in lines[i + 1:]:
+        for nxt in lines[i + 1 :]:
             if nxt.strip() and len(nxt) - len(nxt.lstrip()) <= indent:
                 break
             block.append(nxt)
@@ -152,14 +179,27 @@ def _unit_offenders() -> set[str]:
             elif "__init__" in vars(target):
                 init = vars(target)["__init__"]
                 params = list(inspect.signature(init).parameters.values())[1:]
-                checks.append((key, doc + "\n" + (inspect.getdoc(init) or ""),
-                               [(p.name, p.annotation) for p in params]))
+                checks.append(
+                    (
+                        key,
+                        doc + "\n" + (inspect.getdoc(init) or ""),
+                        [(p.name, p.annotation) for p in params],
+                    )
+                )
             for name, f in _members(target):
                 params = list(inspect.signature(f).parameters.values())
-                checks.append((f"{key}.{name}", inspect.getdoc(f) or "", [(p.name, p.annotation) for p in params]))
+                checks.append(
+                    (
+                        f"{key}.{name}",
+                        inspect.getdoc(f) or "",
+                        [(p.name, p.annotation) for p in params],
+                    )
+                )
         elif inspect.isroutine(target):
             params = inspect.signature(target).parameters.values()
-            checks.append((key, inspect.getdoc(target) or "", [(p.name, p.annotation) for p in params]))
+            checks.append(
+                (key, inspect.getdoc(target) or "", [(p.name, p.annotation) for p in params])
+            )
         for qual, doc, params in checks:
             for name, annotation in params:
                 if not _physical(name, annotation):
@@ -184,8 +224,20 @@ def test_physical_arguments_state_their_unit():
 @pytest.fixture(scope="module")
 def built_docs(tmp_path_factory):
     out = tmp_path_factory.mktemp("docs_html")
-    cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
-           "-d", str(out / ".doctrees"), str(DOCS), str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "sphinx",
+        "-W",
+        "--keep-going",
+        "-q",
+        "-b",
+        "html",
+        "-d",
+        str(out / ".doctrees"),
+        str(DOCS),
+        str(out),
+    ]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=False)
     assert r.returncode == 0, f"docs build failed or warned:\n{r.stdout}\n{r.stderr}"
     return out
@@ -200,13 +252,18 @@ def test_api_reference_documents_every_public_name(built_docs):
     html = (built_docs / "api.html").read_text(encoding="utf-8")
     documented = set(re.findall(r'<dt class="sig sig-object py" id="([^"]+)"', html))
     _, objects = _public_objects()
-    missing = sorted(key for key, obj, _home, attr_doc in objects
-                     if key not in documented and (inspect.getdoc(obj) if callable(obj) else attr_doc))
+    missing = sorted(
+        key
+        for key, obj, _home, attr_doc in objects
+        if key not in documented and (inspect.getdoc(obj) if callable(obj) else attr_doc)
+    )
     assert not missing, "public names missing from the API reference: " + ", ".join(missing)
 
 
 def test_index_example_runs():
-    code = re.findall(r"```python\n(.*?)```", (DOCS / "index.md").read_text(encoding="utf-8"), flags=re.S)[0]
+    code = re.findall(
+        r"```python\n(.*?)```", (DOCS / "index.md").read_text(encoding="utf-8"), flags=re.S
+    )[0]
     namespace: dict = {}
     exec(compile(code, "docs/index.md", "exec"), namespace)
     est = namespace["est"]
@@ -244,8 +301,21 @@ def _resolve(expr: str):
 def test_parameter_table_covers_the_papers_numbers_and_matches_the_code():
     rows = _table((DOCS / "model.md").read_text(encoding="utf-8"), "## Parameters:")
     symbols = " | ".join(r[0] for r in rows)
-    for needed in ("N", "G_i", "W_exc", "W_inh", "-3", "g_A", "initial V_th", "Delta V_th", "tool length", "reach"):
-        assert re.search(rf"(^|\| ){re.escape(needed)}", symbols) or needed in symbols, f"no row for {needed}"
+    for needed in (
+        "N",
+        "G_i",
+        "W_exc",
+        "W_inh",
+        "-3",
+        "g_A",
+        "initial V_th",
+        "Delta V_th",
+        "tool length",
+        "reach",
+    ):
+        assert re.search(rf"(^|\| ){re.escape(needed)}", symbols) or needed in symbols, (
+            f"no row for {needed}"
+        )
     checked = 0
     for symbol, _paper, ours, _unit, _name, where in rows:
         expr = where.strip("`").split("`")[0]
@@ -257,9 +327,13 @@ def test_parameter_table_covers_the_papers_numbers_and_matches_the_code():
         try:
             number = float(ours)
         except ValueError:
-            assert getattr(value, "name", None) == ours.strip("`"), f"{symbol}: {where} is {value!r}, table says {ours}"
+            assert getattr(value, "name", None) == ours.strip("`"), (
+                f"{symbol}: {where} is {value!r}, table says {ours}"
+            )
         else:
-            assert math.isclose(float(value), number), f"{symbol}: {where} is {value!r}, table says {ours}"
+            assert math.isclose(float(value), number), (
+                f"{symbol}: {where} is {value!r}, table says {ours}"
+            )
         checked += 1
     assert checked >= 20
 
@@ -269,17 +343,25 @@ def test_reproduction_page_states_what_reproduce_wrote():
     results = ROOT / "results"
     needed = [results / d / "summary.json" for d in ("catch_tool", "catch_no_tool", "parallax")]
     if not all(p.is_file() for p in needed):
-        pytest.skip("no `cx-bodysize reproduce --out results` run here (CI makes one before the tests)")
+        pytest.skip(
+            "no `cx-bodysize reproduce --out results` run here (CI makes one before the tests)"
+        )
     tool, no_tool, sweep = (json.loads(p.read_text()) for p in needed)
     if not (tool["seed"] == no_tool["seed"] == sweep["seed"] == 0):
         pytest.skip("results/ is not a seed-0 run")
-    rows = {r[0]: r for r in _table((DOCS / "reproduction.md").read_text(encoding="utf-8"), "## Catch trials")}
+    rows = {
+        r[0]: r
+        for r in _table((DOCS / "reproduction.md").read_text(encoding="utf-8"), "## Catch trials")
+    }
     expect = {
         "balls caught": (f"{tool['balls_caught']}", f"{no_tool['balls_caught']}"),
         "trials": (f"{tool['trials']}", f"{no_tool['trials']}"),
         "V_th at the end (mV)": (f"{tool['v_th_final']:.2f}", f"{no_tool['v_th_final']:.2f}"),
         "true reach (m)": (f"{tool['true_reach_m']:.3f}", f"{no_tool['true_reach_m']:.3f}"),
-        "learned reach (m)": (f"{tool['learned_reach_m']:.3f}", f"{no_tool['learned_reach_m']:.3f}"),
+        "learned reach (m)": (
+            f"{tool['learned_reach_m']:.3f}",
+            f"{no_tool['learned_reach_m']:.3f}",
+        ),
     }
     for label, (ours_tool, ours_none) in expect.items():
         assert label in rows, f"reproduction.md has no row {label!r}"

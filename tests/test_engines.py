@@ -10,18 +10,21 @@ import textwrap
 import numpy as np
 import pytest
 
-from cx_bodysize import engine, standalone
+from cx_bodysize import engine
+from cx_bodysize.accuracy import AccuracyConfig, accuracy_grid
+from cx_bodysize.engine import batching, compiled, select
 from cx_bodysize.model import DEFAULT_PB_PARAMS, BodySizeModel
 from cx_bodysize.output import DecisionNeuron
 from cx_bodysize.pb import ParallaxNetwork
-from cx_bodysize.sweep import SweepConfig, accuracy_grid
 
-needs_compiler = pytest.mark.skipif(not standalone.available(), reason="no C++ compiler or make")
+needs_compiler = pytest.mark.skipif(
+    not select.compiler_available(), reason="no C++ compiler or make"
+)
 
 
 @pytest.fixture(scope="module")
 def grid():
-    a, b, k = accuracy_grid(SweepConfig(n=240), seed=0)
+    a, b, k = accuracy_grid(AccuracyConfig(n=240), seed=0)
     return a, b, k
 
 
@@ -33,7 +36,7 @@ def runs(grid):
     aa, bb = np.tile(a, 3), np.tile(b, 3)
     out = {}
     for name in ("standalone", "cython", "numpy"):
-        if name == "standalone" and not standalone.available():
+        if name == "standalone" and not select.compiler_available():
             continue
         net = ParallaxNetwork(DEFAULT_PB_PARAMS, engine=name, readout=DecisionNeuron())
         out[name] = net.run_batch(aa, bb, v_th=v)
@@ -64,7 +67,7 @@ def test_decisions_fire_fewer_as_v_th_grows(runs):
 
 @pytest.mark.parametrize("name", ["standalone", "cython"])
 def test_stop_early_keeps_the_decision_and_ends_the_run(name, grid):
-    if name == "standalone" and not standalone.available():
+    if name == "standalone" and not select.compiler_available():
         pytest.skip("no C++ compiler")
     a, b, _ = grid
     net = ParallaxNetwork(DEFAULT_PB_PARAMS, engine=name, readout=DecisionNeuron())
@@ -104,8 +107,8 @@ def test_engine_names_are_checked(monkeypatch):
 
 
 def test_standalone_without_a_compiler_is_a_clear_error(monkeypatch):
-    monkeypatch.setattr(standalone, "missing_tools", lambda: ["make"])
-    monkeypatch.setattr(standalone, "available", lambda: False)
+    monkeypatch.setattr(select, "missing_tools", lambda: ["make"])
+    monkeypatch.setattr(select, "compiler_available", lambda: False)
     with pytest.raises(ValueError, match="make"):
         engine.resolve_engine("standalone")
     assert engine.resolve_engine("auto") in ("cython", "numpy")
@@ -125,31 +128,31 @@ def test_cli_engine_choices_match_the_engine_module():
 
 @pytest.mark.parametrize("total", [1, 2, 15, 16, 17, 63, 64, 255, 1000, 4096, 4097, 10000, 100000])
 def test_chunk_plans_cover_the_batch_with_little_padding(total):
-    plan = standalone.plan_chunks(total)
-    assert all(s in standalone.SIZES for s in plan)
+    plan = batching.plan_chunks(total)
+    assert all(s in batching.SIZES for s in plan)
     assert sum(plan) >= total
     assert sum(plan[:-1]) < total  # only the last chunk is padded
     assert plan == sorted(plan, reverse=True)
     # No worse than the two obvious plans: all in chunks of 16, or one padded chunk.
     sixteen = [16] * -(-total // 16)
-    one = [min([s for s in standalone.SIZES if s >= total], default=None) or 0]
-    assert standalone.chunk_cost(plan) <= standalone.chunk_cost(sixteen)
+    one = [min([s for s in batching.SIZES if s >= total], default=None) or 0]
+    assert batching.chunk_cost(plan) <= batching.chunk_cost(sixteen)
     if one[0]:
-        assert standalone.chunk_cost(plan) <= standalone.chunk_cost(one)
+        assert batching.chunk_cost(plan) <= batching.chunk_cost(one)
 
 
 def test_chunk_plan_rejects_bad_totals():
     for bad in (0, -1, 2.5, True):
         with pytest.raises(ValueError, match="total"):
-            standalone.plan_chunks(bad)
+            batching.plan_chunks(bad)
 
 
 def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
     monkeypatch.setenv("CX_BODYSIZE_CACHE_DIR", str(tmp_path / "c"))
-    assert standalone.cache_dir() == tmp_path / "c" / "standalone"
+    assert compiled.cache_dir() == tmp_path / "c" / "standalone"
     monkeypatch.delenv("CX_BODYSIZE_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
-    assert standalone.cache_dir() == tmp_path / "x" / "cx_bodysize" / "standalone"
+    assert compiled.cache_dir() == tmp_path / "x" / "cx_bodysize" / "standalone"
 
 
 @pytest.mark.slow
@@ -164,8 +167,16 @@ def test_a_build_is_reused_across_processes_and_survives_a_broken_folder(tmp_pat
         print(json.dumps([int(w) for w in r.winner]))
     """)
     env = dict(os.environ, CX_BODYSIZE_CACHE_DIR=str(tmp_path))
-    procs = [subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", script],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(2)
+    ]
     outs = [p.communicate(timeout=600) for p in procs]
     for p, (_out, err) in zip(procs, outs, strict=True):
         assert p.returncode == 0, err
@@ -175,7 +186,9 @@ def test_a_build_is_reused_across_processes_and_survives_a_broken_folder(tmp_pat
     assert len(builds) == 1 and (builds[0] / "manifest.json").is_file()
     # A folder without its manifest (an interrupted copy, say) is rebuilt, not used.
     (builds[0] / "manifest.json").unlink()
-    third = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=600)
+    third = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=600
+    )
     assert third.returncode == 0, third.stderr
     assert json.loads(third.stdout) == winners[0]
     assert (builds[0] / "manifest.json").is_file()
@@ -186,26 +199,34 @@ def test_a_build_is_reused_across_processes_and_survives_a_broken_folder(tmp_pat
     net = ParallaxNetwork(ParallaxParams(n=20, gain_step=0.2), engine="standalone")
     args = ([0.5, 0.7, 0.9], [0.7, 0.9, 1.2])
     assert [int(w) for w in net.run_batch(*args).winner] == winners[0]
-    assert standalone.clear_cache() == 1
+    assert compiled.clear_cache() == 1
     assert [int(w) for w in net.run_batch(*args).winner] == winners[0]
-
-
-@needs_compiler
-def test_standalone_reports_a_failing_binary(tmp_path):
-    project = standalone.PBProject.get(DEFAULT_PB_PARAMS, 1, DecisionNeuron())
-    # The build writes only its spike monitors at the end of a run, not every array.
-    assert project.manifest["writes_only_monitors"] is True
-    broken = standalone.PBProject(project.path, {**project.manifest, "inputs": {
-        **project.manifest["inputs"], "V_th": {"arg": "decision.no_such_variable", "size": 1}}},
-        DEFAULT_PB_PARAMS, DecisionNeuron())
-    with pytest.raises(RuntimeError, match="no_such_variable"):
-        broken.run(np.array([0.5]), np.array([0.7]), {"v_th": 1.0})
 
 
 def test_v_th_must_be_finite_on_every_engine():
     for name in ("standalone", "numpy"):
-        if name == "standalone" and not standalone.available():
+        if name == "standalone" and not select.compiler_available():
             continue
         net = ParallaxNetwork(DEFAULT_PB_PARAMS, engine=name, readout=DecisionNeuron())
         with pytest.raises(ValueError, match="v_th"):
             net.estimate(0.7, 0.9, v_th=math.inf)
+
+
+def test_deprecated_standalone_names_warn_and_forward():
+    from cx_bodysize import standalone
+
+    with pytest.warns(DeprecationWarning, match="engine.batching"):
+        assert standalone.plan_chunks is batching.plan_chunks
+
+
+def test_the_runtime_runner_refuses_a_standalone_session_device():
+    import brian2 as b2
+
+    from cx_bodysize.engine.runtime import check_runtime_device
+
+    b2.set_device("cpp_standalone", build_on_run=False)
+    try:
+        with pytest.raises(RuntimeError, match="set_device"):
+            check_runtime_device()
+    finally:
+        b2.set_device("runtime")

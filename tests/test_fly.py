@@ -120,12 +120,20 @@ def test_decision_gives_up_on_far_edges_and_more_so_with_higher_threshold(brain)
 # -- rearing ----------------------------------------------------------------------------
 def _pop(n, rearing, body=2.33, seed=0):
     seqs = np.random.SeedSequence(seed).spawn(n)
-    return [FlyParams(body_length_mm=body)] * n, [rearing] * n, [np.random.default_rng(s) for s in seqs]
+    return (
+        [FlyParams(body_length_mm=body)] * n,
+        [rearing] * n,
+        [np.random.default_rng(s) for s in seqs],
+    )
 
 
 def test_failed_attempts_at_impossible_gaps_raise_threshold_only_in_light(brain):
     params = DevelopmentParams(trials=6, gap_lo_mm=5.5, gap_hi_mm=6.0)
-    for rearing, learns in ((Rearing.LIGHT, True), (Rearing.DARK, False), (Rearing.PB_BLOCKED, False)):
+    for rearing, learns in (
+        (Rearing.LIGHT, True),
+        (Rearing.DARK, False),
+        (Rearing.PB_BLOCKED, False),
+    ):
         flies, rearings, rngs = _pop(4, rearing)
         res = develop(brain, GapArena(), flies, rearings, rngs, params)
         innate = params.innate_v_th_mV
@@ -154,8 +162,12 @@ def test_a_flys_development_does_not_depend_on_the_batch(brain):
     params = DevelopmentParams(trials=5)
     flies, rearings, _ = _pop(3, Rearing.LIGHT)
     seqs = np.random.SeedSequence(7).spawn(3)
-    both = develop(brain, GapArena(), flies, rearings, [np.random.default_rng(s) for s in seqs], params)
-    alone = develop(brain, GapArena(), flies[:1], rearings[:1], [np.random.default_rng(seqs[0])], params)
+    both = develop(
+        brain, GapArena(), flies, rearings, [np.random.default_rng(s) for s in seqs], params
+    )
+    alone = develop(
+        brain, GapArena(), flies[:1], rearings[:1], [np.random.default_rng(seqs[0])], params
+    )
     np.testing.assert_array_equal(both.v_th_history[:, 0], alone.v_th_history[:, 0])
     np.testing.assert_array_equal(both.gap_mm[:, 0], alone.gap_mm[:, 0])
 
@@ -217,7 +229,9 @@ def test_run_gap_rejects_bad_arguments(tmp_path):
         run_gap(GapConfig(), 0, tmp_path / "file")
 
 
-TINY = GapConfig(flies=3, test_trials=2, gaps_mm=(1.0, 3.5, 6.0), development=DevelopmentParams(trials=3))
+TINY = GapConfig(
+    flies=3, test_trials=2, gaps_mm=(1.0, 3.5, 6.0), development=DevelopmentParams(trials=3)
+)
 
 
 @pytest.fixture(scope="module")
@@ -228,7 +242,13 @@ def tiny_run(tmp_path_factory):
 
 def test_run_gap_writes_its_files_summary_last(tiny_run):
     out, summary = tiny_run
-    names = ("attempts.csv", "development.csv", "attempt_rate.png", "failures.png", "development.png")
+    names = (
+        "attempts.csv",
+        "development.csv",
+        "attempt_rate.png",
+        "failures.png",
+        "development.png",
+    )
     for name in names:
         assert (out / name).stat().st_size > 0
     last = (out / "summary.json").stat().st_mtime_ns
@@ -241,8 +261,12 @@ def test_run_gap_writes_its_files_summary_last(tiny_run):
             assert len(c[key]) == 3
         assert c["gaps_mm"] == [1.0, 3.5, 6.0]
         assert "boundary_mm" in c
-        assert all(0 <= s <= a <= 1 for s, a in zip(c["success_rate"], c["attempt_rate"], strict=True))
-    assert data["conditions"] == json.loads(json.dumps(summary["conditions"], default=lambda x: x.tolist()))
+        assert all(
+            0 <= s <= a <= 1 for s, a in zip(c["success_rate"], c["attempt_rate"], strict=True)
+        )
+    assert data["conditions"] == json.loads(
+        json.dumps(summary["conditions"], default=lambda x: x.tolist())
+    )
 
 
 def test_attempts_csv_has_one_row_per_approach(tiny_run):

@@ -68,7 +68,9 @@ def test_no_body_size_model_when_dark_reared(runs, seed):
     bs, bl = c["dark_small"]["boundary_mm"], c["dark_large"]["boundary_mm"]
     assert abs(bl - bs) <= 0.03 * (bl + bs) / 2
     limit = _limit("dark_small").limit_mm
-    assert _insurmountable_rate(c["dark_small"], limit) > _insurmountable_rate(c["light_small"], limit)
+    assert _insurmountable_rate(c["dark_small"], limit) > _insurmountable_rate(
+        c["light_small"], limit
+    )
     # They overestimate their size: both boundaries lie beyond the large flies' limit.
     assert min(bs, bl) > _limit("dark_large").limit_mm
 
@@ -78,7 +80,13 @@ def test_pb_blocked_behaves_like_dark_rearing(runs, seed):
     c = runs[seed]["conditions"]
     dark = (c["dark_small"]["boundary_mm"] + c["dark_large"]["boundary_mm"]) / 2
     assert abs(c["pb_blocked"]["boundary_mm"] - dark) <= 0.03 * dark
-    light = c["light_small"]["boundary_mm"] if CONFIG.pb_blocked_size == "small" else c["light_large"]["boundary_mm"]
+    light = (
+        c["light_small"]["boundary_mm"]
+        if CONFIG.pb_blocked_size == "small"
+        else c["light_large"]["boundary_mm"]
+    )
     assert c["pb_blocked"]["boundary_mm"] > light
     limit = CONFIG.fly.with_body_length(CONFIG.body_mm("pb")).limit_mm
-    assert _insurmountable_rate(c["pb_blocked"], limit) > _insurmountable_rate(c["light_small"], limit)
+    assert _insurmountable_rate(c["pb_blocked"], limit) > _insurmountable_rate(
+        c["light_small"], limit
+    )

@@ -19,7 +19,10 @@ def test_eq1_matches_law_of_sines_on_a_known_triangle():
 
 
 @given(
-    x=st.floats(-5, 5), y=st.floats(0.05, 5), dx=st.floats(-1, 1), dy=st.floats(-1, 1),
+    x=st.floats(-5, 5),
+    y=st.floats(0.05, 5),
+    dx=st.floats(-1, 1),
+    dy=st.floats(-1, 1),
 )
 def test_round_trip_distance(x, y, dx, dy):
     p1 = np.array([0.0, 0.0])

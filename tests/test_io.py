@@ -7,8 +7,9 @@ from cx_bodysize.io import atomic_write_text, read_json, write_csv, write_json
 
 
 def test_json_round_trip_with_numpy_and_nan(tmp_path):
-    p = write_json(tmp_path / "a.json", {"x": np.float64(1.5), "v": np.arange(3), "n": np.nan},
-                   kind="thing")
+    p = write_json(
+        tmp_path / "a.json", {"x": np.float64(1.5), "v": np.arange(3), "n": np.nan}, kind="thing"
+    )
     data = read_json(p, kind="thing")
     assert data["x"] == 1.5 and data["v"] == [0, 1, 2] and data["n"] is None
     assert data["schema"] == 1

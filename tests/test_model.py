@@ -46,8 +46,9 @@ def test_exploration_follows_silence_and_is_seeded(shared_model):
     a, b = angles_for(3.0)
     runs = []
     for _ in range(2):
-        m = BodySizeModel(plasticity=PlasticityParams(explore_prob=0.5), seed=7,
-                          network=shared_model.network)
+        m = BodySizeModel(
+            plasticity=PlasticityParams(explore_prob=0.5), seed=7, network=shared_model.network
+        )
         m.v_th = 10.0  # silent for every distance
         runs.append([m.decide(a, b) for _ in range(30)])
     assert all(not d.fired for d in runs[0])

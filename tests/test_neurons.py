@@ -109,7 +109,9 @@ def test_once_fires_at_most_once_and_holds_v_at_the_reset():
 
 
 def test_shared_params_are_one_value_per_group_and_keep_the_dynamics():
-    shared = make_izhikevich_group(2, "class_2", shared_params=True, codeobj_class=b2.NumpyCodeObject)
+    shared = make_izhikevich_group(
+        2, "class_2", shared_params=True, codeobj_class=b2.NumpyCodeObject
+    )
     assert shared.variables["a"].scalar and shared.variables["I_bias"].scalar
     assert not shared.variables["v"].scalar
     per_neuron = make_izhikevich_group(2, "class_2", codeobj_class=b2.NumpyCodeObject)

@@ -78,4 +78,6 @@ def test_bad_params_and_inputs():
     with pytest.raises(ValueError, match="g_A"):
         DecisionParams(g_A=0.0)
     with pytest.raises(ValueError, match="v_th"):
-        ParallaxNetwork(DEFAULT_PB_PARAMS, readout=DecisionNeuron()).estimate(0.7, 0.9, v_th=math.nan)
+        ParallaxNetwork(DEFAULT_PB_PARAMS, readout=DecisionNeuron()).estimate(
+            0.7, 0.9, v_th=math.nan
+        )

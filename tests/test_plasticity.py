@@ -40,8 +40,11 @@ def test_inconsistent_trials_are_rejected():
 
 @pytest.mark.parametrize(
     "kwargs, match",
-    [({"delta_v_th": 0.0}, "delta_v_th"), ({"explore_prob": 1.5}, "explore_prob"),
-     ({"v_th_init": float("inf")}, "v_th_init")],
+    [
+        ({"delta_v_th": 0.0}, "delta_v_th"),
+        ({"explore_prob": 1.5}, "explore_prob"),
+        ({"v_th_init": float("inf")}, "v_th_init"),
+    ],
 )
 def test_bad_params(kwargs, match):
     with pytest.raises(ValueError, match=match):

@@ -55,7 +55,7 @@ def test_catch_inside_and_outside_the_reach(tool, reaches):
     outside = CatchScene(tool, r + 0.03, seed=1)
     outside.acquire_parallax()
     assert outside.attempt_catch() is False
-    assert not inside.fallen and not outside.fallen
+    assert inside.is_upright() and outside.is_upright()
 
 
 @pytest.mark.parametrize("tool", [0.0, 0.12])
@@ -112,9 +112,9 @@ def test_bad_input_names_the_field(kwargs, field):
 
 def test_fall_raises_robot_fell_error_until_reset():
     s = CatchScene(0.12, 0.5, seed=0)
-    assert s.is_upright() and not s.fallen
+    assert s.is_upright()
     s.robot.bodies["foot"].angle = -0.5  # knock the robot over (foot tipped onto its toes)
-    assert not s.is_upright() and s.fallen
+    assert not s.is_upright()
     for program in (s.acquire_parallax, s.attempt_catch, lambda: s.approach(1), s.crouch):
         with pytest.raises(RobotFellError, match="not upright"):
             program()

@@ -65,7 +65,9 @@ def test_default_ball_is_the_papers_ball():
     assert 0.03 <= p.radius_m <= 0.04 and 0.04 <= p.mass_kg <= 0.06
 
 
-@pytest.mark.parametrize("field, value", [("radius_m", -0.035), ("mass_kg", 0.0), ("elasticity", 1.5)])
+@pytest.mark.parametrize(
+    "field, value", [("radius_m", -0.035), ("mass_kg", 0.0), ("elasticity", 1.5)]
+)
 def test_bad_ball_parameters_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         BallParams(**{field: value})

@@ -14,16 +14,17 @@ and Eq. 1 gives k = sin(alpha) / sin(beta - alpha) = D / E exactly.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from cx_bodysize.validation import Validated, param
 
 __all__ = ["GapArena"]
 
 
 @dataclass(frozen=True)
-class GapArena:
+class GapArena(Validated):
     """Geometry of the gap as the fly sees it.
 
     Attributes
@@ -34,12 +35,7 @@ class GapArena:
         enough (alpha above 10 deg for a 6 mm gap) for the PB network to resolve k.
     """
 
-    edge_offset_mm: float = 1.5  # mm, y0
-
-    def __post_init__(self) -> None:
-        v = self.edge_offset_mm
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-            raise ValueError(f"GapArena.edge_offset_mm must be a finite number > 0 mm, got {v!r}")
+    edge_offset_mm: float = param(1.5, gt=0)  # mm, y0
 
     def distance_mm(self, gap_mm) -> np.ndarray:
         """D (mm): from the eye at the near edge (P2) to the far-edge corner."""
@@ -77,4 +73,8 @@ class GapArena:
         """The gap (mm) whose far edge lies at k = D/E; NaN where D < y0 (no such gap)."""
         d = np.asarray(k, dtype=float) * np.asarray(baseline_mm, dtype=float)
         with np.errstate(invalid="ignore"):
-            return np.where(d >= self.edge_offset_mm, np.sqrt(np.maximum(d**2 - self.edge_offset_mm**2, 0)), np.nan)
+            return np.where(
+                d >= self.edge_offset_mm,
+                np.sqrt(np.maximum(d**2 - self.edge_offset_mm**2, 0)),
+                np.nan,
+            )

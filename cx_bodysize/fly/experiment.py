@@ -14,18 +14,28 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from cx_bodysize.experiment import Experiment, Result, RunContext, register, run_and_write
 from cx_bodysize.fly.arena import GapArena
 from cx_bodysize.fly.brain import FlyBrain
 from cx_bodysize.fly.fly import FlyParams, crossing_probability
 from cx_bodysize.fly.rearing import DevelopmentParams, Rearing, approach_speeds, develop
-from cx_bodysize.io import ensure_out_dir, write_csv, write_json
+from cx_bodysize.io import to_jsonable
+from cx_bodysize.validation import Validated, param
 
-__all__ = ["GapConfig", "CONDITIONS", "run_gap", "boundary_from_trials"]
+__all__ = [
+    "GapConfig",
+    "CONDITIONS",
+    "ATTEMPT_COLUMNS",
+    "DEVELOPMENT_COLUMNS",
+    "EXPERIMENT",
+    "run_gap",
+    "boundary_from_trials",
+]
 
 #: Condition name -> (rearing, body-size group). "pb" takes ``GapConfig.pb_blocked_size``.
 CONDITIONS: dict[str, tuple[Rearing, str]] = {
@@ -38,26 +48,44 @@ CONDITIONS: dict[str, tuple[Rearing, str]] = {
 
 _DEFAULT_GAPS = tuple(round(1.0 + 0.5 * i, 1) for i in range(11))
 
+#: Columns of ``attempts.csv``, one row per test approach: the fly's condition, index,
+#: rearing, body length (mm), crossing limit (mm) and V_th (mV); the gap (mm), the trial,
+#: the baseline E (mm), Eq. 1's k, the PB's k, whether it attempted and whether it crossed.
 ATTEMPT_COLUMNS = [
-    "condition", "fly", "rearing", "body_length_mm", "limit_mm", "v_th_mV", "gap_mm", "trial",
-    "baseline_mm", "k_eq1", "k_est", "attempt", "success",
+    "condition",
+    "fly",
+    "rearing",
+    "body_length_mm",
+    "limit_mm",
+    "v_th_mV",
+    "gap_mm",
+    "trial",
+    "baseline_mm",
+    "k_eq1",
+    "k_est",
+    "attempt",
+    "success",
 ]
+#: Columns of ``development.csv``, one row per development decision: condition, fly, round,
+#: gap (mm), baseline E (mm), the PB's k, fired, explored, crossed, the Outcome value and
+#: V_th (mV) after the round.
 DEVELOPMENT_COLUMNS = [
-    "condition", "fly", "round", "gap_mm", "baseline_mm", "k_est", "fired", "explored",
-    "success", "outcome", "v_th_mV",
+    "condition",
+    "fly",
+    "round",
+    "gap_mm",
+    "baseline_mm",
+    "k_est",
+    "fired",
+    "explored",
+    "success",
+    "outcome",
+    "v_th_mV",
 ]
-
-
-def _is_int(v) -> bool:
-    return not isinstance(v, bool) and isinstance(v, int | np.integer)
-
-
-def _is_num(v) -> bool:
-    return not isinstance(v, bool) and isinstance(v, int | float | np.integer | np.floating) and math.isfinite(v)
 
 
 @dataclass(frozen=True)
-class GapConfig:
+class GapConfig(Validated):
     """What the gap experiment runs.
 
     Attributes
@@ -83,51 +111,27 @@ class GapConfig:
         Development rounds, gaps met, Eq. 3 and the innate V_th.
     """
 
-    flies: int = 40
-    test_trials: int = 3
-    gaps_mm: tuple = _DEFAULT_GAPS  # mm
-    small_body_mm: float = 2.33  # mm
-    large_body_mm: float = 2.67  # mm
-    body_sd_mm: float = 0.04  # mm
-    pb_blocked_size: str = "small"
+    flies: int = param(40, ge=1)
+    test_trials: int = param(3, ge=1)
+    gaps_mm: tuple = param(_DEFAULT_GAPS, gt=0, min_items=1, increasing=True)  # mm
+    small_body_mm: float = param(2.33, gt=0)  # mm
+    large_body_mm: float = param(2.67, gt=0)  # mm
+    body_sd_mm: float = param(0.04, ge=0)  # mm
+    pb_blocked_size: str = param("small", choices=("small", "large"))
     fly: FlyParams = field(default_factory=FlyParams)
     arena: GapArena = field(default_factory=GapArena)
     development: DevelopmentParams = field(default_factory=DevelopmentParams)
 
-    def __post_init__(self) -> None:
-        for name in ("flies", "test_trials"):
-            v = getattr(self, name)
-            if not _is_int(v) or v < 1:
-                raise ValueError(f"GapConfig.{name} must be an integer >= 1, got {name}={v!r}")
-        try:
-            gaps = tuple(float(g) for g in self.gaps_mm)
-        except (TypeError, ValueError):
-            raise ValueError(f"GapConfig.gaps_mm must be a sequence of numbers (mm), got {self.gaps_mm!r}") from None
-        if not gaps:
-            raise ValueError("GapConfig.gaps_mm is empty")
-        if not all(math.isfinite(g) and g > 0 for g in gaps):
-            raise ValueError(f"GapConfig.gaps_mm must be finite and > 0 mm, got {self.gaps_mm!r}")
-        if any(b <= a for a, b in zip(gaps, gaps[1:], strict=False)):
-            raise ValueError(f"GapConfig.gaps_mm must be strictly increasing, got {self.gaps_mm!r}")
-        object.__setattr__(self, "gaps_mm", gaps)
-        for name in ("small_body_mm", "large_body_mm"):
-            v = getattr(self, name)
-            if not _is_num(v) or v <= 0:
-                raise ValueError(f"GapConfig.{name} must be a finite number > 0 mm, got {name}={v!r}")
+    def _check(self) -> None:
         if not self.small_body_mm < self.large_body_mm:
-            raise ValueError(
-                "GapConfig needs small_body_mm < large_body_mm, got "
+            raise self.fail(
+                "needs small_body_mm < large_body_mm, got "
                 f"small_body_mm={self.small_body_mm!r}, large_body_mm={self.large_body_mm!r}"
             )
-        if not _is_num(self.body_sd_mm) or not 0 <= self.body_sd_mm <= 0.2 * self.small_body_mm:
-            raise ValueError(
-                f"GapConfig.body_sd_mm must be in [0, 0.2 small_body_mm] mm, got body_sd_mm={self.body_sd_mm!r}"
+        if not self.body_sd_mm <= 0.2 * self.small_body_mm:
+            raise self.fail(
+                f"needs body_sd_mm <= 0.2 small_body_mm, got body_sd_mm={self.body_sd_mm!r}"
             )
-        if self.pb_blocked_size not in ("small", "large"):
-            raise ValueError(f"GapConfig.pb_blocked_size must be 'small' or 'large', got {self.pb_blocked_size!r}")
-        for name, cls in (("fly", FlyParams), ("arena", GapArena), ("development", DevelopmentParams)):
-            if not isinstance(getattr(self, name), cls):
-                raise ValueError(f"GapConfig.{name} must be {cls.__name__}, got {getattr(self, name)!r}")
 
     def body_mm(self, group: str) -> float:
         """Mean body length (mm) of group "small", "large" or "pb" (the PB-blocked flies)."""
@@ -156,7 +160,9 @@ def boundary_from_trials(gap_mm, attempt, *, ridge: float = 1e-3, iterations: in
     g = np.asarray(gap_mm, dtype=float).ravel()
     y = np.asarray(attempt, dtype=float).ravel()
     if g.shape != y.shape or g.size == 0:
-        raise ValueError(f"gap_mm and attempt must have one non-zero length, got {g.size} and {y.size}")
+        raise ValueError(
+            f"gap_mm and attempt must have one non-zero length, got {g.size} and {y.size}"
+        )
     if y.min() == y.max():
         return math.nan
     centre, scale = g.mean(), g.std() or 1.0
@@ -179,7 +185,9 @@ def _population(config: GapConfig, seed: int):
     """Flies, rearings, generators and condition names, condition by condition."""
     root = np.random.SeedSequence(seed)
     flies, rearings, rngs, names = [], [], [], []
-    for cond_seq, (name, (rearing, group)) in zip(root.spawn(len(CONDITIONS)), CONDITIONS.items(), strict=True):
+    for cond_seq, (name, (rearing, group)) in zip(
+        root.spawn(len(CONDITIONS)), CONDITIONS.items(), strict=True
+    ):
         mean = config.body_mm(group)
         for fly_seq in cond_seq.spawn(config.flies):
             rng = np.random.default_rng(fly_seq)
@@ -191,6 +199,177 @@ def _population(config: GapConfig, seed: int):
     return flies, rearings, rngs, names
 
 
+class GapExperiment(Experiment):
+    """Drosophila gap climbing under five rearing conditions (``cx-bodysize gap``)."""
+
+    name = "gap"
+    config_type = GapConfig
+    title = (
+        "Drosophila gap climbing: light- and dark-reared, small and large, PB blocked (Section II)"
+    )
+    order = 40
+    tables = {"attempts": tuple(ATTEMPT_COLUMNS), "development": tuple(DEVELOPMENT_COLUMNS)}
+
+    def run(self, config: GapConfig, seed: int, ctx: RunContext) -> Result:
+        """Develop the five populations of flies and test them on the gaps (see :func:`run_gap`)."""
+        t0 = time.perf_counter()
+        brain = FlyBrain(engine=ctx.engine)
+        flies, rearings, rngs, names = _population(config, seed)
+        dev = develop(
+            brain, config.arena, flies, rearings, rngs, config.development, progress=ctx.progress
+        )
+        t_dev = time.perf_counter() - t0
+
+        # The test: every fly approaches every gap test_trials times; one batched run for all.
+        gaps = np.asarray(config.gaps_mm)
+        n, n_g, n_t = len(flies), gaps.size, config.test_trials
+        baseline = np.empty((n, n_g, n_t))
+        u_success = np.empty((n, n_g, n_t))
+        for i, (fly, rng) in enumerate(zip(flies, rngs, strict=True)):
+            baseline[i] = (
+                approach_speeds(fly, rng.standard_normal((n_g, n_t))) * fly.integration_time_s
+            )
+            u_success[i] = rng.random((n_g, n_t))
+        gap_b = np.broadcast_to(gaps[None, :, None], baseline.shape)
+        alpha, beta = config.arena.angles(gap_b, baseline)
+        v_th_b = np.broadcast_to(dev.v_th[:, None, None], baseline.shape)
+        fired, k_est = brain.decide(alpha.ravel(), beta.ravel(), v_th_b.ravel())
+        attempt = fired.reshape(baseline.shape)
+        k_est = k_est.reshape(baseline.shape)
+        limits = np.array([f.limit_mm for f in flies])
+        widths = np.array([f.limit_width_body_lengths * f.body_length_mm for f in flies])
+        p_cross = crossing_probability(gaps[None, :], limits[:, None], widths[:, None])  # (n, n_g)
+        success = attempt & (u_success < p_cross[:, :, None])
+
+        names_a = np.asarray(names)
+        conditions = {}
+        for name, (rearing, group) in CONDITIONS.items():
+            m = names_a == name
+            a, s = attempt[m], success[m]
+            approaches = a.shape[0] * n_t
+            fly_nominal = config.fly.with_body_length(config.body_mm(group))
+            mean_p = p_cross[m].mean(axis=0)
+            crossable = gaps[mean_p >= 0.5]
+            conditions[name] = {
+                "rearing": rearing.value,
+                "body_length_mm": fly_nominal.body_length_mm,
+                "limit_mm": fly_nominal.limit_mm,
+                "gaps_mm": gaps,
+                "attempt_rate": a.sum(axis=(0, 2)) / approaches,
+                "success_rate": s.sum(axis=(0, 2)) / approaches,
+                "failures": (a & ~s).sum(axis=(0, 2)),
+                "approaches": np.full(n_g, approaches),
+                "crossing_probability": mean_p,
+                "widest_crossable_mm": float(crossable.max()) if crossable.size else math.nan,
+                "boundary_mm": boundary_from_trials(np.broadcast_to(gap_b[m], a.shape), a),
+                "v_th_mV_mean": float(dev.v_th[m].mean()),
+                "v_th_mV_sd": float(dev.v_th[m].std()),
+            }
+        mean_e = config.fly.baseline_mm
+        k_lo, k_hi = config.arena.k(gaps[[0, -1]], mean_e)
+        summary = {
+            "engine": brain.engine,
+            "baseline_mm": mean_e,
+            "k_tested": [float(k_lo), float(k_hi)],
+            "innate_v_th_mV": config.development.innate_v_th_mV,
+            "n_flies": n,
+            "n_decisions": int(attempt.size + np.isfinite(dev.gap_mm).sum()),
+            "development_s": t_dev,
+            "conditions": to_jsonable(conditions),
+        }
+        _write_rows(
+            ctx, names, flies, rearings, dev, gaps, baseline, config, k_est, attempt, success
+        )
+        limits_mm = {
+            g: config.fly.with_body_length(config.body_mm(g)).limit_mm for g in ("small", "large")
+        }
+        history = {
+            name: dev.v_th_history[:, names_a == name] for name in ("light_small", "light_large")
+        }
+
+        def curves(key):
+            def draw():
+                from cx_bodysize.plotting import new_figure, plot_gap_curves
+
+                fig, ax = new_figure(figsize=(6, 4))
+                plot_gap_curves(conditions, key, limits_mm=limits_mm, ax=ax)
+                ax.set_title("Drosophila gap climbing on the body-size circuit")
+                return fig
+
+            return draw
+
+        def development_figure():
+            from cx_bodysize.plotting import new_figure, plot_development
+
+            fig, ax = new_figure(figsize=(6, 4))
+            plot_development(history, innate_v_th_mV=config.development.innate_v_th_mV, ax=ax)
+            return fig
+
+        figures = {
+            "attempt_rate": curves("attempt_rate"),
+            "failures": curves("failures"),
+            "development": development_figure,
+        }
+        return Result(
+            summary, figures, {"development": dev, "attempt": attempt, "success": success}
+        )
+
+    def headline(self, result: Result) -> str:
+        """The 50% boundary of each condition."""
+        c = result.summary["conditions"]
+        return "gap climbing: 50% decision boundary (mm): " + ", ".join(
+            f"{name} {c[name]['boundary_mm']:.2f}" for name in c
+        )
+
+    def add_arguments(self, parser) -> None:
+        """``--flies N``."""
+        parser.add_argument(
+            "--flies",
+            type=int,
+            default=None,
+            metavar="N",
+            help="flies per condition (config field flies; default 40)",
+        )
+
+    def overrides(self, args) -> dict:
+        """``--flies`` sets ``flies``."""
+        return {} if getattr(args, "flies", None) is None else {"flies": args.flies}
+
+    def report(self, results: dict[str, Result], out) -> list[str]:
+        """The gap section of ``reproduce``'s report, its sentences derived from the numbers."""
+        s = results[self.name].summary
+        c = s["conditions"]
+        lines = [
+            "## Drosophila gap climbing (Section II; Pick & Strauss 2005, Krause et al. 2019)",
+            "",
+            "| condition | 50% decision boundary (mm) | crossing limit (mm) | mean V_th (mV) | attempt rate at the widest gap |",
+            "| --- | --- | --- | --- | --- |",
+        ]
+        for name, cond in c.items():
+            lines.append(
+                f"| {name} | {cond['boundary_mm']:.2f} | {cond['limit_mm']:.2f} | "
+                f"{cond['v_th_mV_mean']:.2f} | {cond['attempt_rate'][-1]:.2f} |"
+            )
+        ls, ll = c["light_small"]["boundary_mm"], c["light_large"]["boundary_mm"]
+        ds, dl = c["dark_small"]["boundary_mm"], c["dark_large"]["boundary_mm"]
+        ratio = ll / ls if ls else math.nan
+        lines += [
+            "",
+            f"Light-reared large flies' boundary is {ratio:.2f} times the small flies' "
+            f"({'wider' if ll > ls else 'not wider'}); dark-reared large and small flies' boundaries "
+            f"differ by {100 * abs(dl - ds) / ((dl + ds) / 2):.1f}% of their mean; PB-blocked flies' "
+            f"boundary is {c['pb_blocked']['boundary_mm']:.2f} mm (docs/fly.md).",
+            "",
+        ]
+        for name in ("attempt_rate", "failures", "development"):
+            lines += [f"![{name}](gap/{name}.png)", ""]
+        return lines
+
+
+#: The registered experiment.
+EXPERIMENT = register(GapExperiment())
+
+
 def run_gap(
     config: GapConfig | None = None,
     seed: int = 0,
@@ -199,7 +378,7 @@ def run_gap(
     engine: str | None = None,
     progress: bool = False,
     figures: bool = True,
-) -> dict:
+) -> Result:
     """Develop the five populations of flies and test them on the gaps.
 
     Parameters
@@ -223,7 +402,7 @@ def run_gap(
 
     Returns
     -------
-    dict
+    Result
         ``conditions.<name>`` for light_small, light_large, dark_small, dark_large and
         pb_blocked, each with ``gaps_mm``, ``attempt_rate`` (attempts per approach),
         ``success_rate`` (successful crossings per approach), ``failures`` (unsuccessful
@@ -231,87 +410,14 @@ def run_gap(
         boundary, mm); also ``approaches``, ``crossing_probability`` (mean over the flies),
         ``widest_crossable_mm``, ``limit_mm``, ``body_length_mm`` and V_th statistics.
     """
-    config = GapConfig() if config is None else config
-    if not isinstance(config, GapConfig):
-        raise ValueError(f"config must be GapConfig, got {config!r}")
-    if not _is_int(seed) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got seed={seed!r}")
-    out = None if out_dir is None else ensure_out_dir(out_dir)
-    t0 = time.perf_counter()
-    brain = FlyBrain(engine=engine)
-    flies, rearings, rngs, names = _population(config, seed)
-    dev = develop(brain, config.arena, flies, rearings, rngs, config.development, progress=progress)
-    t_dev = time.perf_counter() - t0
-
-    # The test: every fly approaches every gap test_trials times; one batched run for all.
-    gaps = np.asarray(config.gaps_mm)
-    n, n_g, n_t = len(flies), gaps.size, config.test_trials
-    baseline = np.empty((n, n_g, n_t))
-    u_success = np.empty((n, n_g, n_t))
-    for i, (fly, rng) in enumerate(zip(flies, rngs, strict=True)):
-        baseline[i] = approach_speeds(fly, rng.standard_normal((n_g, n_t))) * fly.integration_time_s
-        u_success[i] = rng.random((n_g, n_t))
-    gap_b = np.broadcast_to(gaps[None, :, None], baseline.shape)
-    alpha, beta = config.arena.angles(gap_b, baseline)
-    v_th_b = np.broadcast_to(dev.v_th[:, None, None], baseline.shape)
-    fired, k_est = brain.decide(alpha.ravel(), beta.ravel(), v_th_b.ravel())
-    attempt = fired.reshape(baseline.shape)
-    k_est = k_est.reshape(baseline.shape)
-    limits = np.array([f.limit_mm for f in flies])
-    widths = np.array([f.limit_width_body_lengths * f.body_length_mm for f in flies])
-    p_cross = crossing_probability(gaps[None, :], limits[:, None], widths[:, None])  # (n, n_g)
-    success = attempt & (u_success < p_cross[:, :, None])
-    wall = time.perf_counter() - t0
-
-    names_a = np.asarray(names)
-    conditions = {}
-    for name, (rearing, group) in CONDITIONS.items():
-        m = names_a == name
-        a, s = attempt[m], success[m]
-        approaches = a.shape[0] * n_t
-        fly_nominal = config.fly.with_body_length(config.body_mm(group))
-        mean_p = p_cross[m].mean(axis=0)
-        crossable = gaps[mean_p >= 0.5]
-        conditions[name] = {
-            "rearing": rearing.value,
-            "body_length_mm": fly_nominal.body_length_mm,
-            "limit_mm": fly_nominal.limit_mm,
-            "gaps_mm": gaps,
-            "attempt_rate": a.sum(axis=(0, 2)) / approaches,
-            "success_rate": s.sum(axis=(0, 2)) / approaches,
-            "failures": (a & ~s).sum(axis=(0, 2)),
-            "approaches": np.full(n_g, approaches),
-            "crossing_probability": mean_p,
-            "widest_crossable_mm": float(crossable.max()) if crossable.size else math.nan,
-            "boundary_mm": boundary_from_trials(np.broadcast_to(gap_b[m], a.shape), a),
-            "v_th_mV_mean": float(dev.v_th[m].mean()),
-            "v_th_mV_sd": float(dev.v_th[m].std()),
-        }
-    mean_e = config.fly.baseline_mm
-    k_lo, k_hi = config.arena.k(gaps[[0, -1]], mean_e)
-    summary = {
-        "experiment": "gap",
-        "seed": seed,
-        "config": asdict(config),
-        "engine": brain.engine,
-        "baseline_mm": mean_e,
-        "k_tested": [float(k_lo), float(k_hi)],
-        "innate_v_th_mV": config.development.innate_v_th_mV,
-        "n_flies": n,
-        "n_decisions": int(attempt.size + np.isfinite(dev.gap_mm).sum()),
-        "development_s": t_dev,
-        "wall_s": wall,
-        "conditions": conditions,
-    }
-    if out is not None:
-        _write_rows(out, names, flies, rearings, dev, gaps, baseline, config, k_est, attempt, success)
-        if figures:
-            _figures(conditions, dev, names_a, config, out)
-        write_json(out / "summary.json", summary, kind="gap")
-    return summary
+    return run_and_write(
+        EXPERIMENT, config, seed, out_dir, engine=engine, progress=progress, figures=figures
+    )
 
 
-def _write_rows(out, names, flies, rearings, dev, gaps, baseline, config, k_est, attempt, success) -> None:
+def _write_rows(
+    ctx, names, flies, rearings, dev, gaps, baseline, config, k_est, attempt, success
+) -> None:
     arena = config.arena
 
     def test_rows():
@@ -320,76 +426,39 @@ def _write_rows(out, names, flies, rearings, dev, gaps, baseline, config, k_est,
             for gi, gap in enumerate(gaps):
                 for t in range(config.test_trials):
                     yield {
-                        "condition": name, "fly": i, "rearing": rearing.value,
-                        "body_length_mm": fly.body_length_mm, "limit_mm": fly.limit_mm,
-                        "v_th_mV": dev.v_th[i], "gap_mm": gap, "trial": t,
-                        "baseline_mm": baseline[i, gi, t], "k_eq1": k_eq1[gi, t],
-                        "k_est": k_est[i, gi, t], "attempt": attempt[i, gi, t],
+                        "condition": name,
+                        "fly": i,
+                        "rearing": rearing.value,
+                        "body_length_mm": fly.body_length_mm,
+                        "limit_mm": fly.limit_mm,
+                        "v_th_mV": dev.v_th[i],
+                        "gap_mm": gap,
+                        "trial": t,
+                        "baseline_mm": baseline[i, gi, t],
+                        "k_eq1": k_eq1[gi, t],
+                        "k_est": k_est[i, gi, t],
+                        "attempt": attempt[i, gi, t],
                         "success": success[i, gi, t] if attempt[i, gi, t] else None,
                     }
 
-    write_csv(out / "attempts.csv", test_rows(), ATTEMPT_COLUMNS)
+    ctx.table("attempts", ATTEMPT_COLUMNS).extend(test_rows())
 
     def dev_rows():
         for r in range(dev.gap_mm.shape[0]):
             for i in np.flatnonzero(np.isfinite(dev.gap_mm[r])):
                 attempted = dev.fired[r, i] or dev.explored[r, i]
                 yield {
-                    "condition": names[i], "fly": int(i), "round": r + 1, "gap_mm": dev.gap_mm[r, i],
-                    "baseline_mm": dev.baseline_mm[r, i], "k_est": dev.k[r, i],
-                    "fired": dev.fired[r, i], "explored": dev.explored[r, i],
+                    "condition": names[i],
+                    "fly": int(i),
+                    "round": r + 1,
+                    "gap_mm": dev.gap_mm[r, i],
+                    "baseline_mm": dev.baseline_mm[r, i],
+                    "k_est": dev.k[r, i],
+                    "fired": dev.fired[r, i],
+                    "explored": dev.explored[r, i],
                     "success": dev.success[r, i] if attempted else None,
-                    "outcome": dev.outcome[r, i], "v_th_mV": dev.v_th_history[r + 1, i],
+                    "outcome": dev.outcome[r, i],
+                    "v_th_mV": dev.v_th_history[r + 1, i],
                 }
 
-    write_csv(out / "development.csv", dev_rows(), DEVELOPMENT_COLUMNS)
-
-
-_STYLE = {
-    "light_small": ("tab:blue", "-", "o"),
-    "light_large": ("tab:red", "-", "s"),
-    "dark_small": ("tab:blue", "--", "o"),
-    "dark_large": ("tab:red", "--", "s"),
-    "pb_blocked": ("tab:green", ":", "^"),
-}
-
-
-def _figures(conditions: dict, dev, names_a, config: GapConfig, out: Path) -> None:
-    from cx_bodysize.plotting import new_figure, save_figure
-
-    for key, ylabel, fname in (
-        ("attempt_rate", "attempts per approach", "attempt_rate.png"),
-        ("failures", "unsuccessful attempts per approach", "failures.png"),
-    ):
-        fig, ax = new_figure(figsize=(6, 4))
-        for name, c in conditions.items():
-            color, ls, marker = _STYLE[name]
-            y = np.asarray(c[key], dtype=float)
-            if key == "failures":
-                y = y / np.asarray(c["approaches"], dtype=float)
-            ax.plot(c["gaps_mm"], y, ls=ls, marker=marker, color=color, ms=4, label=name)
-        for group, color in (("small", "tab:blue"), ("large", "tab:red")):
-            limit = config.fly.with_body_length(config.body_mm(group)).limit_mm
-            ax.axvline(limit, color=color, lw=0.8, alpha=0.5)
-            ax.text(limit, 1.0, f" {group} limit", color=color, fontsize=7, va="top",
-                    transform=ax.get_xaxis_transform())
-        ax.set_xlabel("gap width (mm)")
-        ax.set_ylabel(ylabel)
-        ax.set_ylim(bottom=0)
-        ax.legend(fontsize=7)
-        ax.set_title("Drosophila gap climbing on the body-size circuit")
-        save_figure(fig, out / fname)
-    fig, ax = new_figure(figsize=(6, 4))
-    for name in ("light_small", "light_large"):
-        m = names_a == name
-        h = dev.v_th_history[:, m]
-        color = _STYLE[name][0]
-        x = np.arange(h.shape[0])
-        ax.plot(x, h.mean(axis=1), color=color, label=f"{name} (mean)")
-        ax.fill_between(x, np.percentile(h, 10, axis=1), np.percentile(h, 90, axis=1), color=color, alpha=0.2)
-    ax.axhline(config.development.innate_v_th_mV, color="k", ls="--", lw=0.8,
-               label="innate (dark, PB blocked)")
-    ax.set_xlabel("development round")
-    ax.set_ylabel("V_th (mV)")
-    ax.legend(fontsize=7)
-    save_figure(fig, out / "development.png")
+    ctx.table("development", DEVELOPMENT_COLUMNS).extend(dev_rows())

@@ -9,25 +9,17 @@ misses a gap near its limit, as real flies do.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
+
+from cx_bodysize.validation import Validated, param
 
 __all__ = ["FlyParams", "crossing_probability"]
 
 
-def _finite(owner: str, name: str, value, *, positive: bool = True) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ValueError(f"{owner}.{name} must be a number, got {name}={value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"{owner}.{name} must be finite, got {name}={value!r}")
-    if positive and value <= 0:
-        raise ValueError(f"{owner}.{name} must be > 0, got {name}={value!r}")
-
-
 @dataclass(frozen=True)
-class FlyParams:
+class FlyParams(Validated):
     """One fly: its body and how it walks up to a gap.
 
     Attributes
@@ -51,23 +43,12 @@ class FlyParams:
         from 0.9 to 0.1 over 4.4 widths (0.06 body lengths: about 0.66 mm for 2.5 mm).
     """
 
-    body_length_mm: float = 2.5  # mm
-    walking_speed_mm_s: float = 2.4  # mm/s
-    speed_cv: float = 0.1  # 1
-    integration_time_s: float = 0.5  # s
-    limit_body_lengths: float = 1.7  # body lengths
-    limit_width_body_lengths: float = 0.06  # body lengths
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            _finite("FlyParams", f.name, getattr(self, f.name), positive=f.name != "speed_cv")
-        if not 0.0 <= self.speed_cv <= 0.5:
-            raise ValueError(f"FlyParams.speed_cv must be in [0, 0.5], got speed_cv={self.speed_cv!r}")
-        if not 0.5 <= self.integration_time_s <= 2.0:
-            raise ValueError(
-                "FlyParams.integration_time_s must be in [0.5, 2] s (flies integrate parallax "
-                f"over 0.5-2 s of walking), got integration_time_s={self.integration_time_s!r}"
-            )
+    body_length_mm: float = param(2.5, gt=0)  # mm
+    walking_speed_mm_s: float = param(2.4, gt=0)  # mm/s
+    speed_cv: float = param(0.1, ge=0, le=0.5)  # 1
+    integration_time_s: float = param(0.5, ge=0.5, le=2.0)  # s (flies integrate over 0.5-2 s)
+    limit_body_lengths: float = param(1.7, gt=0)  # body lengths
+    limit_width_body_lengths: float = param(0.06, gt=0)  # body lengths
 
     @property
     def limit_mm(self) -> float:
@@ -88,7 +69,9 @@ class FlyParams:
 
         ``1 / (1 + exp((gap - limit) / width))``, with limit and width in mm.
         """
-        return crossing_probability(gap_mm, self.limit_mm, self.limit_width_body_lengths * self.body_length_mm)
+        return crossing_probability(
+            gap_mm, self.limit_mm, self.limit_width_body_lengths * self.body_length_mm
+        )
 
 
 def crossing_probability(gap_mm, limit_mm, width_mm) -> np.ndarray | float:

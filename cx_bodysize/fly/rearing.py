@@ -13,7 +13,6 @@ run gives every learning fly one decision, then Eq. 3 updates each fly's V_th.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -23,6 +22,7 @@ from cx_bodysize.fly.arena import GapArena
 from cx_bodysize.fly.brain import FlyBrain
 from cx_bodysize.fly.fly import FlyParams, crossing_probability
 from cx_bodysize.plasticity import PlasticityParams, classify, update_threshold
+from cx_bodysize.validation import Validated, param
 
 __all__ = ["Rearing", "DevelopmentParams", "DevelopmentResult", "develop", "approach_speeds"]
 
@@ -44,7 +44,7 @@ class Rearing(Enum):
 
 
 @dataclass(frozen=True)
-class DevelopmentParams:
+class DevelopmentParams(Validated):
     """The development phase.
 
     Attributes
@@ -63,28 +63,19 @@ class DevelopmentParams:
         the body size.
     """
 
-    trials: int = 80
-    gap_lo_mm: float = 1.0  # mm
-    gap_hi_mm: float = 6.5  # mm
+    trials: int = param(80, ge=0)
+    gap_lo_mm: float = param(1.0, gt=0)  # mm
+    gap_hi_mm: float = param(6.5, gt=0)  # mm
     plasticity: PlasticityParams = field(
         default_factory=lambda: PlasticityParams(delta_v_th=0.2, v_th_init=1.0, explore_prob=1.0)
     )
 
-    def __post_init__(self) -> None:
-        t = self.trials
-        if isinstance(t, bool) or not isinstance(t, int | np.integer) or t < 0:
-            raise ValueError(f"DevelopmentParams.trials must be an integer >= 0, got trials={t!r}")
-        for name in ("gap_lo_mm", "gap_hi_mm"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"DevelopmentParams.{name} must be a finite number > 0 mm, got {v!r}")
+    def _check(self) -> None:
         if not self.gap_lo_mm < self.gap_hi_mm:
-            raise ValueError(
-                "DevelopmentParams needs gap_lo_mm < gap_hi_mm, got "
-                f"gap_lo_mm={self.gap_lo_mm!r}, gap_hi_mm={self.gap_hi_mm!r}"
+            raise self.fail(
+                f"needs gap_lo_mm < gap_hi_mm, got gap_lo_mm={self.gap_lo_mm!r}, "
+                f"gap_hi_mm={self.gap_hi_mm!r}"
             )
-        if not isinstance(self.plasticity, PlasticityParams):
-            raise ValueError(f"DevelopmentParams.plasticity must be PlasticityParams, got {self.plasticity!r}")
 
     @property
     def innate_v_th_mV(self) -> float:
@@ -171,14 +162,20 @@ def develop(
     """
     n = len(flies)
     if not (len(rearings) == len(rngs) == n):
-        raise ValueError(f"flies, rearings and rngs must have one length, got {n}, {len(rearings)}, {len(rngs)}")
+        raise ValueError(
+            f"flies, rearings and rngs must have one length, got {n}, {len(rearings)}, {len(rngs)}"
+        )
     plast = params.plasticity
     v_th = np.full(n, params.innate_v_th_mV)
     rounds = int(params.trials)
     shape = (rounds, n)
     res = {
-        "gap_mm": np.full(shape, np.nan), "baseline_mm": np.full(shape, np.nan), "k": np.full(shape, np.nan),
-        "fired": np.zeros(shape, bool), "explored": np.zeros(shape, bool), "success": np.zeros(shape, bool),
+        "gap_mm": np.full(shape, np.nan),
+        "baseline_mm": np.full(shape, np.nan),
+        "k": np.full(shape, np.nan),
+        "fired": np.zeros(shape, bool),
+        "explored": np.zeros(shape, bool),
+        "success": np.zeros(shape, bool),
         "outcome": np.full(shape, "", dtype=object),
     }
     history = np.empty((rounds + 1, n))
@@ -204,19 +201,28 @@ def develop(
             gap[j] = g.uniform(params.gap_lo_mm, params.gap_hi_mm)
             z[j] = g.standard_normal()
             u[j] = g.random(2)  # exploration, crossing outcome
-        baseline = np.array([approach_speeds(flies[i], z[j]) * flies[i].integration_time_s
-                             for j, i in enumerate(idx)])
+        baseline = np.array(
+            [
+                approach_speeds(flies[i], z[j]) * flies[i].integration_time_s
+                for j, i in enumerate(idx)
+            ]
+        )
         alpha, beta = arena.angles(gap, baseline)
         fired, k = brain.decide(alpha, beta, v_th[idx])
         explored = ~fired & (u[:, 0] < plast.explore_prob)
         attempted = fired | explored
         success = attempted & (u[:, 1] < crossing_probability(gap, limits, widths))
         for j, i in enumerate(idx):
-            outcome = classify(bool(fired[j]), bool(attempted[j]), bool(success[j]) if attempted[j] else None)
+            outcome = classify(
+                bool(fired[j]), bool(attempted[j]), bool(success[j]) if attempted[j] else None
+            )
             v_th[i] = update_threshold(v_th[i], outcome, plast)
             res["outcome"][r, i] = outcome.value
         res["gap_mm"][r, idx], res["baseline_mm"][r, idx], res["k"][r, idx] = gap, baseline, k
-        res["fired"][r, idx], res["explored"][r, idx], res["success"][r, idx] = fired, explored, success
+        res["fired"][r, idx], res["explored"][r, idx], res["success"][r, idx] = (
+            fired,
+            explored,
+            success,
+        )
         history[r + 1] = v_th
     return DevelopmentResult(v_th=v_th.copy(), v_th_history=history, **res)
-

@@ -18,13 +18,14 @@ a blue one is not, and the FB learns colour from that (three-factor rule). After
 Fig. 7: one target from three starting positions, with a fresh learning model and with a
 frozen copy of the learned one; ``fired_not_taken`` events are counted for each.
 
-:func:`run_arena` writes ``events.csv`` (appended as it goes), the figures, and last,
-atomically, ``summary.json``.
+The experiment ``arena`` (``cx-bodysize arena``) writes ``events.csv`` (appended as it
+goes), ``model.json``, the figures ``trajectory.png``, ``fig7.png``, ``eb_raster.png`` and,
+last, ``summary.json``. Every decision's row carries its :class:`~cx_bodysize.plasticity.Outcome`
+(``outcome``), labelled the same way for a frozen model as for a learning one.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -34,19 +35,47 @@ import numpy as np
 
 from cx_bodysize.cx import CentralComplex
 from cx_bodysize.eb import EllipsoidBody
+from cx_bodysize.experiment import Experiment, Result, RunContext, register, run_and_write
 from cx_bodysize.fb import FEATURES, FanShapedBody
-from cx_bodysize.io import RowLog, ensure_out_dir, write_json
+from cx_bodysize.io import RowLog
 from cx_bodysize.model import BodySizeModel
-from cx_bodysize.plasticity import PlasticityParams
+from cx_bodysize.plasticity import Outcome
+from cx_bodysize.validation import param
 from robot_bridge.arena import ArenaParams, TopViewArena
-from robot_bridge.loop import CatchLoop, LoopParams
+from robot_bridge.experiments.common import RobotConfig, new_model
+from robot_bridge.loop import CatchLoop
 from robot_bridge.scene import CatchScene
 
-__all__ = ["ArenaConfig", "EVENT_COLUMNS", "run_arena", "FIG7_TARGET", "FIG7_STARTS"]
+__all__ = [
+    "ArenaConfig",
+    "ArenaExperiment",
+    "EVENT_COLUMNS",
+    "EXPERIMENT",
+    "run_arena",
+    "FIG7_TARGET",
+    "FIG7_STARTS",
+]
 
-#: Columns of events.csv.
-EVENT_COLUMNS = ("run", "event", "ball", "colour", "x_m", "y_m", "heading_rad", "distance_m",
-                 "bearing_rad", "eb_bearing_rad", "turn_steps", "outcome", "v_th", "trial")
+#: Columns of events.csv: the run ("learning", "fig7_learning", "fig7_after"), the event
+#: ("search", "turn", "approach", "choice" or "decision"), the target ball, the robot's pose
+#: (m, rad), the true distance and bearing of the target (m, rad), the EB's remembered
+#: bearing (rad), the turn steps, the decision's Outcome value, V_th (mV) and the trial.
+EVENT_COLUMNS = (
+    "run",
+    "event",
+    "ball",
+    "colour",
+    "x_m",
+    "y_m",
+    "heading_rad",
+    "distance_m",
+    "bearing_rad",
+    "eb_bearing_rad",
+    "turn_steps",
+    "outcome",
+    "v_th",
+    "trial",
+)
 
 #: Fig. 7: the target (x m, y m).
 FIG7_TARGET = (1.0, 1.5)
@@ -54,9 +83,8 @@ FIG7_TARGET = (1.0, 1.5)
 FIG7_STARTS = ((0.3, 0.3, 0.3), (1.0, 0.25, math.pi / 2), (1.75, 0.35, 2.6))
 
 
-
 @dataclass(frozen=True)
-class ArenaConfig:
+class ArenaConfig(RobotConfig):
     """An arena run.
 
     Attributes
@@ -65,6 +93,10 @@ class ArenaConfig:
         0.12 with the paper's tool, 0 without.
     balls : int
         Red balls to catch (paper: 10).
+    delta_v_th, explore_prob : float
+        Eq. 3's dV_th (mV) and the exploration probability.
+    loop : LoopParams
+        The closed loop's action sizes (its ``min_ball_px`` is the arena's approach test).
     distractors : int
         Blue balls in the arena at any time (0: none; > 0: the visual-learning run).
     max_moves : int
@@ -75,62 +107,47 @@ class ArenaConfig:
         EB cue per look.
     approach_steps : int
         Steps of one approach.
-    delta_v_th, explore_prob : float
-        Eq. 3's dV_th (mV) and the exploration probability.
     fig7 : bool
         Also run Fig. 7 (three starts, during and after learning).
     """
 
-    tool_length_m: float = 0.12
-    balls: int = 10
-    distractors: int = 0
-    max_moves: int = 300
-    min_ball_distance_m: float = 0.5
-    cue_ms: float = 300.0
-    approach_steps: int = 5
-    delta_v_th: float = 0.1
-    explore_prob: float = 0.1
+    distractors: int = param(0, ge=0)
+    max_moves: int = param(300, ge=1)
+    min_ball_distance_m: float = param(0.5, gt=0)  # m
+    cue_ms: float = param(300.0, gt=0)  # ms
+    approach_steps: int = param(5, ge=1)
     fig7: bool = True
-
-    def __post_init__(self) -> None:
-        t = self.tool_length_m
-        if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t) or not 0 <= t <= 0.2:
-            raise ValueError(f"ArenaConfig.tool_length_m must be in [0, 0.2] m, got {t!r}")
-        for name, lo in (("balls", 1), ("distractors", 0), ("max_moves", 1), ("approach_steps", 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                raise ValueError(f"ArenaConfig.{name} must be an integer >= {lo}, got {v!r}")
-        for name in ("min_ball_distance_m", "cue_ms", "delta_v_th"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"ArenaConfig.{name} must be a finite number > 0, got {v!r}")
-        if not 0 <= self.explore_prob <= 1:
-            raise ValueError(f"ArenaConfig.explore_prob must be in [0, 1], got {self.explore_prob!r}")
-
-    @property
-    def label(self) -> str:
-        """``"tool"`` or ``"no_tool"``."""
-        return "tool" if self.tool_length_m > 0 else "no_tool"
 
 
 class _Runner:
     """One arena, one sagittal scene, one central complex; episodes towards one ball each."""
 
-    def __init__(self, config: ArenaConfig, arena: TopViewArena, scene: CatchScene, cx: CentralComplex,
-                 log: RowLog) -> None:
+    def __init__(
+        self,
+        config: ArenaConfig,
+        arena: TopViewArena,
+        scene: CatchScene,
+        cx: CentralComplex,
+        log: RowLog,
+    ) -> None:
         self.config, self.arena, self.scene, self.cx, self.log = config, arena, scene, cx, log
-        self.loop_params = LoopParams()
         self.path: dict[str, list] = {}
 
     def _event(self, run: str, event: str, target, loop: CatchLoop, **extra) -> None:
         a = self.arena
         row = {
-            "run": run, "event": event, "ball": None if target is None else target.number,
-            "colour": None if target is None else target.colour, "x_m": a.x, "y_m": a.y,
+            "run": run,
+            "event": event,
+            "ball": None if target is None else target.number,
+            "colour": None if target is None else target.colour,
+            "x_m": a.x,
+            "y_m": a.y,
             "heading_rad": a.heading,
             "distance_m": None if target is None else a.distance_m(target),
             "bearing_rad": None if target is None else a.bearing(target),
-            "eb_bearing_rad": self.cx.remembered_bearing, "v_th": loop.model.v_th, "trial": loop.trial,
+            "eb_bearing_rad": self.cx.remembered_bearing,
+            "v_th": loop.model.v_th,
+            "trial": loop.trial,
         }
         row.update(extra)
         self.log.append(row)
@@ -179,7 +196,7 @@ class _Runner:
                 cx.turned(turned)
                 self._event(run, "turn", target, loop, turn_steps=cmd.turn_steps)
                 continue
-            if seen.width_px < self.loop_params.min_ball_px:
+            if seen.width_px < cfg.loop.min_ball_px:
                 a.walk(cfg.approach_steps)
                 self._event(run, "approach", target, loop)
                 continue
@@ -192,36 +209,186 @@ class _Runner:
             walked = self.scene.robot.toe_x() - toe0
             if walked > 0:
                 a.advance(walked)
-            # Events from what the robot did and saw, so that a frozen model (no learning,
-            # outcome None) is labelled the same way as a learning one.
-            if row["success"]:
-                event = "taken"
-            elif row["attempted"]:
-                event = "fired_not_taken" if row["fired"] else "explored_not_taken"
-            else:
-                event = "decision_approach"
-            self._event(run, event, target, loop, outcome=row["outcome"])
+            # The loop labels every decision with its Outcome, learning or frozen.
+            self._event(run, "decision", target, loop, outcome=row["outcome"])
             if row["success"]:
                 return target, True, choice
         return target, False, choice
 
 
-def _model(config: ArenaConfig, ss, engine, network=None) -> BodySizeModel:
-    return BodySizeModel(
-        plasticity=PlasticityParams(delta_v_th=config.delta_v_th, explore_prob=config.explore_prob),
-        seed=np.random.default_rng(ss), engine=engine, network=network,
-    )
+class ArenaExperiment(Experiment):
+    """The top-view arena with the whole central complex (``cx-bodysize arena``)."""
+
+    name = "arena"
+    config_type = ArenaConfig
+    title = "the top-view arena with EB memory and FB steering (Fig. 5a, 7, 8a)"
+    order = 50
+    tables = {"events": EVENT_COLUMNS}
+
+    def run(self, config: ArenaConfig, seed: int, ctx: RunContext) -> Result:
+        """Catch ``config.balls`` red balls, then (optionally) Fig. 7; see :func:`run_arena`."""
+        t0 = time.perf_counter()
+        ss = np.random.SeedSequence([int(seed), 0xA7E4A])
+        ball_ss, arena_ss, scene_ss, model_ss, eb_ss, fb_ss, fig7_ss = ss.spawn(7)
+        ball_rng = np.random.default_rng(ball_ss)
+        arena = TopViewArena(
+            ArenaParams(), pose=(1.0, 1.0, 0.0), seed=np.random.default_rng(arena_ss)
+        )
+        scene = CatchScene(config.tool_length_m, 0.5, seed=scene_ss)
+        model = new_model(config, model_ss, ctx.engine)
+        eb = EllipsoidBody(seed=np.random.default_rng(eb_ss), engine=ctx.engine)
+        fb = FanShapedBody(seed=np.random.default_rng(fb_ss), engine=ctx.engine)
+        cx = CentralComplex(model, fb, eb, cue_ms=config.cue_ms)
+        log = ctx.table("events", EVENT_COLUMNS)
+        runner = _Runner(config, arena, scene, cx, log)
+        loop = CatchLoop(scene, model, config.loop)
+        bar = ctx.bar(config.balls, f"arena ({config.label})", "ball")
+        balls_shown = []
+
+        def new_ball(colour: str):
+            x, y = arena.random_position(ball_rng, config.min_ball_distance_m)
+            b = arena.add_ball(x, y, colour, number=len(balls_shown))
+            balls_shown.append({"number": b.number, "x_m": x, "y_m": y, "colour": colour})
+            return b
+
+        caught = 0
+        distractors_caught = 0
+        choices: list[dict] = []
+        eb_record = None
+        try:
+            new_ball("red")
+            for _ in range(config.distractors):
+                new_ball("blue")
+            attempts = 0
+            while caught < config.balls and attempts < 3 * config.balls:
+                attempts += 1
+                target, ok, choice = runner.episode("learning", loop)
+                i, t = eb.spikes()
+                if eb_record is None or t.size > eb_record[0].size:
+                    eb_record = (i, t, *eb.decode_trace())
+                if not ok:
+                    continue
+                arena.remove_ball(target)
+                if choice is not None:
+                    reward = 1.0 if target.colour == "red" else 0.0
+                    cx.reinforce(choice, reward)
+                    choices.append({"colour": target.colour, "weights": fb.weights.copy()})
+                if target.colour == "red":
+                    caught += 1
+                    bar.update(1)
+                    if caught < config.balls:
+                        new_ball("red")
+                else:
+                    distractors_caught += 1
+                    new_ball("blue")
+        finally:
+            bar.close()
+        trials = loop.trial
+        learn_wall = time.perf_counter() - t0
+        fig7 = _fig7(config, runner, model, fig7_ss, ctx.engine) if config.fig7 else None
+        outcomes: dict[str, int] = {}
+        for r in log.rows:
+            if r["run"] == "learning" and r.get("outcome"):
+                outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
+        summary = {
+            "tool_length_m": config.tool_length_m,
+            "balls": config.balls,
+            "balls_caught": caught,
+            "distractors_caught": distractors_caught,
+            "trials": trials,
+            "v_th_final": model.v_th,
+            "outcomes": outcomes,
+            "ball_positions": balls_shown,
+            "fig7": fig7,
+            "choices_red_fraction": None
+            if not choices
+            else float(np.mean([c["colour"] == "red" for c in choices])),
+            "fb_weights": dict(zip(FEATURES, map(float, fb.weights), strict=True)),
+            "engine": model.network.engine,
+            "learn_wall_s": learn_wall,
+        }
+        figures = _figures(summary, log.rows, balls_shown, eb_record)
+        return Result(
+            summary,
+            figures,
+            {"events": log.rows, "paths": runner.path, "model": model},
+            {"model.json": model.save},
+        )
+
+    def headline(self, result: Result) -> str:
+        """Balls, trials and V_th."""
+        s = result.summary
+        return (
+            f"arena ({s['tool_length_m'] * 100:.0f} cm tool): {s['balls_caught']}/{s['balls']} balls in "
+            f"{s['trials']} trials, V_th {s['v_th_final']:.2f} mV"
+        )
+
+    def add_arguments(self, parser) -> None:
+        """``--tool/--no-tool`` and ``--balls``."""
+        tool = parser.add_mutually_exclusive_group()
+        tool.add_argument(
+            "--tool",
+            dest="tool",
+            action="store_true",
+            default=None,
+            help="with the 12 cm tool (the default)",
+        )
+        tool.add_argument("--no-tool", dest="tool", action="store_false", help="without the tool")
+        parser.add_argument(
+            "--balls", type=int, default=None, metavar="N", help="balls to catch (default 10)"
+        )
+
+    def overrides(self, args) -> dict:
+        """The options of :meth:`add_arguments` as config changes."""
+        out = {}
+        if getattr(args, "tool", None) is not None:
+            out["tool_length_m"] = 0.12 if args.tool else 0.0
+        if getattr(args, "balls", None) is not None:
+            out["balls"] = args.balls
+        return out
+
+    def report(self, results: dict[str, Result], out: Path) -> list[str]:
+        """The arena section of ``reproduce``'s report, its sentences derived from the numbers."""
+        s = results[self.name].summary
+        lines = [
+            "## The arena: EB spatial memory and FB steering (Fig. 1, 5a, 7)",
+            "",
+            f"With a {s['tool_length_m'] * 100:.0f} cm tool: {s['balls_caught']}/{s['balls']} balls caught in "
+            f"{s['trials']} trials, V_th {s['v_th_final']:.2f} mV at the end.",
+            "",
+        ]
+        if s.get("fig7"):
+            a, b = s["fig7"]["fig7_learning"], s["fig7"]["fig7_after"]
+            lines += [
+                f'Fig. 7, one target from {a["starts"]} starts: {a["fired_not_taken"]} "fired and not taken" '
+                f"events with a fresh model (during learning), {b['fired_not_taken']} with the frozen learned "
+                f"model (after it); caught {a['caught']} and {b['caught']} of {a['starts']}.",
+                "",
+            ]
+        lines += [
+            "![trajectory (Fig. 5a)](arena/trajectory.png)",
+            "",
+            "![one target from three starts (Fig. 7)](arena/fig7.png)",
+            "",
+            "![EB raster and decoded bearing](arena/eb_raster.png)",
+            "",
+        ]
+        return lines
+
+
+#: The registered experiment (entry point ``arena`` of ``cx_bodysize.experiments``).
+EXPERIMENT = register(ArenaExperiment())
 
 
 def run_arena(
-    config: ArenaConfig = ArenaConfig(),
+    config: ArenaConfig | None = None,
     seed: int = 0,
     out_dir: str | Path | None = None,
     *,
     engine: str | None = None,
     progress: bool = False,
     figures: bool = True,
-) -> dict:
+) -> Result:
     """Run the arena: catch ``config.balls`` red balls, then (optionally) Fig. 7.
 
     Parameters
@@ -230,7 +397,8 @@ def run_arena(
     seed : int
         Seeds the ball positions, the robot's noise, the EB, FB and the exploration.
     out_dir : path-like, optional
-        Where to write ``events.csv``, the figures and ``summary.json`` (last).
+        Where to write ``config.toml``, ``events.csv``, ``model.json``, the figures and
+        ``summary.json`` (last).
     engine : str, optional
         See :mod:`cx_bodysize.engine`.
     progress : bool
@@ -240,117 +408,24 @@ def run_arena(
 
     Returns
     -------
-    dict
+    Result
         The summary: ``balls``, ``balls_caught``, ``trials``, ``v_th_final``,
-        ``fig7`` counts, ``choices`` (visual-learning run), ``wall_s``; in memory only also
-        ``events`` (rows of events.csv), ``paths`` and ``model``.
+        ``fig7`` counts, ``choices_red_fraction`` (visual-learning run); in memory also
+        ``result.events`` (rows of events.csv), ``result.paths`` and ``result.model``.
     """
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got seed={seed!r}")
-    out = None if out_dir is None else ensure_out_dir(out_dir)
-    t0 = time.perf_counter()
-    ss = np.random.SeedSequence([int(seed), 0xA7E4A])
-    ball_ss, arena_ss, scene_ss, model_ss, eb_ss, fb_ss, fig7_ss = ss.spawn(7)
-    ball_rng = np.random.default_rng(ball_ss)
-    arena = TopViewArena(ArenaParams(), pose=(1.0, 1.0, 0.0), seed=np.random.default_rng(arena_ss))
-    scene = CatchScene(config.tool_length_m, 0.5, seed=scene_ss)
-    model = _model(config, model_ss, engine)
-    eb = EllipsoidBody(seed=np.random.default_rng(eb_ss), engine=engine)
-    fb = FanShapedBody(seed=np.random.default_rng(fb_ss), engine=engine)
-    cx = CentralComplex(model, fb, eb, cue_ms=config.cue_ms)
-    log = RowLog(None if out is None else out / "events.csv", EVENT_COLUMNS)
-    runner = _Runner(config, arena, scene, cx, log)
-    loop = CatchLoop(scene, model)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=config.balls, desc=f"arena ({config.label})", unit="ball", leave=False)
-    balls_shown = []
-
-    def new_ball(colour: str):
-        x, y = arena.random_position(ball_rng, config.min_ball_distance_m)
-        b = arena.add_ball(x, y, colour, number=len(balls_shown))
-        balls_shown.append({"number": b.number, "x_m": x, "y_m": y, "colour": colour})
-        return b
-
-    caught = 0
-    distractors_caught = 0
-    choices: list[dict] = []
-    eb_record = None
-    try:
-        new_ball("red")
-        for _ in range(config.distractors):
-            new_ball("blue")
-        attempts = 0
-        while caught < config.balls and attempts < 3 * config.balls:
-            attempts += 1
-            target, ok, choice = runner.episode("learning", loop)
-            i, t = eb.spikes()
-            if eb_record is None or t.size > eb_record[0].size:
-                eb_record = (i, t, *eb.decode_trace())
-            if not ok:
-                continue
-            arena.remove_ball(target)
-            if choice is not None:
-                reward = 1.0 if target.colour == "red" else 0.0
-                cx.reinforce(choice, reward)
-                choices.append({"colour": target.colour, "weights": fb.weights.copy()})
-            if target.colour == "red":
-                caught += 1
-                if bar is not None:
-                    bar.update(1)
-                if caught < config.balls:
-                    new_ball("red")
-            else:
-                distractors_caught += 1
-                new_ball("blue")
-    finally:
-        if bar is not None:
-            bar.close()
-    trials = loop.trial
-    learn_wall = time.perf_counter() - t0
-    fig7 = None
-    if config.fig7:
-        fig7 = _fig7(config, runner, model, fig7_ss, engine)
-    log.close()
-    outcomes: dict[str, int] = {}
-    for r in log.rows:
-        if r["run"] == "learning" and r.get("outcome"):
-            outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
-    summary = {
-        "experiment": "arena",
-        "seed": int(seed),
-        "config": dataclasses.asdict(config),
-        "tool_length_m": config.tool_length_m,
-        "balls": config.balls,
-        "balls_caught": caught,
-        "distractors_caught": distractors_caught,
-        "trials": trials,
-        "v_th_final": model.v_th,
-        "outcomes": outcomes,
-        "ball_positions": balls_shown,
-        "fig7": fig7,
-        "choices_red_fraction": None if not choices else float(np.mean([c["colour"] == "red" for c in choices])),
-        "fb_weights": dict(zip(FEATURES, map(float, fb.weights), strict=True)),
-        "engine": model.network.engine,
-        "learn_wall_s": learn_wall,
-        "wall_s": time.perf_counter() - t0,
-    }
-    if out is not None:
-        if figures:
-            _figures(summary, log.rows, balls_shown, eb_record, out)
-        write_json(out / "summary.json", summary, kind="arena")
-    summary["events"] = log.rows
-    summary["model"] = model
-    return summary
+    return run_and_write(
+        EXPERIMENT, config, seed, out_dir, engine=engine, progress=progress, figures=figures
+    )
 
 
 def _fig7(config: ArenaConfig, runner: _Runner, learned: BodySizeModel, ss, engine) -> dict:
     """One target from three starts: with a fresh, learning model, then the frozen learned one."""
-    fresh = _model(config, ss, engine, network=learned.network)  # its own V_th, no second build
+    fresh = new_model(config, ss, engine, network=learned.network)  # its own V_th, no second build
     result = {}
-    for run, model, learn in (("fig7_learning", fresh, True), ("fig7_after", learned.copy(), False)):
+    for run, model, learn in (
+        ("fig7_learning", fresh, True),
+        ("fig7_after", learned.copy(), False),
+    ):
         loop = CatchLoop(runner.scene, model, learn=learn)
         counts = {"fired_not_taken": 0, "caught": 0, "starts": len(FIG7_STARTS)}
         for start in FIG7_STARTS:
@@ -361,79 +436,58 @@ def _fig7(config: ArenaConfig, runner: _Runner, learned: BodySizeModel, ss, engi
             n0 = len(runner.log.rows)
             _, ok, _ = runner.episode(run, loop, target)
             counts["caught"] += int(ok)
-            counts["fired_not_taken"] += sum(r["event"] == "fired_not_taken" for r in runner.log.rows[n0:])
+            counts["fired_not_taken"] += sum(
+                r.get("outcome") == Outcome.INCORRECT_ATTEMPT.value for r in runner.log.rows[n0:]
+            )
             runner.path.setdefault(run, []).append((math.nan, math.nan))  # break between starts
         counts["v_th_end"] = model.v_th
         result[run] = counts
     return result
 
 
-_STYLE = {
-    "approach": ("^", "tab:green", "approach"),
-    "decision_approach": ("^", "tab:green", "approach"),
-    "fired_not_taken": ("x", "tab:orange", "fired and not taken"),
-    "explored_not_taken": ("s", "tab:purple", "explored, not taken"),
-    "taken": ("*", "tab:red", "taken"),
-}
-
-
-def _plot_run(ax, rows, run, balls, title):
-    xs = [r["x_m"] for r in rows if r["run"] == run]
-    ys = [r["y_m"] for r in rows if r["run"] == run]
-    ax.plot(xs, ys, "-", color="0.6", lw=0.8)
-    seen = set()
-    for r in rows:
-        if r["run"] != run or r["event"] not in _STYLE:
-            continue
-        m, c, label = _STYLE[r["event"]]
-        ax.plot(r["x_m"], r["y_m"], m, color=c, ms=7, label=None if label in seen else label)
-        seen.add(label)
-    for b in balls:
-        ax.plot(b["x_m"], b["y_m"], "o", mfc="none", mec=b["colour"], ms=11)
-        ax.annotate(str(b["number"] + 1), (b["x_m"], b["y_m"]), xytext=(6, 4), textcoords="offset points",
-                    color=b["colour"], fontsize=8)
-    ax.set_xlim(0, 2)
-    ax.set_ylim(0, 2)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7, loc="upper right")
-
-
-def _figures(summary: dict, rows: list[dict], balls: list[dict], eb_record, out: Path) -> None:
+def _figures(summary: dict, rows: list[dict], balls: list[dict], eb_record) -> dict:
     from matplotlib.figure import Figure
 
-    from cx_bodysize.plotting import new_figure, plot_raster, save_figure
+    from cx_bodysize.plotting import new_figure, plot_eb_record, plot_trajectory
 
-    fig, ax = new_figure(figsize=(5.5, 5.5))
-    fig_no = "5a" if summary["tool_length_m"] > 0 else "8a"
-    _plot_run(ax, rows, "learning", balls,
-              f"arena, {summary['tool_length_m'] * 100:.0f} cm tool: {summary['balls_caught']} of "
-              f"{summary['balls']} balls, {summary['trials']} trials (cf. paper Fig. {fig_no})")
-    save_figure(fig, out / "trajectory.png")
+    def trajectory():
+        fig, ax = new_figure(figsize=(5.5, 5.5))
+        fig_no = "5a" if summary["tool_length_m"] > 0 else "8a"
+        plot_trajectory(
+            rows,
+            run="learning",
+            balls=balls,
+            ax=ax,
+            title=f"arena, {summary['tool_length_m'] * 100:.0f} cm tool: {summary['balls_caught']} of "
+            f"{summary['balls']} balls, {summary['trials']} trials (cf. paper Fig. {fig_no})",
+        )
+        return fig
 
-    if summary["fig7"] is not None:
+    def fig7():
         fig = Figure(figsize=(10, 5))
         target = [{"number": 0, "x_m": FIG7_TARGET[0], "y_m": FIG7_TARGET[1], "colour": "red"}]
         for k, run in enumerate(("fig7_learning", "fig7_after")):
-            ax = fig.add_subplot(1, 2, k + 1)
             c = summary["fig7"][run]
-            _plot_run(ax, rows, run, target,
-                      f"{'(a) during learning' if k == 0 else '(b) after learning'}: "
-                      f"{c['fired_not_taken']} fired and not taken")
-        save_figure(fig, out / "fig7.png")
+            plot_trajectory(
+                rows,
+                run=run,
+                balls=target,
+                ax=fig.add_subplot(1, 2, k + 1),
+                title=f"{'(a) during learning' if k == 0 else '(b) after learning'}: "
+                f"{c['fired_not_taken']} fired and not taken",
+            )
+        return fig
 
-    if eb_record is not None:
+    def eb_raster():
         i, t, tt, bearings = eb_record
-        fig = Figure(figsize=(7, 4))
-        ax = fig.add_subplot()
-        n = 32
-        plot_raster(i, t, ax=ax, c="k", s=2)
-        ok = np.isfinite(bearings)
-        col = np.mod(bearings, 2 * np.pi) / (2 * np.pi) * n
-        ax.plot(tt[ok], col[ok], ".", color="tab:red", ms=2, label="decoded bearing")
-        ax.set_ylabel("E-PG column")
+        fig, ax = new_figure(figsize=(7, 4))
+        plot_eb_record(i, t, tt, bearings, ax=ax)
         ax.set_title("EB ring: spikes and the decoded target bearing (longest episode)")
-        ax.legend(fontsize=7)
-        save_figure(fig, out / "eb_raster.png")
+        return fig
+
+    figures = {"trajectory": trajectory}
+    if summary["fig7"] is not None:
+        figures["fig7"] = fig7
+    if eb_record is not None:
+        figures["eb_raster"] = eb_raster
+    return figures

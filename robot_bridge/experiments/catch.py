@@ -11,39 +11,42 @@ After learning, the frozen model is tested on a grid of distances from 0.1 to 0.
 ``test_accuracy`` is the fraction of right reach/no-reach decisions, leaving out
 +/- 2 cm around the true reach.
 
-An experiment is a function of (config, seed): :func:`run_catch` returns the summary and,
-given ``out_dir``, writes ``trials.csv`` (appended and flushed trial by trial),
-figures, and last, atomically, ``summary.json``.
+The experiment ``catch`` (:class:`CatchExperiment`, ``cx-bodysize catch``) writes
+``trials.csv`` (appended and flushed trial by trial), ``model.json`` (the trained model),
+the figures ``threshold.png``, ``events.png``, ``test.png``, ``decision_raster.png`` and,
+last, ``summary.json``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from cx_bodysize.experiment import Experiment, Result, RunContext, register, run_and_write
 from cx_bodysize.geometry import parallax_ratio
-from cx_bodysize.io import RowLog, atomic_write_bytes, ensure_out_dir, write_json
+from cx_bodysize.io import atomic_write_bytes
 from cx_bodysize.model import BodySizeModel
-from cx_bodysize.plasticity import PlasticityParams
-from robot_bridge.loop import TRIAL_COLUMNS, CatchLoop, LoopParams, network_angles
+from cx_bodysize.validation import param
+from robot_bridge.experiments.common import PAPER, RobotConfig, new_model, paper_figures
+from robot_bridge.loop import TRIAL_COLUMNS, CatchLoop, network_angles
 from robot_bridge.scene import CatchScene
 
-__all__ = ["CatchConfig", "PAPER", "ball_sequence", "evaluate_model", "run_catch"]
-
-#: The paper's figures for each configuration (Fig. 5b with the tool, Fig. 8b without).
-PAPER = {
-    "tool": {"v_th_final": 1.5, "trials": 40, "balls": 10, "reach_m": 0.34, "figure": "5b"},
-    "no_tool": {"v_th_final": 1.9, "trials": 50, "balls": 10, "reach_m": 0.22, "figure": "8b"},
-}
+__all__ = [
+    "CatchConfig",
+    "CatchExperiment",
+    "EXPERIMENT",
+    "PAPER",
+    "ball_sequence",
+    "evaluate_model",
+    "run_catch",
+]
 
 
 @dataclass(frozen=True)
-class CatchConfig:
+class CatchConfig(RobotConfig):
     """A catch experiment.
 
     Attributes
@@ -52,6 +55,10 @@ class CatchConfig:
         0.12 with the paper's tool, 0 without.
     balls : int
         Balls to present (paper: 10).
+    delta_v_th, explore_prob : float
+        Eq. 3's dV_th (mV) and the exploration probability (see ``PlasticityParams``).
+    loop : LoopParams
+        The closed loop's action sizes.
     max_trials : int
         Trials allowed in all; the run stops there even if balls remain.
     d_min_m, d_max_m : float, m
@@ -60,47 +67,38 @@ class CatchConfig:
         Camera noise on the ball's image centre.
     step_noise : float
         Relative step-length noise of the approach.
-    delta_v_th, explore_prob : float
-        Eq. 3's dV_th (mV) and the exploration probability (see ``PlasticityParams``).
     test_lo_m, test_hi_m, test_step_m, test_exclusion_m : float, m
         The test grid of the frozen model, and the band around the true reach left out.
+    init_model : str
+        A ``model.json`` to go on training (e.g. one trained with the tool, now without
+        it); empty for a fresh model with V_th = 0.
     """
 
-    tool_length_m: float = 0.12
-    balls: int = 10
-    max_trials: int = 150
-    d_min_m: float = 0.4
-    d_max_m: float = 1.5
-    centroid_noise_px: float = 0.0
-    step_noise: float = 0.10
-    delta_v_th: float = 0.1
-    explore_prob: float = 0.1
-    test_lo_m: float = 0.1
-    test_hi_m: float = 0.8
-    test_step_m: float = 0.01
-    test_exclusion_m: float = 0.02
+    max_trials: int = param(150, ge=1)
+    d_min_m: float = param(0.4, gt=0.05)  # m
+    d_max_m: float = param(1.5, gt=0.05, le=5.0)  # m
+    centroid_noise_px: float = param(0.0, ge=0)  # px
+    step_noise: float = param(0.10, ge=0, le=1)
+    test_lo_m: float = param(0.1, gt=0)  # m
+    test_hi_m: float = param(0.8, gt=0, le=5.0)  # m
+    test_step_m: float = param(0.01, gt=0)  # m
+    test_exclusion_m: float = param(0.02, ge=0)  # m
+    init_model: str = ""
 
-    def __post_init__(self) -> None:
-        t = self.tool_length_m
-        if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t) or not 0 <= t <= 0.2:
-            raise ValueError(f"CatchConfig.tool_length_m must be in [0, 0.2] m, got {t!r}")
-        for name in ("balls", "max_trials"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"CatchConfig.{name} must be a positive integer, got {v!r}")
-        if not 0.05 < self.d_min_m <= self.d_max_m:
-            raise ValueError(
-                f"CatchConfig needs 0.05 < d_min_m <= d_max_m, got {self.d_min_m!r}, {self.d_max_m!r}"
+    def _check(self) -> None:
+        if not self.d_min_m <= self.d_max_m:
+            raise self.fail(
+                f"needs d_min_m <= d_max_m, got d_min_m={self.d_min_m!r}, d_max_m={self.d_max_m!r}"
             )
-        if not math.isfinite(self.centroid_noise_px) or self.centroid_noise_px < 0:
-            raise ValueError(f"CatchConfig.centroid_noise_px must be >= 0 px, got {self.centroid_noise_px!r}")
-        if not 0 < self.test_lo_m < self.test_hi_m or self.test_step_m <= 0:
-            raise ValueError("CatchConfig's test grid needs 0 < test_lo_m < test_hi_m and test_step_m > 0")
-
-    @property
-    def label(self) -> str:
-        """``"tool"`` or ``"no_tool"``."""
-        return "tool" if self.tool_length_m > 0 else "no_tool"
+        if not self.test_lo_m < self.test_hi_m:
+            raise self.fail(
+                f"needs test_lo_m < test_hi_m, got test_lo_m={self.test_lo_m!r}, "
+                f"test_hi_m={self.test_hi_m!r}"
+            )
+        if self.test_step_m > self.test_hi_m - self.test_lo_m:
+            raise self.fail(
+                f"needs test_step_m within the test range, got test_step_m={self.test_step_m!r}"
+            )
 
 
 def ball_sequence(seed: int, n: int, d_min_m: float, d_max_m: float) -> np.ndarray:
@@ -149,24 +147,273 @@ def evaluate_model(model: BodySizeModel, config: CatchConfig, true_reach_m: floa
     else:
         learned = float(np.interp(boundary_k, kd, dd))
     return {
-        "grid_m": grid, "fired": fired, "reachable": reachable, "usable": usable,
-        "test_accuracy": accuracy, "learned_reach_m": learned, "learned_reach_k": boundary_k,
+        "grid_m": grid,
+        "fired": fired,
+        "reachable": reachable,
+        "usable": usable,
+        "test_accuracy": accuracy,
+        "learned_reach_m": learned,
+        "learned_reach_k": boundary_k,
         "k_measured": k_measured,
     }
 
 
+def _last_change(trace: list[float], start: float) -> int:
+    """The trial (1-based) after which V_th last changed; 0 if it never did."""
+    v = [start, *trace]
+    changes = [i for i in range(1, len(v)) if abs(v[i] - v[i - 1]) > 1e-12]
+    return changes[-1] if changes else 0
+
+
+class CatchExperiment(Experiment):
+    """Catch trials with one body (``cx-bodysize catch``): learn the reach, then test it."""
+
+    name = "catch"
+    config_type = CatchConfig
+    title = (
+        "catch trials: learn the reach with and without the 12 cm tool (Fig. 5b, 8b; Fig. 5a, 8a)"
+    )
+    order = 20
+    tables = {"trials": TRIAL_COLUMNS}
+
+    def run(self, config: CatchConfig, seed: int, ctx: RunContext) -> Result:
+        """Run the catch-trial protocol of Fig. 5 (with the tool) or Fig. 8 (without).
+
+        ``ctx.inputs`` may hold ``model`` (a :class:`BodySizeModel` to go on training),
+        ``animate`` (True: also write ``trial.gif``, one trial in side view) and
+        ``loop_params`` (a :class:`~robot_bridge.loop.LoopParams` replacing ``config.loop``).
+        """
+        import time
+
+        t0 = time.perf_counter()
+        scene_ss, model_ss = _streams(seed)
+        model = ctx.inputs.get("model")
+        if model is None and config.init_model:
+            model = BodySizeModel.load(config.init_model, engine=ctx.engine)
+        if model is None:
+            model = new_model(config, model_ss, ctx.engine)
+        v_th_start = model.v_th
+        distances = ball_sequence(seed, config.balls, config.d_min_m, config.d_max_m)
+        scene = CatchScene(
+            config.tool_length_m,
+            float(distances[0]),
+            seed=scene_ss,
+            centroid_noise_px=config.centroid_noise_px,
+            step_noise=config.step_noise,
+        )
+        loop = CatchLoop(scene, model, ctx.inputs.get("loop_params") or config.loop)
+        log = ctx.table("trials", TRIAL_COLUMNS)
+        bar = ctx.bar(config.balls, f"catch ({config.label})", "ball")
+        try:
+            while loop.ball < config.balls and loop.trial < config.max_trials:
+                ball_before = loop.ball
+                log.append(loop.step())
+                if loop.ball > ball_before:
+                    bar.update(1)
+                    if loop.ball < config.balls:
+                        scene.stand()
+                        scene.place_ball(float(distances[loop.ball]))
+        finally:
+            bar.close()
+        learn_wall = time.perf_counter() - t0
+        rows = log.rows
+        true_reach = scene.true_reach_m()
+        test = evaluate_model(model, config, true_reach)
+        trace = [r["v_th"] for r in rows]
+        summary = {
+            "tool_length_m": config.tool_length_m,
+            "balls": config.balls,
+            "balls_caught": loop.ball,
+            "trials": loop.trial,
+            "v_th_start": v_th_start,
+            "v_th_trace": trace,
+            "v_th_final": model.v_th,
+            "last_change_trial": _last_change(trace, v_th_start),
+            "learned_reach_k": test["learned_reach_k"],
+            "learned_reach_m": test["learned_reach_m"],
+            "true_reach_m": true_reach,
+            "learned_reach_error": (test["learned_reach_m"] - true_reach) / true_reach,
+            "test_accuracy": test["test_accuracy"],
+            "ball_distances_m": distances.tolist(),
+            "outcomes": {
+                o: sum(r["outcome"] == o for r in rows)
+                for o in sorted({str(r["outcome"]) for r in rows})
+            },
+            "paper": paper_figures(config.tool_length_m),
+            "engine": model.network.engine,
+            "learn_wall_s": learn_wall,
+        }
+        figures = _figures(summary, rows, test, loop)
+        files = {"model.json": model.save}
+        if ctx.inputs.get("animate"):
+            files["trial.gif"] = lambda path: _animate(config, seed, path)
+        return Result(summary, figures, {"trial_rows": rows, "test": test, "model": model}, files)
+
+    def headline(self, result: Result) -> str:
+        """Balls, trials, V_th and the learned against the true reach."""
+        s = result.summary
+        return (
+            f"catch ({s['tool_length_m'] * 100:.0f} cm tool): {s['balls_caught']}/{s['balls']} balls "
+            f"in {s['trials']} trials; V_th {s['v_th_final']:.2f} mV (paper {s['paper']['v_th_final']}); "
+            f"learned reach {s['learned_reach_m']:.3f} m, true {s['true_reach_m']:.3f} m; "
+            f"test accuracy {s['test_accuracy']:.2f}"
+        )
+
+    def add_arguments(self, parser) -> None:
+        """``--tool/--no-tool``, ``--tool-length``, ``--balls``, ``--max-trials``, ``--noise-px``,
+        ``--init-model``, ``--animate``."""
+        from argparse import SUPPRESS
+
+        tool = parser.add_mutually_exclusive_group()
+        tool.add_argument(
+            "--tool",
+            dest="tool",
+            action="store_true",
+            default=None,
+            help="with the 12 cm tool (the default)",
+        )
+        tool.add_argument("--no-tool", dest="tool", action="store_false", help="without the tool")
+        parser.add_argument(
+            "--tool-length",
+            type=float,
+            default=None,
+            metavar="M",
+            help="tool length in m, in [0, 0.2] (overrides --tool/--no-tool)",
+        )
+        parser.add_argument(
+            "--balls", type=int, default=None, metavar="N", help="balls to catch (default 10)"
+        )
+        parser.add_argument(
+            "--max-trials",
+            type=int,
+            default=None,
+            metavar="N",
+            help="trials allowed in all (default 150)",
+        )
+        parser.add_argument(
+            "--noise-px",
+            type=float,
+            default=None,
+            metavar="PX",
+            help="camera centroid noise in px (default 0)",
+        )
+        parser.add_argument(
+            "--init-model",
+            default=None,
+            metavar="PATH",
+            help="go on training the model.json of another run (config field init_model)",
+        )
+        parser.add_argument(
+            "--animate",
+            action="store_true",
+            default=SUPPRESS,
+            help="also write trial.gif, one catch attempt in side view",
+        )
+
+    def overrides(self, args) -> dict:
+        """The options of :meth:`add_arguments` as config changes."""
+        out = {}
+        if getattr(args, "tool", None) is not None:
+            out["tool_length_m"] = 0.12 if args.tool else 0.0
+        for option, key in (
+            ("tool_length", "tool_length_m"),
+            ("balls", "balls"),
+            ("max_trials", "max_trials"),
+            ("noise_px", "centroid_noise_px"),
+            ("init_model", "init_model"),
+        ):
+            if getattr(args, option, None) is not None:
+                out[key] = getattr(args, option)
+        return out
+
+    def reproduce_runs(self) -> list[tuple[str, CatchConfig]]:
+        """With the 12 cm tool and without it, the same balls."""
+        return [
+            ("catch_tool", CatchConfig(tool_length_m=0.12)),
+            ("catch_no_tool", CatchConfig(tool_length_m=0.0)),
+        ]
+
+    def report(self, results: dict[str, Result], out: Path) -> list[str]:
+        """The catch section of ``reproduce``'s report, its sentences derived from the numbers."""
+        from cx_bodysize.plotting import new_figure, plot_threshold, save_figure
+
+        t, n = results["catch_tool"].summary, results["catch_no_tool"].summary
+        fig, ax = new_figure(figsize=(5.5, 3.4))
+        for s, color in ((t, "tab:blue"), (n, "tab:orange")):
+            plot_threshold(
+                s["v_th_trace"],
+                ax=ax,
+                v_th_start=s["v_th_start"],
+                color=color,
+                label=f"{s['tool_length_m'] * 100:.0f} cm tool: {s['v_th_final']:.2f} mV",
+            )
+            ax.axhline(s["paper"]["v_th_final"], color=color, ls=":", lw=0.8)
+        ax.legend(fontsize=8)
+        ax.set_title("V_th with and without the tool (dotted: the paper's values)")
+        save_figure(fig, out / "threshold_tool_vs_no_tool.png")
+
+        def row(name, key, fmt, paper_key=None):
+            pt = t["paper"].get(paper_key, "-") if paper_key else "-"
+            pn = n["paper"].get(paper_key, "-") if paper_key else "-"
+            return f"| {name} | {fmt.format(t[key])} | {pt} | {fmt.format(n[key])} | {pn} |"
+
+        order = (
+            "larger"
+            if n["v_th_final"] > t["v_th_final"]
+            else ("equal" if n["v_th_final"] == t["v_th_final"] else "smaller")
+        )
+        paper_order = (
+            "larger" if PAPER["no_tool"]["v_th_final"] > PAPER["tool"]["v_th_final"] else "smaller"
+        )
+        agrees = "as in the paper" if order == paper_order else "unlike the paper"
+        return [
+            "## Catch trials (Section IV, Fig. 5 and 8)",
+            "",
+            "| figure | ours, with the tool | paper, tool (Fig. 5) | ours, no tool | paper, no tool (Fig. 8) |",
+            "| --- | --- | --- | --- | --- |",
+            row("balls caught", "balls_caught", "{}", "balls"),
+            row("trials", "trials", "{}", "trials"),
+            row("last change of V_th, at trial", "last_change_trial", "{}"),
+            row("V_th at the end (mV)", "v_th_final", "{:.2f}", "v_th_final"),
+            row("true reach (m)", "true_reach_m", "{:.3f}", "reach_m"),
+            row("learned reach (m)", "learned_reach_m", "{:.3f}"),
+            row("learned boundary k = D/E", "learned_reach_k", "{:.2f}"),
+            row("test accuracy", "test_accuracy", "{:.2f}"),
+            "",
+            f"V_th ends {order} without the tool ({n['v_th_final']:.2f} mV) than with it "
+            f"({t['v_th_final']:.2f} mV), {agrees} ({PAPER['no_tool']['v_th_final']} against "
+            f"{PAPER['tool']['v_th_final']}). Its absolute value depends on the decision neuron's drive "
+            "scale and on the robot's camera geometry (k at the reach boundary), which differ from the "
+            "paper's Webots model; see docs/model.md.",
+            "",
+            "![V_th with and without the tool](threshold_tool_vs_no_tool.png)",
+            "",
+            "| | with the tool | no tool |",
+            "| --- | --- | --- |",
+            "| threshold (Fig. 5b / 8b) | ![](catch_tool/threshold.png) | ![](catch_no_tool/threshold.png) |",
+            "| events along the line (Fig. 5a / 8a) | ![](catch_tool/events.png) | ![](catch_no_tool/events.png) |",
+            "| frozen model on the test grid | ![](catch_tool/test.png) | ![](catch_no_tool/test.png) |",
+            "| one decision, all layers | ![](catch_tool/decision_raster.png) | ![](catch_no_tool/decision_raster.png) |",
+            "",
+        ]
+
+
+#: The registered experiment (entry point ``catch`` of ``cx_bodysize.experiments``).
+EXPERIMENT = register(CatchExperiment())
+
+
 def run_catch(
-    config: CatchConfig = CatchConfig(),
+    config: CatchConfig | None = None,
     seed: int = 0,
     out_dir: str | Path | None = None,
     *,
     model: BodySizeModel | None = None,
     engine: str | None = None,
-    loop_params: LoopParams | None = None,
+    loop_params=None,
     progress: bool = False,
     figures: bool = True,
     animate: bool = False,
-) -> dict:
+) -> Result:
     """Run the catch-trial protocol of Fig. 5 (with the tool) or Fig. 8 (without).
 
     Parameters
@@ -176,117 +423,72 @@ def run_catch(
         Seeds the balls (shared between tool and no tool), the scene noise and the
         exploration.
     out_dir : path-like, optional
-        Where to write ``trials.csv``, the figures and ``summary.json``.
+        Where to write ``config.toml``, ``trials.csv``, ``model.json``, the figures and
+        ``summary.json``.
     model : BodySizeModel, optional
         A model to continue training (e.g. trained with the tool, now without it); a fresh
         one with V_th = 0 if None.
+    engine : str, optional
+        See :mod:`cx_bodysize.engine`.
+    loop_params : LoopParams, optional
+        Replaces ``config.loop``.
     progress : bool
         Show a progress bar on the terminal.
+    figures : bool
+        Draw the PNG figures.
     animate : bool
         Also write ``trial.gif``, one trial in side view.
 
     Returns
     -------
-    dict
-        The summary (also written as ``summary.json``), with ``v_th_trace``; in memory
-        only, also ``trial_rows`` (as in trials.csv), ``test`` (the test grid) and
-        ``model`` (the trained BodySizeModel).
+    Result
+        The summary (``result["v_th_final"]``, ...; also ``summary.json``); in memory,
+        ``result.trial_rows`` (as in trials.csv), ``result.test`` (the test grid) and
+        ``result.model`` (the trained BodySizeModel).
     """
-    out = None if out_dir is None else ensure_out_dir(out_dir)
-    t0 = time.perf_counter()
-    scene_ss, model_ss = _streams(seed)
-    if model is None:
-        model = BodySizeModel(
-            plasticity=PlasticityParams(delta_v_th=config.delta_v_th, explore_prob=config.explore_prob),
-            seed=np.random.default_rng(model_ss), engine=engine,
-        )
-    v_th_start = model.v_th
-    distances = ball_sequence(seed, config.balls, config.d_min_m, config.d_max_m)
-    scene = CatchScene(
-        config.tool_length_m, float(distances[0]), seed=scene_ss,
-        centroid_noise_px=config.centroid_noise_px, step_noise=config.step_noise,
-    )
-    loop = CatchLoop(scene, model, loop_params)
-    log = RowLog(None if out is None else out / "trials.csv", TRIAL_COLUMNS)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=config.balls, desc=f"catch ({config.label})", unit="ball", leave=False)
-    try:
-        while loop.ball < config.balls and loop.trial < config.max_trials:
-            ball_before = loop.ball
-            row = loop.step()
-            log.append(row)
-            if loop.ball > ball_before:
-                if bar is not None:
-                    bar.update(1)
-                if loop.ball < config.balls:
-                    scene.stand()
-                    scene.place_ball(float(distances[loop.ball]))
-    finally:
-        log.close()
-        if bar is not None:
-            bar.close()
-    learn_wall = time.perf_counter() - t0
-    rows = log.rows
-    true_reach = scene.true_reach_m()
-    test = evaluate_model(model, config, true_reach)
-    paper = PAPER[config.label]
-    summary = {
-        "experiment": "catch",
-        "seed": seed,
-        "config": dataclasses.asdict(config),
-        "tool_length_m": config.tool_length_m,
-        "balls": config.balls,
-        "balls_caught": loop.ball,
-        "trials": loop.trial,
-        "v_th_start": v_th_start,
-        "v_th_trace": [r["v_th"] for r in rows],
-        "v_th_final": model.v_th,
-        "learned_reach_k": test["learned_reach_k"],
-        "learned_reach_m": test["learned_reach_m"],
-        "true_reach_m": true_reach,
-        "test_accuracy": test["test_accuracy"],
-        "ball_distances_m": distances,
-        "outcomes": {o: sum(r["outcome"] == o for r in rows) for o in sorted({str(r["outcome"]) for r in rows})},
-        "paper": paper,
-        "engine": model.network.engine,
-        "wall_s": time.perf_counter() - t0,
-        "learn_wall_s": learn_wall,
+    inputs = {
+        k: v for k, v in (("model", model), ("loop_params", loop_params), ("animate", animate)) if v
     }
-    if out is not None:
-        if figures:
-            _figures(summary, rows, test, loop, out)
-        if animate:
-            _animate(config, seed, out / "trial.gif")
-        write_json(out / "summary.json", summary, kind="catch")
-    summary["trial_rows"] = rows
-    summary["test"] = test
-    summary["model"] = model
-    return summary
+    return run_and_write(
+        EXPERIMENT,
+        config,
+        seed,
+        out_dir,
+        engine=engine,
+        progress=progress,
+        figures=figures,
+        inputs=inputs,
+    )
 
 
-def _figures(summary: dict, rows: list[dict], test: dict, loop: CatchLoop, out: Path) -> None:
+def _figures(summary: dict, rows: list[dict], test: dict, loop: CatchLoop) -> dict:
     from cx_bodysize.plotting import (
         new_figure,
         plot_catch_events,
+        plot_catch_test,
         plot_decision_raster,
         plot_threshold,
-        save_figure,
     )
 
-    fig, ax = new_figure(figsize=(5, 3.2))
-    plot_threshold(summary["v_th_trace"], ax=ax, v_th_start=summary["v_th_start"],
-                   paper_v_th=summary["paper"]["v_th_final"])
-    ax.set_title(f"V_th, {summary['tool_length_m'] * 100:.0f} cm tool (cf. paper Fig. {summary['paper']['figure']})")
-    save_figure(fig, out / "threshold.png")
+    def threshold():
+        fig, ax = new_figure(figsize=(5, 3.2))
+        plot_threshold(
+            summary["v_th_trace"],
+            ax=ax,
+            v_th_start=summary["v_th_start"],
+            paper_v_th=summary["paper"]["v_th_final"],
+        )
+        ax.set_title(
+            f"V_th, {summary['tool_length_m'] * 100:.0f} cm tool (cf. paper Fig. {summary['paper']['figure']})"
+        )
+        return fig
 
-    fig, ax = new_figure(figsize=(6, 4))
-    plot_catch_events(rows, ax=ax)
-    save_figure(fig, out / "events.png")
+    def events():
+        fig, ax = new_figure(figsize=(6, 4))
+        plot_catch_events(rows, ax=ax)
+        return fig
 
-    if loop.last_decision is not None:
+    def decision_raster():
         # The loop's decisions stop at the decision neuron's first spike; the raster shows
         # the last one again over its whole window, with the V_th it was made with.
         last = loop.last_decision
@@ -295,25 +497,31 @@ def _figures(summary: dict, rows: list[dict], test: dict, loop: CatchLoop, out: 
         full = replay.decide(last.alpha, last.beta, explore=False, stop_early=False)
         fig, ax = new_figure(figsize=(6, 4))
         plot_decision_raster(full, ax=ax)
-        save_figure(fig, out / "decision_raster.png")
+        return fig
 
-    fig, ax = new_figure(figsize=(5, 3))
-    grid = test["grid_m"]
-    ax.step(grid, test["fired"].astype(int), where="mid", label="fires (reach)")
-    ax.axvline(summary["true_reach_m"], color="k", ls="--", lw=0.8, label="true reach")
-    if math.isfinite(summary["learned_reach_m"]):
-        ax.axvline(summary["learned_reach_m"], color="tab:red", ls=":", label="learned reach")
-    ax.set_xlabel("ball distance from the toes (m)")
-    ax.set_yticks([0, 1], ["silent", "fires"])
-    ax.set_title(f"frozen model, test accuracy {summary['test_accuracy']:.2f}")
-    ax.legend(fontsize=8)
-    save_figure(fig, out / "test.png")
+    def test_figure():
+        fig, ax = new_figure(figsize=(5, 3))
+        plot_catch_test(
+            test["grid_m"],
+            test["fired"],
+            summary["true_reach_m"],
+            summary["learned_reach_m"],
+            test_accuracy=summary["test_accuracy"],
+            ax=ax,
+        )
+        return fig
+
+    figures = {"threshold": threshold, "events": events, "test": test_figure}
+    if loop.last_decision is not None:
+        figures["decision_raster"] = decision_raster
+    return figures
 
 
 def _animate(config: CatchConfig, seed: int, path: Path, frame_s: float = 0.05) -> None:
     """A GIF of one catch attempt in side view (a fresh scene, a ball inside the reach).
 
-    Frames are drawn by ``robot_bridge.viz.draw`` every ``frame_s`` of simulated time.
+    Frames are drawn by ``robot_bridge.viz.draw`` every ``frame_s`` of simulated time, by
+    an observer of the scene's steps.
     """
     import io
 
@@ -321,36 +529,36 @@ def _animate(config: CatchConfig, seed: int, path: Path, frame_s: float = 0.05) 
     from matplotlib.figure import Figure
     from PIL import Image
 
-    from robot_bridge import behaviours, viz
+    from robot_bridge import viz
 
-    scene = CatchScene(config.tool_length_m, 0.6 * (0.22 + config.tool_length_m), seed=seed, step_noise=0.0)
+    scene = CatchScene(
+        config.tool_length_m, 0.6 * (0.22 + config.tool_length_m), seed=seed, step_noise=0.0
+    )
     frames: list = []
-    every = max(1, int(round(frame_s / scene.dt_s)))
-    real_step = scene.step
 
-    def capture() -> None:
+    def capture(s: CatchScene) -> None:
         fig = Figure(figsize=(4.5, 2.8), dpi=72)
         FigureCanvasAgg(fig)
         ax = fig.add_subplot()
-        viz.draw(scene, ax, rays=False)
-        ax.set_title(f"t = {scene.time_s:.2f} s", fontsize=8)
+        viz.draw(s, ax, rays=False)
+        ax.set_title(f"t = {s.time_s:.2f} s", fontsize=8)
         fig.canvas.draw()
         frames.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("P"))
 
-    def step(n: int = 1) -> None:
-        for _ in range(int(n)):
-            real_step(1)
-            if int(round(scene.time_s / scene.dt_s)) % every == 0:
-                capture()
-
-    scene.step = step  # record while the motor programs run
+    stop = scene.observe(capture, every_s=frame_s)
     try:
         scene.acquire_parallax()
         scene.attempt_catch()
-        behaviours.stand(scene)
+        scene.stand()
     finally:
-        scene.step = real_step
+        stop()
     buf = io.BytesIO()
-    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:],
-                   duration=int(frame_s * 1000), loop=0)
+    frames[0].save(
+        buf,
+        format="GIF",
+        save_all=True,
+        append_images=frames[1:],
+        duration=int(frame_s * 1000),
+        loop=0,
+    )
     atomic_write_bytes(path, buf.getvalue())

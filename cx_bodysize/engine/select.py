@@ -1,17 +1,13 @@
-"""The one place that decides how a Brian2 network runs.
-
-Circuits (``pb``, ``output``, ...) describe equations and connectivity; they ask this
-module for the code-generation class of their objects and never touch global Brian2
-preferences, so that using cx_bodysize does not change how a user's own Brian2 scripts run.
+"""Which engine runs a network: the names, what this machine can do, and the choice.
 
 Engines
 -------
 ``"standalone"``
-    Brian2's ``cpp_standalone`` device: the network is generated and compiled once per
-    shape (about 15 s), kept in a cache folder shared by all processes
-    (:mod:`cx_bodysize.standalone`), and every run is one call of the compiled binary with
-    the run's inputs (``run_args``). Networks with a compiled form use it: the PB network,
-    with or without its decision neuron. Others (EB, FB) fall back to the runtime.
+    Brian2's ``cpp_standalone`` device: a network is generated and compiled once per shape
+    (10-20 s), kept in a cache folder shared by all processes
+    (:mod:`cx_bodysize.engine.compiled`), and every run is one call of the compiled binary
+    with the run's inputs. Networks whose builder spec is plain data use it; the others
+    (EB, FB, readouts without a spec) run on the runtime.
 ``"runtime"``
     Brian2's runtime: the Cython target when it works here, else numpy.
 ``"numpy"``
@@ -22,30 +18,25 @@ Engines
 ``"auto"``
     The fastest that works here: standalone when a C++ compiler and ``make`` are found,
     else the runtime. The checks run once per process.
-
-Every engine gives the same decisions: ``tests/test_engines.py`` compares them on the
-accuracy grid, and ``docs/performance.md`` has the figures.
 """
 
 from __future__ import annotations
 
-import contextlib
 import functools
-import gc
 import logging
 import os
+import shutil
 
 import brian2 as b2
-import brian2.core.network as _brian_network
 
 __all__ = [
     "ENGINES",
+    "default_engine",
     "resolve_engine",
     "runtime_engine",
     "codeobj_class",
-    "default_engine",
-    "run_network",
-    "plain_brian2_runs",
+    "missing_tools",
+    "compiler_available",
 ]
 
 #: The engine settings: ``"auto"`` (the fastest that works here), ``"standalone"``,
@@ -55,15 +46,47 @@ _log = logging.getLogger(__name__)
 
 
 def default_engine() -> str:
-    """The engine used when none is given: ``$CX_BODYSIZE_ENGINE`` or ``"auto"``."""
+    """The engine used when none is given: ``$CX_BODYSIZE_ENGINE`` or ``"auto"``.
+
+    Raises
+    ------
+    ValueError
+        If ``$CX_BODYSIZE_ENGINE`` names no engine.
+    """
     name = os.environ.get("CX_BODYSIZE_ENGINE", "auto")
     if name not in ENGINES:
         raise ValueError(f"CX_BODYSIZE_ENGINE must be one of {ENGINES}, got {name!r}")
     return name
 
 
+def missing_tools() -> list[str]:
+    """The tools a compiled build needs that are not on PATH (empty: none missing)."""
+    missing = []
+    if shutil.which(os.environ.get("CXX", "g++")) is None and shutil.which("c++") is None:
+        missing.append("a C++ compiler (g++ or c++)")
+    if shutil.which("make") is None:
+        missing.append("make")
+    return missing
+
+
+@functools.lru_cache(maxsize=1)
+def compiler_available() -> bool:
+    """Whether compiled builds can be made here (a C++ compiler and make on PATH)."""
+    return not missing_tools()
+
+
+def _c_compiler_available() -> bool:
+    cc = os.environ.get("CC", "gcc")
+    return shutil.which(cc) is not None or shutil.which("cc") is not None
+
+
 @functools.lru_cache(maxsize=1)
 def _cython_works() -> bool:
+    # Brian2's check finds its own cached test module even when no compiler is left on
+    # the machine, and the first real compile then fails: look for the compiler first.
+    if not _c_compiler_available():
+        _log.info("no C compiler on PATH: Brian2's Cython target is not used (numpy instead)")
+        return False
     try:
         from brian2.codegen.runtime.cython_rt import CythonCodeObject
 
@@ -90,24 +113,23 @@ def resolve_engine(engine: str | None = None) -> str:
     if name not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got engine={name!r}")
     if name == "auto":
-        from cx_bodysize import standalone
-
-        if standalone.available():
+        if compiler_available():
             return "standalone"
         name = "runtime"
     if name == "standalone":
-        from cx_bodysize import standalone
-
-        if not standalone.available():
+        if not compiler_available():
             raise ValueError(
                 "engine='standalone' was asked for, but no C++ compiler and make were found "
-                f"({standalone.missing_tools()} missing)"
+                f"({', '.join(missing_tools())} missing); use engine='runtime'"
             )
         return name
     if name == "runtime":
         return "cython" if _cython_works() else "numpy"
     if name == "cython" and not _cython_works():
-        raise ValueError("engine='cython' was asked for, but Brian2's Cython target is unavailable")
+        raise ValueError(
+            "engine='cython' was asked for, but Brian2's Cython target is unavailable "
+            "(no C compiler, or Cython failed); use engine='numpy'"
+        )
     return name
 
 
@@ -133,52 +155,3 @@ def codeobj_class(engine: str | None = None) -> type:
 
         return CythonCodeObject
     return b2.NumpyCodeObject
-
-
-class _YoungGenerationGC:
-    """Stands in for the ``gc`` module inside ``brian2.core.network`` during a run.
-
-    ``Network.run`` calls ``gc.collect()`` on every call, to warn about Brian objects that
-    were created but not added to a network. A full collection walks the whole heap: with
-    a few networks built it cost about 60 of the 100 ms of one PB decision here. A
-    collection of the youngest generation still finds such fresh objects and costs well
-    under a millisecond.
-    """
-
-    def collect(self, generation: int = 2) -> int:
-        return gc.collect(0)
-
-    def __getattr__(self, name: str):
-        return getattr(gc, name)
-
-
-_YOUNG_GC = _YoungGenerationGC()
-#: ``CX_BODYSIZE_PLAIN_RUNS=1`` makes every run a plain Brian2 run (for baselines).
-_shortcuts = os.environ.get("CX_BODYSIZE_PLAIN_RUNS", "") != "1"
-
-
-@contextlib.contextmanager
-def plain_brian2_runs():
-    """Within this block, networks run exactly as a plain Brian2 script runs them.
-
-    Used by ``benchmarks/bench.py`` to measure Brian2's plain runtime loop as the baseline.
-    """
-    global _shortcuts
-    before, _shortcuts = _shortcuts, False
-    try:
-        yield
-    finally:
-        _shortcuts = before
-
-
-def run_network(net: b2.Network, duration: b2.Quantity) -> None:
-    """Run a Brian2 network for ``duration``, without a full garbage collection per run."""
-    if not _shortcuts:
-        net.run(duration)
-        return
-    original = _brian_network.gc
-    _brian_network.gc = _YOUNG_GC
-    try:
-        net.run(duration)
-    finally:
-        _brian_network.gc = original

@@ -1,0 +1,242 @@
+"""The parallax accuracy experiment: the PB network's decoded k against Eq. 1 over its range.
+
+``cx-bodysize parallax --out DIR`` (experiment ``parallax``): evenly spaced k from 1.05 to
+5.4, alpha drawn per case, all decoded in one batched network run. It writes
+``trials.csv`` (one row per case), ``accuracy.png`` and ``raster.png``, and
+``summary.json``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cx_bodysize.experiment import Experiment, Result, RunContext, register, run_and_write
+from cx_bodysize.pb import ParallaxNetwork, ParallaxParams
+from cx_bodysize.validation import Validated, param
+
+__all__ = ["AccuracyConfig", "TRIAL_COLUMNS", "accuracy_grid", "run_parallax_sweep", "EXPERIMENT"]
+
+#: Columns of ``trials.csv``: angles (deg), Eq. 1's k, the decoded k, the 0-based layer-2
+#: winner (-1: none), how many layer-2 neurons fired and the winner's time (ms).
+TRIAL_COLUMNS = ("alpha_deg", "beta_deg", "k_eq1", "k_est", "winner", "n_winners", "winner_time_ms")
+
+
+@dataclass(frozen=True)
+class AccuracyConfig(Validated):
+    """What the accuracy experiment covers.
+
+    Attributes
+    ----------
+    n : int
+        Number of (k, alpha) cases.
+    k_lo, k_hi : float
+        Range of true k = D/E (inside the network's 1 to 5.45).
+    alpha_lo_deg, alpha_hi_deg : float, deg
+        Range of alpha; beta follows from k by Eq. 1.
+    tolerance : float
+        Largest absolute error of the decoded k counted as correct.
+    params : ParallaxParams
+        The network (default: the paper's, N = 90).
+    """
+
+    n: int = param(240, ge=1)
+    k_lo: float = param(1.05, gt=0)
+    k_hi: float = param(5.4, gt=0)
+    alpha_lo_deg: float = param(10.0, gt=0, lt=180)  # deg
+    alpha_hi_deg: float = param(80.0, gt=0, lt=180)  # deg
+    tolerance: float = param(0.1, gt=0)
+    params: ParallaxParams = ParallaxParams()
+
+    def _check(self) -> None:
+        if not self.k_lo < self.k_hi:
+            raise self.fail(f"needs k_lo < k_hi, got k_lo={self.k_lo!r}, k_hi={self.k_hi!r}")
+        if not self.alpha_lo_deg < self.alpha_hi_deg:
+            raise self.fail(
+                "needs alpha_lo_deg < alpha_hi_deg, got "
+                f"alpha_lo_deg={self.alpha_lo_deg!r}, alpha_hi_deg={self.alpha_hi_deg!r}"
+            )
+        lo, hi = self.alpha_lo_deg, self.alpha_hi_deg
+        top = 1.0 if lo <= 90 <= hi else max(np.sin(np.radians(lo)), np.sin(np.radians(hi)))
+        if top >= self.k_lo:
+            raise self.fail(
+                f"has cases with no triangle (sin(alpha) >= k_lo={self.k_lo!r}): raise k_lo "
+                "or narrow the alphas"
+            )
+
+
+def accuracy_grid(config: AccuracyConfig = AccuracyConfig(), seed: int = 0):
+    """Angle pairs realising evenly spaced k, with alpha drawn per case.
+
+    Returns
+    -------
+    alphas, betas : ndarray, rad, shape (n,)
+        With ``sin(beta - alpha) = sin(alpha) / k`` (Eq. 1), beta - alpha acute.
+    k : ndarray, shape (n,)
+        The true k, evenly spaced from ``k_lo`` to ``k_hi``.
+    """
+    rng = np.random.default_rng(seed)
+    k = np.linspace(config.k_lo, config.k_hi, config.n)
+    alphas = np.radians(rng.uniform(config.alpha_lo_deg, config.alpha_hi_deg, config.n))
+    ratio = np.sin(alphas) / k
+    if np.any(ratio >= 1):
+        raise ValueError("some (alpha, k) cases have no triangle: sin(alpha)/k >= 1")
+    betas = alphas + np.arcsin(ratio)
+    if not np.all(betas < math.pi):  # pragma: no cover - only for alpha near 180 deg
+        raise ValueError("some cases give beta >= pi")
+    return alphas, betas, k
+
+
+class AccuracyExperiment(Experiment):
+    """The PB accuracy sweep as an experiment (``cx-bodysize parallax``)."""
+
+    name = "parallax"
+    config_type = AccuracyConfig
+    title = "the PB parallax network's decoded k against Eq. 1 (Section III, Eq. 1 and 2)"
+    order = 10
+    tables = {"trials": TRIAL_COLUMNS}
+
+    def run(self, config: AccuracyConfig, seed: int, ctx: RunContext) -> Result:
+        """Decode every case of :func:`accuracy_grid` with one batched network run."""
+        import time
+
+        alphas, betas, k = accuracy_grid(config, seed)
+        net = ParallaxNetwork(config.params, engine=ctx.engine)
+        t0 = time.perf_counter()
+        batch = net.run_batch(alphas, betas)
+        run_s = time.perf_counter() - t0
+        err = batch.k - k
+        ok = batch.in_range.any()
+        summary = {
+            "N": net.params.n,
+            "k_range": [net.params.k_min, net.params.k_max],
+            "engine": net.engine,
+            "n_cases": int(k.size),
+            "accuracy": float(np.mean(np.abs(err) <= config.tolerance)),
+            "one_winner": float(np.mean(batch.n_winners == 1)),
+            "in_range": float(np.mean(batch.in_range)),
+            "max_abs_error": float(np.nanmax(np.abs(err))) if ok else math.nan,
+            "mean_error": float(np.nanmean(err)) if ok else math.nan,
+            "winner_time_ms_max": float(np.nanmax(batch.winner_time_ms)) if ok else math.nan,
+            "network_s": run_s,
+        }
+        table = ctx.table("trials", TRIAL_COLUMNS)
+        for row in zip(
+            np.degrees(alphas),
+            np.degrees(betas),
+            k,
+            batch.k,
+            batch.winner,
+            batch.n_winners,
+            batch.winner_time_ms,
+            strict=True,
+        ):
+            table.append(dict(zip(TRIAL_COLUMNS, row, strict=True)))
+        mid = int(np.argmin(np.abs(k - 3.0)))
+        params = net.params
+
+        def accuracy_figure():
+            from cx_bodysize.plotting import new_figure, plot_parallax_accuracy
+
+            fig, ax = new_figure(figsize=(4.5, 4))
+            plot_parallax_accuracy(k, batch.k, k_range=(params.k_min, params.k_max), ax=ax)
+            ax.set_title(f"PB network, N = {params.n}")
+            return fig
+
+        def raster_figure():
+            from cx_bodysize.plotting import new_figure, plot_parallax_raster
+
+            fig, ax = new_figure(figsize=(6, 4))
+            plot_parallax_raster(net.estimate(alphas[mid], betas[mid]), params=params, ax=ax)
+            return fig
+
+        return Result(
+            summary,
+            {"accuracy": accuracy_figure, "raster": raster_figure},
+            {"batch": batch, "k_true": k},
+        )
+
+    def headline(self, result: Result) -> str:
+        """Accuracy, winners and error in one line."""
+        s = result.summary
+        return (
+            f"parallax: {s['n_cases']} cases, {100 * s['accuracy']:.1f}% within "
+            f"{s['config']['tolerance']} of Eq. 1, one winner in {100 * s['one_winner']:.1f}%, "
+            f"max |error| {s['max_abs_error']:.3f}"
+        )
+
+    def add_arguments(self, parser) -> None:
+        """``--cases N``."""
+        parser.add_argument(
+            "--cases",
+            type=int,
+            default=None,
+            metavar="N",
+            help="number of (k, alpha) cases (config field n; default 240)",
+        )
+
+    def overrides(self, args) -> dict:
+        """``--cases`` sets ``n``."""
+        return {} if getattr(args, "cases", None) is None else {"n": args.cases}
+
+    def report(self, results: dict[str, Result], out: Path) -> list[str]:
+        """The PB section of ``reproduce``'s report."""
+        s = results[self.name].summary
+        c = s["config"]
+        return [
+            "## PB parallax network (Section III, Eq. 1 and 2)",
+            "",
+            "| figure | ours | paper |",
+            "| --- | --- | --- |",
+            f"| resolvable k | network range {s['k_range'][0]:g}..{s['k_range'][1]:.2f}, tested "
+            f"{c['k_lo']}..{c['k_hi']} | 1 to 5.45 in steps of 0.05 |",
+            f"| cases within {c['tolerance']} of Eq. 1 | {100 * s['accuracy']:.1f}% | - |",
+            f"| exactly one layer-2 winner | {100 * s['one_winner']:.1f}% | winner-takes-all |",
+            f"| max abs error | {s['max_abs_error']:.3f} | - |",
+            f"| latest winner (ms) | {s['winner_time_ms_max']:.1f} | - |",
+            "",
+            "![decoded k against Eq. 1](parallax/accuracy.png)",
+            "",
+            "![raster of both layers](parallax/raster.png)",
+            "",
+        ]
+
+
+#: The registered experiment.
+EXPERIMENT = register(AccuracyExperiment())
+
+
+def run_parallax_sweep(
+    config: AccuracyConfig = AccuracyConfig(),
+    seed: int = 0,
+    out_dir: str | Path | None = None,
+    *,
+    engine: str | None = None,
+    figures: bool = True,
+) -> Result:
+    """Run the accuracy experiment (see :func:`cx_bodysize.experiment.run_and_write`).
+
+    Parameters
+    ----------
+    config : AccuracyConfig
+    seed : int
+        Draws the alphas.
+    out_dir : path-like, optional
+        Where to write ``config.toml``, ``trials.csv``, ``accuracy.png``, ``raster.png`` and,
+        last, ``summary.json``. Nothing is written if None.
+    engine : str, optional
+        See :mod:`cx_bodysize.engine`.
+    figures : bool
+        Whether to draw the PNG figures.
+
+    Returns
+    -------
+    Result
+        Summary keys: ``accuracy`` (fraction within ``tolerance``), ``one_winner``
+        (fraction with exactly one layer-2 neuron firing), ``max_abs_error``,
+        ``mean_error``, ``in_range``, ``winner_time_ms_max``.
+    """
+    return run_and_write(EXPERIMENT, config, seed, out_dir, engine=engine, figures=figures)

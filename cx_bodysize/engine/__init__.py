@@ -1,0 +1,87 @@
+"""The engine layer: how Brian2 runs a network. It knows no circuit.
+
+Circuits (``pb``, ``output``, ``eb``, ``fb``) describe equations and connectivity in a
+*builder*, a public function that makes the Brian2 objects of one network from a plain
+spec and names its inputs and monitors (:class:`~cx_bodysize.engine.network.Built`). The
+engine runs it:
+
+* :mod:`~cx_bodysize.engine.select`: the engine names and what this machine can do;
+* :mod:`~cx_bodysize.engine.runtime`: the runtime runner (built once, store/restore, early
+  stop), for every engine and every network;
+* :mod:`~cx_bodysize.engine.compiled`: the compiled runner (``cpp_standalone`` builds in a
+  child process, cached per machine, one binary call per run), for plain-data specs;
+* :mod:`~cx_bodysize.engine.batching`: chunk plans and side-by-side chunks.
+
+:func:`runner` picks the runner for a builder, a spec and an engine setting. Adding a
+compiled network is a new builder, not an edit here (``docs/contributing.md``). Circuits
+never touch Brian2's global preferences or device, so that using cx_bodysize does not
+change how a user's own Brian2 scripts run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from cx_bodysize.engine.network import (
+    Built,
+    load_builder,
+    plain_brian2_runs,
+    run_network,
+    source_digest,
+)
+from cx_bodysize.engine.select import (
+    ENGINES,
+    codeobj_class,
+    compiler_available,
+    default_engine,
+    missing_tools,
+    resolve_engine,
+    runtime_engine,
+)
+
+__all__ = [
+    "ENGINES",
+    "Built",
+    "codeobj_class",
+    "compiler_available",
+    "default_engine",
+    "load_builder",
+    "missing_tools",
+    "plain_brian2_runs",
+    "resolve_engine",
+    "run_network",
+    "runner",
+    "runtime_engine",
+    "source_digest",
+]
+
+
+def runner(builder: str, spec: Mapping, engine: str | None = None):
+    """The runner of ``builder``'s network for ``spec`` on ``engine``.
+
+    Parameters
+    ----------
+    builder : str
+        ``"package.module:function"`` (see :mod:`cx_bodysize.engine.network`).
+    spec : mapping
+        The builder's spec, with ``"batch"``.
+    engine : str, optional
+        An engine setting (:data:`ENGINES`); a concrete one is best
+        (:func:`resolve_engine`).
+
+    Returns
+    -------
+    CompiledRunner or RuntimeRunner
+        Compiled when the engine is ``"standalone"`` and the spec is plain data; else the
+        runtime runner of the engine's runtime target. Both have ``run(inputs,
+        stop_early=...)`` returning each monitor's (indices, times in ms).
+    """
+    name = resolve_engine(engine)
+    if name == "standalone":
+        from cx_bodysize.engine.compiled import CompiledRunner, is_plain
+
+        if is_plain(spec):
+            return CompiledRunner.get(builder, dict(spec))
+    from cx_bodysize.engine.runtime import RuntimeRunner
+
+    return RuntimeRunner(builder, spec, codeobj_class(name))

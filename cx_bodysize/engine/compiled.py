@@ -1,0 +1,813 @@
+"""The compiled runner: Brian2's ``cpp_standalone`` device, built once, cached, rerun.
+
+The runtime spends most of a short run outside the arithmetic: about 25 ms preparing code
+objects and some 20 us of Python per time step. A standalone build moves the whole run into
+one compiled binary. Here, for any circuit that hands the engine a builder and a plain spec
+(:mod:`cx_bodysize.engine.network`):
+
+Build
+    :meth:`CompiledRunner.get` generates and compiles the network in a child process
+    (Brian2's device is global to a process; the caller's session keeps its own), into a
+    folder of the cache, :func:`cache_dir`. A build takes 10-20 s and happens once per
+    machine for each network shape: the key is a digest of the builder's name and spec, the
+    versions of Python, Brian2 and NumPy, the compiler, and the source of the builder's
+    module and of every package module it imports (:func:`~cx_bodysize.engine.network.source_digest`).
+    Builds are made in a temporary folder and renamed into place, under an exclusive file
+    lock: two processes asking for the same build at once build it once, and a reader
+    never sees half a build. The child dies with its parent.
+Run
+    One run is one call of the binary, with the run's inputs given as Brian2 ``run_args``:
+    files in a private temporary folder (``/dev/shm`` when it has room), whose results (the
+    spike monitors) are read back and deleted.
+The cache heals
+    A build is used only if its manifest, binary and static arrays are all there with the
+    sizes recorded at build time. A run whose binary says anything (Brian2's binaries report
+    errors on stdout or stderr and may still exit 0), exits non-zero, or leaves results of
+    the wrong size, marks the build broken: it is rebuilt once, and if the rebuilt one fails
+    too the error names the folder and how to clear the cache. Stale build folders of killed
+    builders are removed; builds unused for :data:`MAX_AGE_DAYS` days, or beyond
+    :data:`MAX_CACHE_MB` in all, are pruned after each new build (``cx-bodysize cache``).
+Early stop
+    A network whose builder names a ``stop_on`` monitor can end a single run in the time
+    step that monitor's group first fires: a C++ function sets the binary's stop flag
+    (``Network::_globally_stopped``).
+What a build changes
+    State variables are float32 (:data:`FLOAT`; spike times stay float64); the binary writes
+    only the spike monitors at its end (:func:`_write_only`); thresholds use the blocked
+    template in ``templates/threshold.cpp``. The last two leave every spike as it was; with
+    float32 too, the winners and decisions on the accuracy grid were those of the float64
+    runtime in every case (``tests/test_engines.py`` compares the engines).
+
+``python -m cx_bodysize.engine.compiled build REQUEST DIR`` is the child's entry point.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import json
+import logging
+import os
+import platform
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cx_bodysize.engine.network import source_digest
+
+__all__ = [
+    "FLOAT",
+    "MAX_AGE_DAYS",
+    "MAX_CACHE_MB",
+    "CompiledRunner",
+    "cache_dir",
+    "cache_info",
+    "clear_cache",
+    "prune_cache",
+    "is_plain",
+    "builds_made",
+]
+
+_log = logging.getLogger(__name__)
+
+#: The floating-point type of compiled builds' state variables.
+FLOAT = "float32"
+#: Builds not used for this many days are pruned after each new build.
+MAX_AGE_DAYS = 30
+#: The cache is pruned to this size (MB), least recently used builds first
+#: (``$CX_BODYSIZE_CACHE_MAX_MB`` overrides).
+MAX_CACHE_MB = 2000
+_MANIFEST = "manifest.json"
+_KIND = "compiled_build"
+_STOP_INPUT = "_stop_enabled"
+_TEMPLATE = Path(__file__).parent / "templates" / "threshold.cpp"
+_BUILDS = [0]  # builds made by this process
+
+
+def builds_made() -> int:
+    """How many compiled builds this process has made (for sweeps' reports)."""
+    return _BUILDS[0]
+
+
+# -- the cache --------------------------------------------------------------------------------
+def cache_dir() -> Path:
+    """Where builds are kept: ``$CX_BODYSIZE_CACHE_DIR``, else ``$XDG_CACHE_HOME/cx_bodysize``
+    (default ``~/.cache/cx_bodysize``), with a ``standalone`` folder inside."""
+    root = os.environ.get("CX_BODYSIZE_CACHE_DIR")
+    if not root:
+        xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        root = os.path.join(xdg, "cx_bodysize")
+    return Path(root) / "standalone"
+
+
+@contextlib.contextmanager
+def _locked(path: Path, *, blocking: bool = True):
+    """An exclusive advisory lock on ``path`` (created if missing), held for the block.
+
+    Non-blocking: yields False (and holds nothing) if another process holds it.
+    """
+    import fcntl
+
+    with open(path, "a+") as f:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
+        except BlockingIOError:
+            yield False
+            return
+        try:
+            yield True
+        finally:
+            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+
+def _builds(root: Path) -> list[Path]:
+    return [e for e in root.iterdir() if e.is_dir() and "." not in e.name] if root.is_dir() else []
+
+
+def _stale_build_folders(root: Path, key: str | None = None) -> list[Path]:
+    pattern = f"{key}.build-*" if key else "*.build-*"
+    return [p for p in root.glob(pattern) if p.is_dir()] if root.is_dir() else []
+
+
+def _folder_size(path: Path) -> int:
+    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+
+
+def _last_used(build: Path) -> float:
+    marker = build / "last_used"
+    return (marker if marker.exists() else build).stat().st_mtime
+
+
+def cache_info() -> dict:
+    """What the cache holds: its folder, each build (key, builder, batch, size, last use).
+
+    Returns
+    -------
+    dict
+        ``folder``, ``builds`` (list of dicts with ``key``, ``builder``, ``batch``,
+        ``size_mb``, ``last_used`` (Unix time, s), ``valid``), ``total_mb`` and
+        ``stale_build_folders``.
+    """
+    root = cache_dir()
+    builds = []
+    for b in sorted(_builds(root)):
+        entry = {"key": b.name, "size_mb": _folder_size(b) / 1e6, "last_used": _last_used(b)}
+        try:
+            m = _read_manifest(b / _MANIFEST)
+            entry.update(
+                builder=m["builder"], batch=m["spec"].get("batch"), valid=_problem(b, m) is None
+            )
+        except (ValueError, KeyError):
+            entry.update(builder=None, batch=None, valid=False)
+        builds.append(entry)
+    return {
+        "folder": str(root),
+        "builds": builds,
+        "total_mb": sum(b["size_mb"] for b in builds),
+        "stale_build_folders": len(_stale_build_folders(root)),
+    }
+
+
+def clear_cache() -> int:
+    """Delete every build in :func:`cache_dir` (they are rebuilt on use); returns how many.
+
+    Each is deleted under its key's lock. Folders of builds in progress are left to their
+    builders; those of killed builders (no one holds their lock) are deleted too.
+    """
+    root = cache_dir()
+    builds = _builds(root)
+    for build in builds:
+        with _locked(root / f"{build.name}.lock"):
+            shutil.rmtree(build, ignore_errors=True)
+    for stale in _stale_build_folders(root):
+        with _locked(root / f"{stale.name.split('.')[0]}.lock", blocking=False) as got:
+            if got:
+                shutil.rmtree(stale, ignore_errors=True)
+    return len(builds)
+
+
+def prune_cache(max_age_days: float = MAX_AGE_DAYS, max_mb: float | None = None) -> int:
+    """Delete builds unused for ``max_age_days`` (days), then the least recently used until
+    the cache is under ``max_mb`` (MB; default :data:`MAX_CACHE_MB` or
+    ``$CX_BODYSIZE_CACHE_MAX_MB``). Returns how many were deleted."""
+    if max_mb is None:
+        max_mb = float(os.environ.get("CX_BODYSIZE_CACHE_MAX_MB", MAX_CACHE_MB))
+    root = cache_dir()
+    now = time.time()
+    builds = sorted(_builds(root), key=_last_used)
+    sizes = {b: _folder_size(b) for b in builds}
+    total = sum(sizes.values())
+    removed = 0
+    for b in builds:
+        old = now - _last_used(b) > max_age_days * 86400
+        if not old and total <= max_mb * 1e6:
+            continue
+        with _locked(root / f"{b.name}.lock", blocking=False) as got:
+            if got:
+                shutil.rmtree(b, ignore_errors=True)
+                total -= sizes[b]
+                removed += 1
+    return removed
+
+
+# -- build keys ---------------------------------------------------------------------------------
+def is_plain(value: Any) -> bool:
+    """Whether ``value`` is plain data (JSON numbers, strings, lists, dicts): a spec a
+    compiled build can be keyed and made from."""
+    try:
+        json.dumps(value, allow_nan=False)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def _factories(spec: Any) -> list[str]:
+    """Modules named by ``"factory": "pkg.module:Name"`` entries anywhere in a spec."""
+    out = []
+    if isinstance(spec, Mapping):
+        for k, v in spec.items():
+            if k == "factory" and isinstance(v, str) and ":" in v:
+                out.append(v.split(":")[0])
+            else:
+                out += _factories(v)
+    elif isinstance(spec, list):
+        for v in spec:
+            out += _factories(v)
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def _machine() -> dict:
+    import brian2
+
+    cxx = os.environ.get("CXX", "g++")
+    try:
+        compiler = subprocess.run(
+            [cxx, "--version"], capture_output=True, text=True, timeout=30
+        ).stdout
+        compiler = compiler.splitlines()[0] if compiler else cxx
+    except (OSError, subprocess.SubprocessError):
+        compiler = cxx
+    # Not sys.executable: `python` and `python3` of one environment build the same binary.
+    return {
+        "python": platform.python_version(),
+        "brian2": brian2.__version__,
+        "numpy": np.__version__,
+        "machine": platform.machine(),
+        "compiler": compiler,
+        "float": FLOAT,
+    }
+
+
+@functools.lru_cache(maxsize=64)
+def _sources(modules: tuple[str, ...]) -> str:
+    return source_digest(list(modules), [Path(__file__), _TEMPLATE])
+
+
+def _key(builder: str, spec: dict) -> tuple[str, dict]:
+    modules = tuple(sorted({builder.split(":")[0], *_factories(spec)}))
+    env = {**_machine(), "source": _sources(modules)}
+    text = json.dumps({"builder": builder, "spec": spec, "env": env}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:24], env
+
+
+# -- manifests and their checks ------------------------------------------------------------
+def _read_manifest(path: Path) -> dict:
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"unreadable build manifest {str(path)!r}: {exc}") from None
+    if not isinstance(data, dict) or data.get("kind") != _KIND:
+        raise ValueError(f"{str(path)!r} is not a compiled build manifest")
+    return data
+
+
+def _files_of(folder: Path) -> dict[str, int]:
+    """The files a run reads, with their sizes: the binary and its static arrays."""
+    files = {"main": (folder / "main").stat().st_size}
+    static = folder / "static_arrays"
+    if static.is_dir():
+        for f in sorted(static.iterdir()):
+            files[f"static_arrays/{f.name}"] = f.stat().st_size
+    return files
+
+
+def _problem(folder: Path, manifest: dict) -> str | None:
+    """Why a build folder cannot be used (None: it can)."""
+    for rel, size in manifest.get("files", {}).items():
+        f = folder / rel
+        if not f.is_file():
+            return f"{rel} is missing"
+        if f.stat().st_size != size:
+            return f"{rel} has {f.stat().st_size} bytes, {size} at build time"
+    binary = folder / manifest.get("binary", "main")
+    if not binary.is_file():
+        return "the binary is missing"
+    if not os.access(binary, os.X_OK):
+        return "the binary is not executable"
+    if "files" not in manifest:
+        return "the manifest lists no files (an old build)"
+    return None
+
+
+# -- temporary run folders ---------------------------------------------------------------------
+_RUN_PREFIX = "cx_run_"
+
+
+def _run_roots() -> list[str]:
+    roots = []
+    shm = "/dev/shm"
+    if os.path.isdir(shm) and os.access(shm, os.W_OK):
+        roots.append(shm)
+    roots.append(tempfile.gettempdir())
+    return roots
+
+
+@functools.lru_cache(maxsize=1)
+def _clean_stale_run_folders() -> int:
+    """Remove run folders left by processes that no longer exist (killed mid-run)."""
+    removed = 0
+    for root in _run_roots():
+        for p in Path(root).glob(f"{_RUN_PREFIX}*"):
+            m = re.match(rf"{_RUN_PREFIX}(\d+)_", p.name)
+            alive = False
+            if m:
+                try:
+                    os.kill(int(m.group(1)), 0)
+                    alive = True
+                except ProcessLookupError:
+                    alive = False
+                except PermissionError:
+                    alive = True
+            else:  # an older name without the pid: stale after an hour
+                alive = time.time() - p.stat().st_mtime < 3600
+            if not alive:
+                shutil.rmtree(p, ignore_errors=True)
+                removed += 1
+    return removed
+
+
+def _run_folder(need_bytes: int) -> tempfile.TemporaryDirectory:
+    """A private temporary folder with room for ``need_bytes``, in shared memory if it has it."""
+    tried = []
+    for root in _run_roots():
+        try:
+            free = shutil.disk_usage(root).free
+        except OSError:
+            continue
+        if free >= 2 * need_bytes + (1 << 20):
+            return tempfile.TemporaryDirectory(prefix=f"{_RUN_PREFIX}{os.getpid()}_", dir=root)
+        tried.append(f"{root} ({free} bytes free)")
+    raise RuntimeError(
+        f"no temporary folder has room for a compiled run's files ({2 * need_bytes + (1 << 20)} bytes "
+        f"needed): {', '.join(tried)}; free some space (or set TMPDIR to a folder with room)"
+    )
+
+
+class _BrokenBuild(Exception):
+    """A run showed that its build folder is damaged."""
+
+
+# -- the runner ---------------------------------------------------------------------------------
+class CompiledRunner:
+    """One compiled network: a builder's spec, built once per machine and run many times.
+
+    Use :meth:`get`; :meth:`run` has the interface of
+    :meth:`cx_bodysize.engine.runtime.RuntimeRunner.run` (without ``duration`` and
+    ``reset``: every compiled run starts from the initial state).
+    """
+
+    _loaded: dict[str, CompiledRunner] = {}
+
+    def __init__(self, key: str, builder: str, spec: dict, path: Path, manifest: dict) -> None:
+        self.key, self.builder, self.spec = key, builder, spec
+        self.path, self.manifest = Path(path), manifest
+        self.batch = int(spec.get("batch", 1))
+
+    def __repr__(self) -> str:
+        return f"CompiledRunner({self.builder!r}, batch={self.batch}, path={str(self.path)!r})"
+
+    @classmethod
+    def get(cls, builder: str, spec: dict) -> CompiledRunner:
+        """The build of ``builder`` for ``spec``: loaded, or built and cached.
+
+        Raises
+        ------
+        ValueError
+            If ``spec`` is not plain data.
+        """
+        if not is_plain(spec):
+            raise ValueError(f"a compiled build needs a spec of plain data, got {spec!r}")
+        key, env = _key(builder, spec)
+        runner = cls._loaded.get(key)
+        if runner is None:
+            path, manifest = _ensure_built(key, {"builder": builder, "spec": spec, "env": env})
+            runner = cls(key, builder, spec, path, manifest)
+            cls._loaded[key] = runner
+        return runner
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The names of the per-run inputs (the engine's own stop flag left out)."""
+        return tuple(n for n in self.manifest["inputs"] if n != _STOP_INPUT)
+
+    def run(self, inputs: Mapping[str, Any] | None = None, *, stop_early: bool = False) -> dict:
+        """One run of the binary with ``inputs`` (SI base units, by input name).
+
+        Returns each monitor's (indices, times in ms). A damaged build is rebuilt once.
+
+        Raises
+        ------
+        ValueError
+            For an input the network does not take.
+        RuntimeError
+            If the build fails even after a rebuild (naming its folder), or no temporary
+            folder has room for the run's files.
+        """
+        values = dict(inputs or {})
+        unknown = sorted(set(values) - set(self.input_names))
+        if unknown:
+            raise ValueError(
+                f"unknown run input {unknown[0]!r}; this network takes {list(self.input_names)}"
+            )
+        if _STOP_INPUT in self.manifest["inputs"]:
+            values[_STOP_INPUT] = float(stop_early)
+        for attempt in (0, 1):
+            try:
+                return self._run_once(values)
+            except _BrokenBuild as exc:
+                if attempt:
+                    raise RuntimeError(
+                        f"the compiled build in {self.path} fails even after a rebuild ({exc}); "
+                        "remove it with `cx-bodysize cache clear` (or delete the folder) and report "
+                        "the problem"
+                    ) from None
+                _log.warning("compiled build %s is damaged (%s): rebuilding it", self.path, exc)
+                self.path, self.manifest = _ensure_built(
+                    self.key,
+                    {"builder": self.builder, "spec": self.spec, "env": self.manifest["env"]},
+                    broken_built_at=self.manifest.get("built_at"),
+                    rebuild=True,
+                )
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def _run_once(self, values: dict) -> dict:
+        problem = _problem(self.path, self.manifest)
+        if problem is not None:
+            raise _BrokenBuild(problem)
+        _clean_stale_run_folders()
+        inputs = self.manifest["inputs"]
+        arrays = {}
+        for name, spec in inputs.items():
+            dtype = np.dtype(spec.get("dtype", "float64"))
+            arrays[name] = np.ascontiguousarray(
+                np.broadcast_to(np.asarray(values.get(name, 0.0), dtype=dtype), (spec["size"],))
+            )
+        need = sum(a.nbytes for a in arrays.values()) + 16 * self.batch * 128 + (64 << 10)
+        with _run_folder(need) as tmp:
+            args = []
+            for name, spec in inputs.items():
+                v = arrays[name]
+                if spec["size"] == 1:
+                    args.append(f"{spec['arg']}={float(v[0])!r}")
+                    continue
+                fname = os.path.join(tmp, f"{name}.dat")
+                try:
+                    v.tofile(fname)
+                except OSError as exc:
+                    raise RuntimeError(f"cannot write the run inputs to {tmp}: {exc}") from None
+                if os.path.getsize(fname) != v.nbytes:
+                    raise RuntimeError(
+                        f"cannot write the run inputs to {tmp}: {os.path.getsize(fname)} of "
+                        f"{v.nbytes} bytes written (is the folder full?)"
+                    )
+                args.append(f"{spec['arg']}={fname}")
+            try:
+                proc = subprocess.run(
+                    [
+                        str(self.path / self.manifest["binary"]),
+                        "--results_dir",
+                        tmp + os.sep,
+                        *args,
+                    ],
+                    cwd=self.path,
+                    capture_output=True,
+                    text=True,
+                )
+            except OSError as exc:  # truncated, not executable, ...
+                raise _BrokenBuild(f"the binary cannot be started: {exc}") from None
+            # Brian2's binaries report problems (a missing static array, a bad argument) on
+            # stdout or stderr, and may still exit with 0: any output is a failure.
+            said = (proc.stdout + proc.stderr).strip()
+            if proc.returncode != 0 or said:
+                raise _BrokenBuild(f"exit code {proc.returncode}: {said[-1500:]}")
+            return self._results(tmp)
+
+    def _results(self, tmp: str) -> dict:
+        out = {}
+        for key, files in self.manifest["outputs"].items():
+            arrays = []
+            for v in ("i", "t"):
+                path = os.path.join(tmp, files[v]["file"])
+                dtype = np.dtype(files[v]["dtype"])
+                if not os.path.isfile(path):
+                    raise _BrokenBuild(f"the run wrote no {files[v]['file']}")
+                size = os.path.getsize(path)
+                if size % dtype.itemsize:
+                    self._space_check(tmp)
+                    raise _BrokenBuild(
+                        f"{files[v]['file']} has {size} bytes, not a whole number of {dtype}"
+                    )
+                arrays.append(np.fromfile(path, dtype=dtype))
+            i, t = arrays
+            if i.size != t.size:
+                self._space_check(tmp)
+                raise _BrokenBuild(f"monitor {key!r} wrote {i.size} indices but {t.size} times")
+            out[key] = (i.astype(int), t.astype(float) * 1e3)
+        return out
+
+    @staticmethod
+    def _space_check(tmp: str) -> None:
+        free = shutil.disk_usage(tmp).free
+        if free < (1 << 20):
+            raise RuntimeError(
+                f"the run's results in {tmp} are incomplete: the folder is full "
+                f"({free} bytes free); free some space (or set TMPDIR)"
+            )
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child
+    """In a child process: be killed when the parent dies (Linux), so no orphan builds on."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _notify(message: str) -> None:
+    """Say on the terminal what the user waits for (nothing when not interactive or quiet)."""
+    _log.info(message)
+    if sys.stderr.isatty() and os.environ.get("CX_BODYSIZE_QUIET", "") != "1":
+        print(f"cx_bodysize: {message}", file=sys.stderr, flush=True)
+
+
+def _ensure_built(
+    key: str, request: dict, broken_built_at: float | None = None, rebuild: bool = False
+) -> tuple[Path, dict]:
+    root = cache_dir()
+    root.mkdir(parents=True, exist_ok=True)
+    final = root / key
+    manifest = final / _MANIFEST
+
+    def usable() -> dict | None:
+        if not manifest.is_file():
+            return None
+        try:
+            m = _read_manifest(manifest)
+        except ValueError:
+            return None
+        return m if _problem(final, m) is None else None
+
+    if not rebuild:
+        m = usable()
+        if m is not None:
+            _touch(final)
+            return final, m
+    with _locked(root / f"{key}.lock"):
+        m = usable()
+        # Built by another process while we waited; or, asked to rebuild a broken build,
+        # already rebuilt by another process (a newer build than the broken one).
+        if m is not None and (not rebuild or m.get("built_at") != broken_built_at):
+            _touch(final)
+            return final, m
+        for stale in _stale_build_folders(root, key):  # left by a killed builder
+            shutil.rmtree(stale, ignore_errors=True)
+        if final.exists():  # damaged, incomplete or old: not a build
+            shutil.rmtree(final)
+        work = Path(tempfile.mkdtemp(prefix=f"{key}.build-", dir=root))
+        try:
+            (work / "request.json").write_text(json.dumps(request))
+            _notify(
+                f"building the compiled network {request['builder']} (batch "
+                f"{request['spec'].get('batch', 1)}) once for this machine, 10-20 s ..."
+            )
+            t0 = time.perf_counter()
+            proc = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "cx_bodysize.engine.compiled",
+                    "build",
+                    str(work / "request.json"),
+                    str(work),
+                ],
+                capture_output=True,
+                text=True,
+                preexec_fn=_die_with_parent if os.name == "posix" else None,
+            )
+            if proc.returncode != 0 or not (work / _MANIFEST).is_file():
+                raise RuntimeError(
+                    f"compiled build failed (exit code {proc.returncode}); its last output:\n"
+                    f"{(proc.stdout + proc.stderr)[-3000:]}"
+                )
+            _log.info(
+                "built %s (batch %s) in %.1f s",
+                request["builder"],
+                request["spec"].get("batch", 1),
+                time.perf_counter() - t0,
+            )
+            os.rename(work, final)
+            _BUILDS[0] += 1
+        except BaseException:
+            shutil.rmtree(work, ignore_errors=True)
+            raise
+    _touch(final)
+    with contextlib.suppress(OSError):
+        prune_cache()
+    return final, _read_manifest(manifest)
+
+
+_TOUCHED: set[Path] = set()
+
+
+def _touch(build: Path) -> None:
+    """Mark a build used now (once per process), for pruning."""
+    if build in _TOUCHED:
+        return
+    _TOUCHED.add(build)
+    with contextlib.suppress(OSError):
+        (build / "last_used").touch()
+
+
+# -- the child process ------------------------------------------------------------------------
+def _stop_function():
+    """``cx_stop_run(enabled)``: in a compiled run, end the run (when enabled); returns 0."""
+    import brian2 as b2
+
+    # Not stateless: Brian2 would otherwise hoist a call that depends on a shared variable
+    # only into the scalar part of the code, which runs every step, spike or not.
+    f = b2.Function(lambda enabled: 0.0 * enabled, arg_units=[1], return_unit=1, stateless=False)
+    f.implementations.add_implementation(
+        "cpp",
+        """
+        double cx_stop_run(double enabled)
+        {
+            if (enabled > 0.5)
+                Network::_globally_stopped = true;
+            return 0.0;
+        }
+        """,
+        compiler_kwds={"headers": ['"network.h"']},
+        name="cx_stop_run",
+    )
+    return f
+
+
+def _code_object_class():
+    """Brian2's standalone code objects, with this engine's threshold template.
+
+    Brian2's thresholder tests every neuron in a loop with a store, which the compiler does
+    not vectorise; with some 740,000 neurons a step it took 40% of a batched run. The
+    template in ``templates/threshold.cpp`` finds the same spikes in blocks. It is a copy of
+    Brian2 2.9's; other Brian2 versions use their own (None).
+    """
+    import brian2
+    from brian2.devices.cpp_standalone.codeobject import CPPStandaloneCodeObject
+
+    if not brian2.__version__.startswith("2.9."):
+        return None
+
+    class BlockedThresholdCodeObject(CPPStandaloneCodeObject):
+        templater = CPPStandaloneCodeObject.templater.derive(
+            "cx_bodysize.engine", templates_dir="templates"
+        )
+
+    return BlockedThresholdCodeObject
+
+
+def _build(request_path: str, directory: str) -> None:  # pragma: no cover - runs in the child
+    import brian2 as b2
+
+    from cx_bodysize.engine.network import load_builder
+
+    request = json.loads(Path(request_path).read_text())
+    b2.set_device("cpp_standalone", directory=directory, build_on_run=False)
+    b2.prefs.devices.cpp_standalone.openmp_threads = 0
+    # Single-precision state: the step is bound by memory traffic, and float32 made it 1.35x
+    # faster with the same decisions as the float64 runtime (docs/performance.md).
+    b2.prefs.core.default_float_dtype = np.dtype(FLOAT).type
+    built = load_builder(request["builder"])(request["spec"], _code_object_class())
+    inputs = {}
+    for name, (group, var) in built.inputs.items():
+        variable = group.variables[var]
+        inputs[name] = {
+            "arg": f"{group.name}.{var}",
+            "size": 1 if variable.scalar else int(variable.size),
+            "dtype": np.dtype(variable.dtype).name,
+        }
+    if built.stop_on is not None:
+        source = built.monitors[built.stop_on].source
+        stopper = b2.NeuronGroup(
+            1, "stop_enabled : 1 (shared)\nhit : 1", clock=source.clock, name="engine_stopper"
+        )
+        syn = b2.Synapses(
+            source,
+            stopper,
+            on_pre="hit_post = cx_stop_run(stop_enabled_post)",
+            namespace={"cx_stop_run": _stop_function()},
+            clock=source.clock,
+            name="engine_stop_synapses",
+        )
+        syn.connect(j="0")
+        built.network.add(stopper, syn)
+        inputs[_STOP_INPUT] = {"arg": "engine_stopper.stop_enabled", "size": 1, "dtype": "float64"}
+    built.network.run(built.duration, namespace={})  # names come from the groups' own namespaces
+    b2.device.build(directory=directory, compile=False, run=False, with_output=False)
+    monitors = built.monitors
+    keep = [
+        b2.device.get_array_name(m.variables[v], access_data=False)
+        for m in monitors.values()
+        for v in ("i", "t")
+    ]
+    patched = _write_only(Path(directory) / "objects.cpp", keep)
+    b2.device.compile_source(directory, "gcc", debug=False, clean=False)
+    outputs = {
+        key: {
+            v: {
+                "file": b2.device.get_array_filename(m.variables[v]),
+                "dtype": np.dtype(m.variables[v].dtype).name,
+            }
+            for v in ("i", "t")
+        }
+        for key, m in monitors.items()
+    }
+    manifest = {
+        "kind": _KIND,
+        "builder": request["builder"],
+        "spec": request["spec"],
+        "env": request["env"],
+        "binary": "main",
+        "inputs": inputs,
+        "outputs": outputs,
+        "writes_only_monitors": patched,
+        "files": _files_of(Path(directory)),
+        "built_at": time.time(),
+    }
+    tmp = Path(directory) / (_MANIFEST + ".tmp")
+    tmp.write_text(json.dumps(manifest, indent=1))
+    os.replace(tmp, Path(directory) / _MANIFEST)
+
+
+def _write_only(objects_cpp: Path, keep: list[str]) -> bool:
+    """Make the binary write only the arrays in ``keep`` (and its run info) at its end.
+
+    Brian2's generated ``_write_arrays()`` writes every array of the network (some 100
+    files, 30 MB for 1024 estimates); a run needs only the spike monitors. Returns False,
+    leaving the file as it is, if the function does not have the expected shape.
+    """
+    text = objects_cpp.read_text()
+    start = text.find("void _write_arrays()")
+    brace = text.find("{", start)
+    if start < 0 or brace < 0:
+        return False
+    depth = 0
+    for end in range(brace, len(text)):
+        depth += {"{": 1, "}": -1}.get(text[end], 0)
+        if depth == 0:
+            break
+    else:
+        return False
+    body = text[brace + 1 : end]
+    blocks = re.split(r"\n(?=[ \t]*ofstream outfile_)", body)
+    kept = [blocks[0]]
+    for block in blocks[1:]:
+        name = re.match(r"\s*ofstream outfile_(\w+);", block)
+        if name is None:
+            return False
+        if name.group(1) in keep or name.group(1) in ("last_run_info", "profiling_info"):
+            kept.append(block)
+    if sum(
+        1 for b in kept[1:] if re.match(r"\s*ofstream outfile_(\w+);", b).group(1) in keep
+    ) != len(keep):
+        return False
+    objects_cpp.write_text(text[: brace + 1] + "\n".join(kept) + text[end:])
+    return True
+
+
+if __name__ == "__main__":  # pragma: no cover - run in a child process
+    if len(sys.argv) != 4 or sys.argv[1] != "build":
+        sys.exit("usage: python -m cx_bodysize.engine.compiled build REQUEST DIR")
+    _build(sys.argv[2], sys.argv[3])

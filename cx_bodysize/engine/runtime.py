@@ -1,0 +1,148 @@
+"""The runtime runner: a network built once in this process, reset with store()/restore().
+
+:class:`RuntimeRunner` builds a circuit's network from its builder (Brian2's runtime
+device, the code-object class of the chosen target), stores its initial state, and runs
+it with per-run inputs. Repeated runs restore the stored state; a circuit that keeps its
+state from one phase to the next (the EB's bump) runs with ``reset=False``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import brian2 as b2
+import numpy as np
+
+from cx_bodysize.engine.network import Built, load_builder, run_network
+
+__all__ = ["RuntimeRunner", "spikes_of", "check_runtime_device"]
+
+
+def check_runtime_device() -> None:
+    """Raise a clear error if this session switched Brian2 to a standalone device.
+
+    Brian2's device is global to a process: after a user's ``set_device("cpp_standalone")``
+    the runtime engine's objects belong to that device and fail with an obscure
+    ``BrianObjectException``.
+    """
+    from brian2.devices.device import RuntimeDevice, get_device
+
+    device = get_device()
+    if not isinstance(device, RuntimeDevice):
+        raise RuntimeError(
+            f"Brian2's device in this session is {type(device).__name__} (set_device was called), "
+            "but cx_bodysize's runtime engine needs Brian2's runtime device: call "
+            "brian2.set_device('runtime') first, or use engine='standalone' (it builds in a child "
+            "process and leaves your device alone)"
+        )
+
+
+def spikes_of(monitor) -> tuple[np.ndarray, np.ndarray]:
+    """(indices, times in ms) of a Brian2 SpikeMonitor, as plain arrays."""
+    return np.asarray(monitor.i[:], dtype=int), np.asarray(monitor.t_[:], dtype=float) * 1e3
+
+
+class RuntimeRunner:
+    """One network on Brian2's runtime, built once, run many times.
+
+    Parameters
+    ----------
+    builder : str or callable
+        The circuit's builder, ``"package.module:function"`` (see
+        :mod:`cx_bodysize.engine.network`), or the function itself.
+    spec : mapping
+        The builder's spec; ``spec["batch"]`` is the number of copies, if it has one.
+    codeobj_class : type
+        Brian2's runtime code-object class (:func:`cx_bodysize.engine.codeobj_class`).
+
+    Attributes
+    ----------
+    built : Built
+        What the builder returned: the network, its inputs, monitors and objects.
+    """
+
+    def __init__(self, builder, spec: Mapping, codeobj_class: type) -> None:
+        check_runtime_device()
+        fn = load_builder(builder) if isinstance(builder, str) else builder
+        self.spec = spec
+        self.batch = int(spec.get("batch", 1))
+        self.built: Built = fn(spec, codeobj_class)
+        self._stop_early = False
+        b = self.built
+        if b.stop_on is not None:
+            monitor = b.monitors[b.stop_on]
+            net = b.network
+
+            # Checked every millisecond of network time: with stop_early, the run ends at
+            # the end of the millisecond in which the monitored group has fired.
+            def _stop_when_fired():
+                if self._stop_early and monitor.num_spikes:
+                    net.stop()
+
+            net.add(
+                b2.NetworkOperation(
+                    _stop_when_fired,
+                    clock=b2.Clock(1 * b2.ms, name="engine_stop_clock"),
+                    name="engine_stop",
+                )
+            )
+        b.network.store("init")
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The names of the per-run inputs."""
+        return tuple(self.built.inputs)
+
+    def set_inputs(self, inputs: Mapping[str, Any]) -> None:
+        """Write per-run input values into the network's variables.
+
+        Values are in SI base units, or Brian2 quantities (taken in their SI value, as
+        Brian2 stores them; the circuit vouches for the unit).
+        """
+        for name, values in inputs.items():
+            try:
+                group, var = self.built.inputs[name]
+            except KeyError:
+                raise ValueError(
+                    f"unknown run input {name!r}; this network takes {list(self.built.inputs)}"
+                ) from None
+            group.variables[var].set_value(np.asarray(values))
+
+    def reset(self) -> None:
+        """Back to the stored initial state (clock, state variables, monitors)."""
+        self.built.network.restore("init")
+
+    def run(
+        self,
+        inputs: Mapping[str, Any] | None = None,
+        *,
+        duration=None,
+        reset: bool = True,
+        stop_early: bool = False,
+    ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """One run: reset (unless ``reset=False``), set the inputs, run, read the monitors.
+
+        Parameters
+        ----------
+        inputs : mapping, optional
+            Values of the per-run inputs, SI base units.
+        duration : brian2.Quantity, optional
+            Run length (default: the builder's ``duration``).
+        reset : bool
+            Restore the initial state first.
+        stop_early : bool
+            End the run once the ``stop_on`` monitor has recorded a spike.
+
+        Returns
+        -------
+        dict of str -> (ndarray of int, ndarray of float)
+            Each monitor's (indices, times in ms), cumulated since the last reset.
+        """
+        b = self.built
+        if reset:
+            b.network.restore("init")
+        self._stop_early = bool(stop_early)
+        self.set_inputs(inputs or {})
+        run_network(b.network, b.duration if duration is None else duration)
+        return {key: spikes_of(m) for key, m in b.monitors.items()}

@@ -1,0 +1,567 @@
+"""One experiment shape: the :class:`Experiment` base, its registry, and one run-and-write.
+
+An experiment is a function of (config, seed): :meth:`Experiment.run` returns a
+:class:`Result` (a summary of plain values, figures to draw, and in-memory data) and writes
+nothing itself but the trial tables it appends as it goes (``ctx.table``). One function,
+:func:`run_and_write`, does the bookkeeping for every experiment:
+
+1. checks the seed and the config, and the output folder (an empty path, a file, a folder
+   holding another experiment's results are refused, the last unless ``force``);
+2. with ``resume``: keeps a finished run whose ``config.toml`` holds the same experiment,
+   seed and config and whose tables agree with its summary, and reruns anything else,
+   saying why;
+3. writes ``config.toml`` (which reruns it: ``cx-bodysize NAME --config DIR/config.toml``),
+   removes an old ``summary.json``, runs and times the experiment, draws its figures, and
+   writes ``summary.json`` last and atomically.
+
+Experiments join the registry by name (:func:`register`); the body's experiments
+(``robot_bridge``) are found through the entry-point group ``cx_bodysize.experiments`` in
+``setup.cfg``, so the brain never imports the body. The name is the command-line
+subcommand and the summary's ``kind``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import importlib.metadata
+import logging
+import math
+import os
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cx_bodysize.io import RowLog, ensure_out_dir, read_json, read_toml, write_json, write_toml
+from cx_bodysize.validation import ParamError, from_dict, to_dict
+
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "Experiment",
+    "Result",
+    "RunContext",
+    "check_seed",
+    "config_document",
+    "experiments",
+    "get",
+    "load_config",
+    "names",
+    "register",
+    "run_and_write",
+]
+
+_log = logging.getLogger(__name__)
+
+#: The entry-point group through which packages register experiments.
+ENTRY_POINT_GROUP = "cx_bodysize.experiments"
+#: Experiments of this package, found without entry points (a checkout that is not installed).
+_BUILTIN = {
+    "parallax": "cx_bodysize.accuracy:EXPERIMENT",
+    "gap": "cx_bodysize.fly.experiment:EXPERIMENT",
+}
+
+
+def check_seed(seed: Any) -> int:
+    """A seed as an ``int``; ValueError unless it is an integer >= 0 (booleans refused)."""
+    if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got seed={seed!r}")
+    return int(seed)
+
+
+@dataclass
+class Result:
+    """What one run of an experiment gives.
+
+    Attributes
+    ----------
+    summary : dict
+        Plain values (numbers, strings, lists, dicts), written as ``summary.json``;
+        ``result[key]`` reads it.
+    figures : dict of str -> callable
+        Figure name -> a function of no arguments returning a ``matplotlib.figure.Figure``,
+        drawn into ``NAME.png`` by :func:`run_and_write` (the functions call
+        :mod:`cx_bodysize.plotting`, which notebooks can call too).
+    data : dict
+        In-memory results that are not files (the trained model, the trial rows, ...);
+        ``result.NAME`` reads them.
+    files : dict of str -> callable
+        Other outputs: file name -> a function of its path that writes it (a model, an
+        animation), called by :func:`run_and_write` before ``summary.json``.
+    resumed : bool
+        True if :func:`run_and_write` kept a finished run instead of running it.
+    """
+
+    summary: dict
+    figures: dict[str, Callable[[], Any]] = field(default_factory=dict)
+    data: dict[str, Any] = field(default_factory=dict)
+    files: dict[str, Callable[[Path], Any]] = field(default_factory=dict)
+    resumed: bool = False
+
+    def __getitem__(self, key: str) -> Any:
+        return self.summary[key]
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.summary
+
+    def get(self, key: str, default: Any = None) -> Any:
+        """``summary.get(key, default)``."""
+        return self.summary.get(key, default)
+
+    def __getattr__(self, name: str) -> Any:
+        data = self.__dict__.get("data", {})
+        if name in data:
+            return data[name]
+        raise AttributeError(f"Result has no attribute or data {name!r}")
+
+
+class _NoBar:
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def set_postfix_str(self, s: str) -> None:
+        pass
+
+
+@dataclass
+class RunContext:
+    """What an experiment's :meth:`~Experiment.run` gets besides its config and seed.
+
+    Attributes
+    ----------
+    out : pathlib.Path or None
+        The output folder (None: nothing is written).
+    engine : str or None
+        The engine setting for its networks (:mod:`cx_bodysize.engine`).
+    progress : bool
+        Whether to show progress bars.
+    inputs : dict
+        In-memory inputs of this run (a model to go on training, ``animate=True``, ...);
+        each experiment says which it takes.
+    _tables : dict
+        The tables opened by :meth:`table` (internal).
+    """
+
+    out: Path | None = None
+    engine: str | None = None
+    progress: bool = False
+    inputs: dict[str, Any] = field(default_factory=dict)
+    _tables: dict[str, RowLog] = field(default_factory=dict)
+
+    def table(self, name: str, columns) -> RowLog:
+        """A tidy table ``NAME.csv`` in the output folder, appended and flushed row by row."""
+        log = RowLog(None if self.out is None else self.out / f"{name}.csv", columns)
+        self._tables[name] = log
+        return log
+
+    def bar(self, total: int, desc: str, unit: str = "it"):
+        """A progress bar (tqdm) when ``progress``, else one that shows nothing."""
+        if not self.progress:
+            return _NoBar()
+        from tqdm import tqdm
+
+        return tqdm(total=total, desc=desc, unit=unit, leave=False)
+
+    def close(self) -> None:
+        """Close every table."""
+        for log in self._tables.values():
+            log.close()
+
+    @property
+    def row_counts(self) -> dict[str, int]:
+        """Rows written to each table."""
+        return {name: len(log.rows) for name, log in self._tables.items()}
+
+
+class Experiment:
+    """The base of every experiment: a name, a config type and :meth:`run`.
+
+    Subclasses set :attr:`name`, :attr:`config_type`, :attr:`title` and implement
+    :meth:`run`; the rest has defaults. Register an instance with :func:`register` (or an
+    entry point of the group :data:`ENTRY_POINT_GROUP`).
+
+    Attributes
+    ----------
+    name : str
+        The command-line subcommand and the summary's ``kind``.
+    config_type : type
+        The frozen, validated dataclass of its config (:mod:`cx_bodysize.validation`).
+    title : str
+        One line: what it runs and which figure of the paper.
+    order : int
+        Where :func:`experiments` (and ``reproduce``) puts it.
+    tables : dict of str -> tuple of str
+        The tables it writes (``NAME.csv``) and their columns.
+    """
+
+    name: str = ""
+    config_type: type = type(None)
+    title: str = ""
+    order: int = 100
+    tables: dict[str, tuple[str, ...]] = {}
+
+    def __repr__(self) -> str:
+        return f"<Experiment {self.name!r}: {self.title}>"
+
+    def run(self, config: Any, seed: int, ctx: RunContext) -> Result:
+        """Run once with ``config`` and ``seed``; append trial rows through ``ctx.table``."""
+        raise NotImplementedError
+
+    def default_config(self) -> Any:
+        """The config of a plain ``cx-bodysize NAME`` (default: the config type's defaults)."""
+        return self.config_type()
+
+    def reproduce_runs(self) -> list[tuple[str, Any]]:
+        """The runs ``cx-bodysize reproduce`` makes: (sub-folder, config) pairs."""
+        return [(self.name, self.default_config())]
+
+    def report(self, results: dict[str, Result], out: Path) -> list[str]:
+        """Markdown lines of ``reproduce``'s report for the runs of :meth:`reproduce_runs`
+        (by sub-folder); ``out`` is the report's folder (for extra figures)."""
+        return []
+
+    def headline(self, result: Result) -> str:
+        """One line saying what a run found, for the command line."""
+        return f"{self.name}: done in {result.get('wall_s', math.nan):.1f} s"
+
+    def add_arguments(self, parser) -> None:
+        """Command-line options beyond the common ones (``--config``, ``--set``, ...)."""
+
+    def overrides(self, args) -> dict[str, Any]:
+        """Config changes (dotted keys) from the options of :meth:`add_arguments`."""
+        return {}
+
+
+# -- the registry -------------------------------------------------------------------------
+_REGISTRY: dict[str, Experiment] = {}
+_LOADED = [False]
+
+
+def register(experiment: Experiment, *, replace: bool = False) -> Experiment:
+    """Add an experiment to the registry under its name; returns it.
+
+    Raises
+    ------
+    ValueError
+        For a nameless experiment, a config type that is not a dataclass, or a name taken
+        by another experiment (unless ``replace``).
+    """
+    name = getattr(experiment, "name", "")
+    if (
+        not isinstance(name, str)
+        or not name.isidentifier()
+        or name in ("reproduce", "sweep", "cache")
+    ):
+        raise ValueError(
+            f"an experiment needs a name that is an identifier and no command, got {name!r}"
+        )
+    if not dataclasses.is_dataclass(getattr(experiment, "config_type", None)):
+        raise ValueError(f"experiment {name!r} needs a dataclass config_type")
+    old = _REGISTRY.get(name)
+    if old is not None and old is not experiment and not replace:
+        raise ValueError(f"an experiment named {name!r} is registered already ({old!r})")
+    _REGISTRY[name] = experiment
+    return experiment
+
+
+def _load(target: str) -> Experiment:
+    module, attr = target.split(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def _discover() -> None:
+    if _LOADED[0]:
+        return
+    _LOADED[0] = True
+    found = {}
+    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        found[ep.name] = ep
+    for name, target in _BUILTIN.items():
+        if name not in found and name not in _REGISTRY:
+            register(_load(target))
+    for name, ep in found.items():
+        if name in _REGISTRY:
+            continue
+        try:
+            register(ep.load())
+        except Exception as exc:  # a broken plug-in must not break the others
+            _log.warning(
+                "experiment %r (entry point %s) could not be loaded: %s", name, ep.value, exc
+            )
+
+
+def experiments() -> list[Experiment]:
+    """Every registered experiment, in their ``order``."""
+    _discover()
+    return sorted(_REGISTRY.values(), key=lambda e: (e.order, e.name))
+
+
+def names() -> list[str]:
+    """The names of the registered experiments, in their ``order``."""
+    return [e.name for e in experiments()]
+
+
+def get(name: str | Experiment) -> Experiment:
+    """The experiment of that name (or the experiment itself).
+
+    Raises
+    ------
+    ValueError
+        For an unknown name, naming the known ones.
+    """
+    if isinstance(name, Experiment):
+        return name
+    _discover()
+    try:
+        return _REGISTRY[name]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"unknown experiment {name!r}; the experiments are: {', '.join(names())}"
+        ) from None
+
+
+# -- config files -------------------------------------------------------------------------
+def config_document(experiment: Experiment, seed: int | None, config: Any) -> dict:
+    """The TOML document of a run: ``experiment``, ``seed`` and the ``[config]`` table."""
+    from cx_bodysize import __version__
+
+    doc = {"experiment": experiment.name, "version": __version__}
+    if seed is not None:
+        doc["seed"] = int(seed)
+    doc["config"] = to_dict(config)
+    return doc
+
+
+def load_config(
+    path: str | os.PathLike, experiment: str | Experiment | None = None
+) -> tuple[Experiment, int | None, Any]:
+    """Read a config file: ``(experiment, seed or None, config)``.
+
+    The file holds ``experiment = "NAME"`` (optional when ``experiment`` is given), an
+    optional ``seed``, and a ``[config]`` table of the experiment's config fields (nested
+    tables for nested dataclasses); missing fields take their defaults.
+
+    Raises
+    ------
+    ValueError
+        For a missing or invalid file, an unknown top-level key, a file of another
+        experiment, an unknown config key (naming the valid ones), a wrong type or a bad
+        value: every message names the file, the key and the value.
+    """
+    where = str(path)
+    doc = read_toml(path)
+    unknown = sorted(set(doc) - {"experiment", "seed", "config", "version"})
+    if unknown:
+        raise ValueError(
+            f"{where}: unknown key {unknown[0]!r}; a config file holds experiment, seed and [config]"
+        )
+    named = doc.get("experiment")
+    if experiment is not None:
+        exp = get(experiment)
+        if named is not None and named != exp.name:
+            raise ValueError(
+                f"{where}: this file configures experiment {named!r}, not {exp.name!r}"
+            )
+    elif named is None:
+        raise ValueError(f"{where}: no 'experiment' key says which experiment it configures")
+    else:
+        try:
+            exp = get(named)
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+    seed = doc.get("seed")
+    if seed is not None:
+        try:
+            seed = check_seed(seed)
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+    table = doc.get("config", {})
+    try:
+        config = from_dict(exp.config_type, table, source=where, prefix="config.")
+    except ParamError as exc:
+        raise ValueError(str(exc)) from None
+    return exp, seed, config
+
+
+# -- run and write --------------------------------------------------------------------------
+def _same_run(out: Path, experiment: Experiment, seed: int, config: Any) -> tuple[dict | None, str]:
+    """The finished summary in ``out`` if it is this very run, else (None, why not)."""
+    try:
+        summary = read_json(out / "summary.json", kind=experiment.name)
+    except ValueError as exc:
+        return None, str(exc)
+    try:
+        doc = read_toml(out / "config.toml")
+    except ValueError as exc:
+        return None, str(exc)
+    want = config_document(experiment, seed, config)
+    if doc.get("seed") != seed or summary.get("seed") != seed:
+        return None, f"it was run with seed {doc.get('seed')!r}, not {seed}"
+    if doc.get("experiment") != experiment.name:
+        return None, f"it holds experiment {doc.get('experiment')!r}"
+    if doc.get("version") != want["version"]:
+        return None, f"it was made by cx_bodysize {doc.get('version')!r}, not {want['version']!r}"
+    diff = _first_difference(doc.get("config"), want["config"])
+    if diff is not None:
+        return None, f"its config differs ({diff})"
+    for name, count in summary.get("rows", {}).items():
+        path = out / f"{name}.csv"
+        try:
+            with open(path, encoding="utf-8") as fh:
+                lines = sum(1 for _ in fh) - 1
+        except OSError:
+            return None, f"{name}.csv is missing"
+        if lines != count:
+            return None, f"{name}.csv has {lines} rows, its summary {count}"
+    return summary, ""
+
+
+def _first_difference(a: Any, b: Any, key: str = "") -> str | None:
+    if isinstance(a, Mapping) and isinstance(b, Mapping):
+        for k in sorted(set(a) | set(b)):
+            d = _first_difference(a.get(k), b.get(k), f"{key}{k}.")
+            if d is not None:
+                return d
+        return None
+    if isinstance(a, list | tuple) and isinstance(b, list | tuple) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            d = _first_difference(x, y, f"{key}{i}.")
+            if d is not None:
+                return d
+        return None
+    same = a == b or (
+        isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b)
+    )
+    return None if same else f"{key[:-1] or 'config'}: {a!r} there, {b!r} asked for"
+
+
+def _check_out(out: Path, experiment: Experiment, force: bool) -> None:
+    summary = out / "summary.json"
+    if not summary.exists() or force:
+        return
+    try:
+        import json
+
+        kind = json.loads(summary.read_text(encoding="utf-8")).get("kind")
+    except (OSError, ValueError):
+        kind = None
+    if kind != experiment.name:
+        raise ValueError(
+            f"{str(out)!r} holds the results of {kind!r}, not {experiment.name!r}: choose another "
+            "output folder, or give --force (force=True) to replace them"
+        )
+
+
+def run_and_write(
+    experiment: str | Experiment,
+    config: Any = None,
+    seed: int = 0,
+    out_dir: str | os.PathLike | None = None,
+    *,
+    engine: str | None = None,
+    resume: bool = False,
+    force: bool = False,
+    figures: bool = True,
+    progress: bool = False,
+    say: Callable[[str], None] | None = None,
+    inputs: Mapping[str, Any] | None = None,
+) -> Result:
+    """Run an experiment and write its folder; the one path of every command and sweep task.
+
+    Parameters
+    ----------
+    experiment : str or Experiment
+        A registered name or the experiment.
+    config : dataclass, optional
+        Its config (default: :meth:`Experiment.default_config`).
+    seed : int, >= 0
+    out_dir : path-like, optional
+        Where to write ``config.toml``, the tables, the figures and, last, ``summary.json``;
+        nothing is written if None.
+    engine : str, optional
+        See :mod:`cx_bodysize.engine`.
+    resume : bool
+        Keep a finished run of the same experiment, seed and config in ``out_dir``.
+    force : bool
+        Write into a folder that holds another experiment's results.
+    figures : bool
+        Draw the figures (with ``out_dir``).
+    progress : bool
+        Show progress bars.
+    say : callable, optional
+        Gets one line for each decision worth telling (a resumed run, a rerun and why).
+    inputs : mapping, optional
+        In-memory inputs for the experiment (:attr:`RunContext.inputs`). A run given inputs
+        is never resumed (they are not in its config).
+
+    Returns
+    -------
+    Result
+        ``resumed`` is True if a finished run was kept (its figures and data are then not
+        available: only the summary).
+
+    Raises
+    ------
+    ValueError
+        Before any work, for a bad seed, a config of the wrong type, or an output folder
+        that cannot be used.
+    """
+    exp = get(experiment)
+    seed = check_seed(seed)
+    config = exp.default_config() if config is None else config
+    if not isinstance(config, exp.config_type):
+        raise ValueError(
+            f"config of {exp.name!r} must be a {exp.config_type.__name__}, got {config!r}"
+        )
+    out = None
+    if out_dir is not None:
+        out = ensure_out_dir(out_dir)
+        _check_out(out, exp, force)
+        if resume and not inputs:
+            summary, why = _same_run(out, exp, seed, config)
+            if summary is not None:
+                if say:
+                    say(f"{exp.name} in {out}: finished before with this config and seed, kept")
+                return Result(summary=summary, resumed=True)
+            if say and (out / "summary.json").exists():
+                say(f"{exp.name} in {out}: rerun, because {why}")
+        (out / "summary.json").unlink(missing_ok=True)
+        write_toml(
+            out / "config.toml",
+            config_document(exp, seed, config),
+            header=f"cx-bodysize {exp.name}: rerun with `cx-bodysize {exp.name} --config THIS_FILE`",
+        )
+    ctx = RunContext(out=out, engine=engine, progress=progress, inputs=dict(inputs or {}))
+    t0 = time.perf_counter()
+    try:
+        result = exp.run(config, seed, ctx)
+    finally:
+        ctx.close()
+    wall = time.perf_counter() - t0
+    from cx_bodysize import __version__
+
+    result.summary = {
+        "experiment": exp.name,
+        "seed": seed,
+        "config": to_dict(config),
+        "version": __version__,
+        **result.summary,
+        "rows": ctx.row_counts,
+        "wall_s": wall,
+    }
+    if out is not None:
+        if figures:
+            from cx_bodysize.plotting import save_figure
+
+            for name, draw in result.figures.items():
+                save_figure(draw(), out / f"{name}.png")
+        for name, write in result.files.items():
+            write(out / name)
+        write_json(out / "summary.json", result.summary, kind=exp.name)
+    return result

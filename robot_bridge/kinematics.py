@@ -1,0 +1,501 @@
+"""Pure kinematics of the sagittal Darwin-OP: parameters, postures, forward and inverse
+kinematics, centre of mass. No pymunk: this module is the body's geometry, tested alone.
+
+The robot lives in the sagittal plane: it faces +x, the ground is the line y = 0, y is up,
+and every quantity is in SI units (m, kg, s, rad). The two legs are lumped into one leg
+and the two arms into one arm (each with twice the mass of one side), because in a side
+view they coincide; the reaching arm carries the optional tool.
+
+Chain of bodies (parent -> child, joint at the child's origin)::
+
+    foot -ankle-> shank -knee-> thigh -hip-> torso -neck-> head (camera)
+                                              torso -shoulder-> upper arm -elbow-> forearm (+tool)
+
+Angles: a body's angle is counter-clockwise positive. A joint angle is the child's angle
+minus the parent's. `Posture.from_leans` builds joint angles from the more readable world
+leans (shank forward, thigh backward, torso forward, head pitch, arm forward).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from cx_bodysize.validation import Validated, param
+
+__all__ = [
+    "CROUCH",
+    "JOINTS",
+    "JOINT_LIMITS_RAD",
+    "REACH_READY",
+    "REACH_UP",
+    "STAND",
+    "DarwinOPParams",
+    "Posture",
+    "arm_ik",
+    "body_specs",
+    "center_of_mass",
+    "forward_kinematics",
+    "reach_near_posture",
+    "reach_swing_angle",
+    "tip_position",
+    "tip_radius",
+]
+
+
+#: Joint names, in the order of `Posture`'s fields.
+JOINTS = ("ankle", "knee", "hip", "neck", "shoulder", "elbow")
+
+#: Mechanical range of each joint, rad (child angle minus parent angle).
+JOINT_LIMITS_RAD = {
+    "ankle": (-1.4, 1.0),
+    "knee": (-0.1, 2.6),
+    "hip": (-2.9, 0.6),
+    "neck": (-1.9, 0.8),
+    "shoulder": (-1.0, 3.4),
+    "elbow": (-0.3, 2.4),
+}
+
+
+@dataclass(frozen=True)
+class DarwinOPParams(Validated):
+    """Dimensions, masses and servos of the sagittal Darwin-OP model.
+
+    Lengths follow the ROBOTIS Darwin-OP manual and framework kinematics (DESIGN.md,
+    "Reference facts"); masses are the per-link masses of the ROBOTIS model summed over
+    the left and right sides (total 2.94 kg, manual: 2.9 kg). Foot size and limb radii are
+    this model's choices (docs/robot.md).
+
+    Parameters
+    ----------
+    foot_length_m : float, m, > 0
+        Sole length, heel to toe.
+    ankle_to_toe_m : float, m, in (0, foot_length_m)
+        Horizontal distance from the ankle axis to the toes.
+    ankle_height_m : float, m, > 0
+        Ankle axis above the sole (manual: 33.5 mm).
+    foot_thickness_m : float, m, in (0, ankle_height_m]
+        Height of the foot plate's collision box.
+    shank_length_m, thigh_length_m : float, m, > 0
+        Knee to ankle and hip to knee (manual: 93 mm each).
+    hip_to_torso_frame_m : float, m, > 0
+        Hip axis below the torso frame (manual: 96 mm).
+    neck_above_torso_frame_m : float, m, > 0
+        Neck tilt axis above the torso frame (manual: 76.5 mm).
+    shoulder_above_torso_frame_m : float, m
+        Shoulder axis above the torso frame (manual: 26 mm; its 82 mm sideways offset
+        vanishes in the side view).
+    camera_offset_m : float, m, > 0
+        Camera ahead of the neck tilt axis, along the head's line of sight (manual: 33.2 mm).
+    upper_arm_length_m, forearm_length_m : float, m, > 0
+        Shoulder to elbow (60 mm) and elbow to hand tip (129 mm).
+    tool_length_m : float, m, in [0, 0.5]
+        Length of the stick fixed to the end of the forearm; 0 for no tool, 0.12 in the
+        paper.
+    limb_radius_m : float, m, > 0
+        Radius of the capsules of shank, thigh and arm segments.
+    tool_radius_m : float, m, > 0
+        Radius of the tool's capsule.
+    torso_depth_m : float, m, > 0
+        Front-to-back size of the torso box.
+    foot_mass_kg, shank_mass_kg, thigh_mass_kg, torso_mass_kg, head_mass_kg,
+    upper_arm_mass_kg, forearm_mass_kg, tool_mass_kg : float, kg, > 0
+        Link masses, both sides summed. The torso includes the pelvis and hip servos, the
+        foot the ankle servos.
+    torso_com_m : float, m
+        Torso centre of mass above the hip axis, along the torso.
+    servo_gain_per_s : float, 1/s, > 0
+        Proportional position gain: commanded speed = gain * position error.
+    servo_max_speed_rad_s : float, rad/s, > 0
+        Speed limit of a servo.
+    servo_max_torque_nm : float, N m, > 0
+        Torque limit of one servo (MX-28 stall torque 2.5 N m at 12 V); lumped joints have
+        two servos.
+    arm_max_torque_nm : float, N m, > 0
+        Torque limit of the (lumped) shoulder and elbow: the arm is run compliant, as
+        Dynamixel servos allow, so that pressing on a ball cannot lever the robot over.
+    foot_friction : float, >= 0
+        Coulomb friction coefficient of the sole (pymunk's shape friction).
+    """
+
+    foot_length_m: float = param(0.104, gt=0)  # m, heel to toe
+    ankle_to_toe_m: float = param(0.060, gt=0)  # m
+    ankle_height_m: float = param(0.0335, gt=0)  # m, ROBOTIS manual
+    foot_thickness_m: float = param(0.020, gt=0)  # m
+    shank_length_m: float = param(0.093, gt=0)  # m, ROBOTIS manual
+    thigh_length_m: float = param(0.093, gt=0)  # m, ROBOTIS manual
+    hip_to_torso_frame_m: float = param(0.096, gt=0)  # m, ROBOTIS manual
+    neck_above_torso_frame_m: float = param(0.0765, gt=0)  # m, ROBOTIS manual
+    shoulder_above_torso_frame_m: float = param(0.026, ge=0)  # m, ROBOTIS manual
+    camera_offset_m: float = param(0.0332, gt=0)  # m, ROBOTIS manual
+    upper_arm_length_m: float = param(0.060, gt=0)  # m, ROBOTIS manual
+    forearm_length_m: float = param(0.129, gt=0)  # m, ROBOTIS manual
+    tool_length_m: float = param(0.0, ge=0, le=0.5)  # m, 0.12 in the paper
+    limb_radius_m: float = param(0.012, gt=0)  # m
+    tool_radius_m: float = param(0.008, gt=0)  # m
+    torso_depth_m: float = param(0.070, gt=0)  # m
+    foot_mass_kg: float = param(0.49, gt=0)  # kg, 2 x (foot 0.079 + ankle 0.167)
+    shank_mass_kg: float = param(0.14, gt=0)  # kg, 2 x 0.070
+    thigh_mass_kg: float = param(0.24, gt=0)  # kg, 2 x 0.119
+    torso_mass_kg: float = param(1.365, gt=0)  # kg, body 0.975 + 2 x (hip 0.167 + 0.028)
+    head_mass_kg: float = param(0.18, gt=0)  # kg, neck + head
+    upper_arm_mass_kg: float = param(0.41, gt=0)  # kg, 2 x (shoulder 0.011 + upper arm 0.194)
+    forearm_mass_kg: float = param(0.118, gt=0)  # kg, 2 x 0.059
+    tool_mass_kg: float = param(0.02, gt=0)  # kg
+    torso_com_m: float = param(0.064, ge=0)  # m above the hip axis
+    servo_gain_per_s: float = param(40.0, gt=0)  # 1/s
+    servo_max_speed_rad_s: float = param(8.0, gt=0)  # rad/s
+    servo_max_torque_nm: float = param(2.5, gt=0)  # N m, MX-28 stall torque
+    arm_max_torque_nm: float = param(
+        0.7, gt=0
+    )  # N m, compliant arm: shoulder and elbow, both sides
+    foot_friction: float = param(1.0, ge=0)
+
+    def _check(self) -> None:
+        if not self.ankle_to_toe_m < self.foot_length_m:
+            raise self.fail(
+                "needs ankle_to_toe_m < foot_length_m, got "
+                f"ankle_to_toe_m={self.ankle_to_toe_m!r}, foot_length_m={self.foot_length_m!r}"
+            )
+        if self.foot_thickness_m > self.ankle_height_m:
+            raise self.fail(
+                f"needs foot_thickness_m <= ankle_height_m, got foot_thickness_m={self.foot_thickness_m!r}"
+            )
+        if self.shoulder_above_torso_frame_m >= self.neck_above_torso_frame_m:
+            raise self.fail(
+                "needs the shoulder below the neck, got "
+                f"shoulder_above_torso_frame_m={self.shoulder_above_torso_frame_m!r}"
+            )
+
+    @property
+    def arm_length_m(self) -> float:
+        """Shoulder to the end of the hand or tool, in m (without capsule radius)."""
+        return self.upper_arm_length_m + self.forearm_length_m + self.tool_length_m
+
+    @property
+    def total_mass_kg(self) -> float:
+        """Mass of the whole robot including the tool if any, in kg."""
+        m = (
+            self.foot_mass_kg
+            + self.shank_mass_kg
+            + self.thigh_mass_kg
+            + self.torso_mass_kg
+            + self.head_mass_kg
+            + self.upper_arm_mass_kg
+            + self.forearm_mass_kg
+        )
+        return m + (self.tool_mass_kg if self.tool_length_m > 0 else 0.0)
+
+
+class Posture(NamedTuple):
+    """Joint angles of the robot, rad (child body angle minus parent body angle).
+
+    Attributes
+    ----------
+    ankle, knee, hip, neck, shoulder, elbow : float, rad
+        See `JOINT_LIMITS_RAD` for their ranges.
+    """
+
+    ankle: float
+    knee: float
+    hip: float
+    neck: float
+    shoulder: float
+    elbow: float
+
+    @classmethod
+    def from_leans(
+        cls,
+        shank_deg: float,
+        thigh_deg: float,
+        torso_deg: float,
+        head_pitch_deg: float,
+        arm_deg: float,
+        elbow_deg: float = 0.0,
+    ) -> Posture:
+        """Joint angles from world leans with the foot flat on the ground.
+
+        Parameters
+        ----------
+        shank_deg : float, deg
+            Shank tilt from vertical, positive with the knee ahead of the ankle.
+        thigh_deg : float, deg
+            Thigh tilt from vertical, positive with the hip behind the knee.
+        torso_deg : float, deg
+            Torso tilt from vertical, positive leaning forward.
+        head_pitch_deg : float, deg
+            Camera axis from horizontal, positive up.
+        arm_deg : float, deg
+            Upper arm from hanging straight down, positive swung forward.
+        elbow_deg : float, deg
+            Forearm relative to the upper arm, positive bent forward.
+
+        Returns
+        -------
+        Posture
+        """
+        a, b, t, p, s = (
+            math.radians(v) for v in (shank_deg, thigh_deg, torso_deg, head_pitch_deg, arm_deg)
+        )
+        return cls(
+            ankle=-a,
+            knee=a + b,
+            hip=-t - b,
+            neck=p + t,
+            shoulder=s + t,
+            elbow=math.radians(elbow_deg),
+        )
+
+    def lerp(self, other: Posture, s: float) -> Posture:
+        """Linear interpolation in joint space, ``s`` in [0, 1] (0 gives self)."""
+        return Posture(*(a + (b - a) * s for a, b in zip(self, other, strict=True)))
+
+
+#: Upright stance, knees slightly bent as Darwin-OP stands ready to walk, head looking down,
+#: forearm held forward so that a tool clears the ground.
+STAND = Posture.from_leans(8.0, 8.0, 0.0, -35.0, 0.0, 90.0)
+#: The crouch that creates the parallax baseline: knees bent, hips back, torso upright.
+CROUCH = Posture.from_leans(45.0, 75.0, 30.0, -30.0, 0.0, 90.0)
+#: The crouch with the arm raised forward and straight: the reach leans back into it at the end.
+REACH_READY = Posture.from_leans(45.0, 75.0, 30.0, -30.0, 110.0)
+#: Reach posture, arm raised forward: squat and lean forward. `behaviours.reach` sweeps the
+#: tip out along the ground into this body posture, ending with the straight arm.
+REACH_UP = Posture.from_leans(30.0, 92.0, 70.0, -40.0, 110.0)
+
+
+def _rot(v: tuple[float, float], angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
+
+
+def forward_kinematics(
+    params: DarwinOPParams, posture: Posture, ankle_x_m: float = 0.0
+) -> dict[str, tuple[np.ndarray, float]]:
+    """World pose of every body with the foot flat on the ground.
+
+    Parameters
+    ----------
+    params : DarwinOPParams
+    posture : Posture
+        Joint angles, rad.
+    ankle_x_m : float, m
+        Horizontal position of the ankle axis.
+
+    Returns
+    -------
+    dict
+        Body name -> (origin position, shape (2,), m; angle, rad). The origin of each body
+        is its joint with the parent (the foot's is the ankle).
+    """
+    p = params
+    out: dict[str, tuple[np.ndarray, float]] = {}
+    th_foot = 0.0
+    ankle = np.array([ankle_x_m, p.ankle_height_m])
+    out["foot"] = (ankle, th_foot)
+    th_shank = th_foot + posture.ankle
+    out["shank"] = (ankle, th_shank)
+    knee = ankle + _rot((0.0, p.shank_length_m), th_shank)
+    th_thigh = th_shank + posture.knee
+    out["thigh"] = (knee, th_thigh)
+    hip = knee + _rot((0.0, p.thigh_length_m), th_thigh)
+    th_torso = th_thigh + posture.hip
+    out["torso"] = (hip, th_torso)
+    neck = hip + _rot((0.0, p.hip_to_torso_frame_m + p.neck_above_torso_frame_m), th_torso)
+    out["head"] = (neck, th_torso + posture.neck)
+    shoulder = hip + _rot((0.0, p.hip_to_torso_frame_m + p.shoulder_above_torso_frame_m), th_torso)
+    th_ua = th_torso + posture.shoulder
+    out["upper_arm"] = (shoulder, th_ua)
+    elbow = shoulder + _rot((0.0, -p.upper_arm_length_m), th_ua)
+    out["forearm"] = (elbow, th_ua + posture.elbow)
+    return out
+
+
+def body_specs(p: DarwinOPParams) -> dict[str, dict]:
+    """Mass (kg), local centre of mass (m) and shape (capsule ``seg`` or polygon ``box``, m)
+    of each body, in its local frame (origin at its joint with the parent)."""
+    heel = p.ankle_to_toe_m - p.foot_length_m
+    sole = -p.ankle_height_m
+    foot_box = [
+        (heel, sole),
+        (p.ankle_to_toe_m, sole),
+        (p.ankle_to_toe_m, sole + p.foot_thickness_m),
+        (heel, sole + p.foot_thickness_m),
+    ]
+    torso_h = p.hip_to_torso_frame_m + p.neck_above_torso_frame_m
+    half_d = p.torso_depth_m / 2
+    torso_box = [(-half_d, 0.0), (half_d, 0.0), (half_d, torso_h), (-half_d, torso_h)]
+    head_box = [(-0.030, -0.012), (0.040, -0.012), (0.040, 0.055), (-0.030, 0.055)]
+    forearm_mass = p.forearm_mass_kg
+    forearm_com = -p.forearm_length_m / 2
+    if p.tool_length_m > 0:
+        tool_com = -p.forearm_length_m - p.tool_length_m / 2
+        total = forearm_mass + p.tool_mass_kg
+        forearm_com = (forearm_mass * forearm_com + p.tool_mass_kg * tool_com) / total
+        forearm_mass = total
+    return {
+        "foot": {
+            "mass": p.foot_mass_kg,
+            "com": (heel + p.foot_length_m / 2, sole + p.foot_thickness_m / 2),
+            "box": foot_box,
+        },
+        "shank": {
+            "mass": p.shank_mass_kg,
+            "com": (0.0, p.shank_length_m / 2),
+            "seg": ((0.0, 0.0), (0.0, p.shank_length_m)),
+        },
+        "thigh": {
+            "mass": p.thigh_mass_kg,
+            "com": (0.0, p.thigh_length_m / 2),
+            "seg": ((0.0, 0.0), (0.0, p.thigh_length_m)),
+        },
+        "torso": {"mass": p.torso_mass_kg, "com": (0.0, p.torso_com_m), "box": torso_box},
+        "head": {"mass": p.head_mass_kg, "com": (0.005, 0.02), "box": head_box},
+        "upper_arm": {
+            "mass": p.upper_arm_mass_kg,
+            "com": (0.0, -p.upper_arm_length_m / 2),
+            "seg": ((0.0, 0.0), (0.0, -p.upper_arm_length_m)),
+        },
+        "forearm": {
+            "mass": forearm_mass,
+            "com": (0.0, forearm_com),
+            "seg": ((0.0, 0.0), (0.0, -p.forearm_length_m)),
+        },
+    }
+
+
+def center_of_mass(params: DarwinOPParams, posture: Posture, ankle_x_m: float = 0.0) -> np.ndarray:
+    """Whole-body centre of mass for a posture with the foot flat, shape (2,), m."""
+    fk = forward_kinematics(params, posture, ankle_x_m)
+    specs = body_specs(params)
+    total = 0.0
+    acc = np.zeros(2)
+    for name, (pos, ang) in fk.items():
+        m = specs[name]["mass"]
+        acc += m * (pos + _rot(specs[name]["com"], ang))
+        total += m
+    return acc / total
+
+
+def arm_ik(
+    params: DarwinOPParams,
+    shoulder: tuple[float, float],
+    torso_angle: float,
+    target: tuple[float, float],
+) -> tuple[float, float]:
+    """Shoulder and elbow joint angles (rad) putting the arm's tip at ``target``.
+
+    Elbow-flexed branch (forearm turned forward of the upper arm). A target out of reach
+    gives the straight arm pointing at it; one too close is moved outwards along the ground
+    until the elbow's range can reach it.
+    """
+    lo_e, hi_e = JOINT_LIMITS_RAD["elbow"]
+    l1 = params.upper_arm_length_m
+    l2 = params.forearm_length_m + params.tool_length_m + tip_radius(params)
+    sx, sy = shoulder
+    tx, ty = target
+    h = sy - ty
+    d_min = math.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * math.cos(hi_e))
+    if math.hypot(tx - sx, h) < d_min:
+        tx = sx + math.sqrt(max(d_min**2 - h**2, 0.0))
+    dx, dy = tx - sx, ty - sy
+    d = math.hypot(dx, dy)
+    phi = math.atan2(dx, -dy)  # direction from hanging straight down, CCW (forward) positive
+    if d >= l1 + l2:
+        elbow = 0.0
+    else:
+        c = (d**2 - l1**2 - l2**2) / (2 * l1 * l2)
+        elbow = min(hi_e, math.acos(max(-1.0, min(1.0, c))))
+    upper = phi - math.atan2(l2 * math.sin(elbow), l1 + l2 * math.cos(elbow))
+    return upper - torso_angle, elbow
+
+
+def reach_swing_angle(params: DarwinOPParams, tip_clearance_m: float) -> float:
+    """Shoulder joint angle (rad) at the far end of the reach: the tip ``tip_clearance_m`` (m)
+    above the ground.
+
+    The straight arm in `REACH_UP`; computed from the robot's own kinematics (arm and tool
+    length), not from the ball.
+    """
+    p = params
+    fk = forward_kinematics(p, REACH_UP)
+    shoulder_y = float(fk["upper_arm"][0][1])
+    torso = fk["torso"][1]
+    length = p.arm_length_m + tip_radius(p)
+    c = (shoulder_y - tip_clearance_m) / length
+    world = math.acos(min(1.0, max(-1.0, c)))  # arm angle from hanging straight down
+    return world - torso  # child (arm) minus parent (torso); torso angle is negative
+
+
+@functools.lru_cache(maxsize=64)
+def reach_near_posture(
+    params: DarwinOPParams, tip_hover_m: float, tip_clearance_m: float
+) -> tuple[Posture, float]:
+    """Body posture and tip position for the start of the sweep, at the toes.
+
+    The tip must come down above the toes (from ``tip_hover_m`` to ``tip_clearance_m``, m) with
+    the arm alone. Its reachable set is the ring between the folded arm (elbow at its
+    limit) and the straight arm around the shoulder, about 10 cm wide with the 12 cm
+    tool, so the shoulder must be at the right height: the body is chosen from the
+    postures between `darwin.REACH_UP` (u = 0) and `darwin.STAND` (u = 1), and the tip's
+    vertical line from 2 cm behind the toes forward: the line closest to the toes that lies
+    at least 1 cm inside the ring. Pure kinematics: no ball information.
+
+    Parameters
+    ----------
+    params : DarwinOPParams
+    tip_hover_m, tip_clearance_m : float, m
+        Heights of the tip above the ground before and at the end of its descent.
+
+    Returns
+    -------
+    posture : Posture
+        Body posture (its arm angles are replaced by inverse kinematics during the reach).
+    dx_m : float, m
+        Horizontal position of the tip's descent line relative to the toes (<= 0).
+
+    Notes
+    -----
+    For long tools (about 0.17 m and more) no line at the toes fits: the descent is
+    further forward and the ground between the toes and it is not swept (docs/robot.md,
+    "Known limitations").
+    """
+    hi_e = JOINT_LIMITS_RAD["elbow"][1]
+    l1 = params.upper_arm_length_m
+    l2 = params.forearm_length_m + params.tool_length_m + tip_radius(params)
+    d_min = math.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * math.cos(hi_e))
+    d_max = l1 + l2
+    candidates = []
+    for u in np.linspace(0.0, 1.0, 41):
+        body = REACH_UP.lerp(STAND, float(u))
+        sx, sy = forward_kinematics(params, body)["upper_arm"][0]
+        for dx in np.arange(-0.02, 0.2001, 0.005):
+            x = params.ankle_to_toe_m + dx
+            margin = min(
+                math.hypot(x - sx, sy - tip_hover_m) - d_min,
+                d_max - math.hypot(x - sx, sy - tip_clearance_m),
+            )
+            candidates.append((margin, float(u), float(dx)))
+    # The descent line closest to the toes that lies well inside the ring (1 cm, for the
+    # servos' lag), else the one deepest inside it.
+    fitting = [c for c in candidates if c[0] >= 0.01]
+    if fitting:
+        best = min(fitting, key=lambda c: (max(c[2], 0.0), -c[0]))
+    else:
+        best = max(candidates)
+    return REACH_UP.lerp(STAND, best[1]), best[2]
+
+
+def tip_radius(params: DarwinOPParams) -> float:
+    """Radius of the arm's tip (the tool's or the forearm's capsule), m."""
+    return params.tool_radius_m if params.tool_length_m > 0 else params.limb_radius_m
+
+
+def tip_position(params: DarwinOPParams, fk) -> np.ndarray:
+    """World position (m) of the arm's tip for the poses ``fk`` of `forward_kinematics`, shape (2,)."""
+    pos, ang = fk["forearm"]
+    length = params.forearm_length_m + params.tool_length_m + tip_radius(params)
+    return pos + np.array([math.sin(ang) * length, -math.cos(ang) * length])
