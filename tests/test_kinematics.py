@@ -57,7 +57,11 @@ def test_inverse_kinematics_puts_the_tip_on_the_target(tool):
     shoulder, torso = tuple(fk["upper_arm"][0]), fk["torso"][1]
     l1, l2 = p.upper_arm_length_m, p.forearm_length_m + p.tool_length_m + tip_radius(p)
     d_min = math.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * math.cos(JOINT_LIMITS_RAD["elbow"][1]))
-    for frac in (0.3, 0.6, 0.9):  # targets between the folded and the straight arm, forward and down
+    for frac in (
+        0.3,
+        0.6,
+        0.9,
+    ):  # targets between the folded and the straight arm, forward and down
         d = d_min + frac * (l1 + l2 - d_min)
         target = (shoulder[0] + d * math.sin(0.8), shoulder[1] - d * math.cos(0.8))
         s, e = arm_ik(p, shoulder, torso, target)
