@@ -62,9 +62,9 @@ V_TH = 2.0  # mV: about half of the accuracy grid fires
 
 
 def _grid(n: int, seed: int = 0):
-    from cx_bodysize.sweep import SweepConfig, accuracy_grid
+    from cx_bodysize.accuracy import AccuracyConfig, accuracy_grid
 
-    return accuracy_grid(SweepConfig(n=n), seed=seed)
+    return accuracy_grid(AccuracyConfig(n=n), seed=seed)
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -187,8 +187,8 @@ build = time.perf_counter() - t0
 size = int(sys.argv[2])
 if size:
     import numpy as np
-    from cx_bodysize.sweep import SweepConfig, accuracy_grid
-    a, b, _ = accuracy_grid(SweepConfig(n=size), seed=0)
+    from cx_bodysize.accuracy import AccuracyConfig, accuracy_grid
+    a, b, _ = accuracy_grid(AccuracyConfig(n=size), seed=0)
     m.network.run_batch(a, b, v_th=1.0)
 print(json.dumps({"build_s": build,
                   "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
@@ -218,19 +218,28 @@ def binary_peak_mb() -> float | None:
     """
     import shutil
 
+    from cx_bodysize.engine.batching import SIZES
     from cx_bodysize.model import DEFAULT_PB_PARAMS
     from cx_bodysize.output import DecisionNeuron
-    from cx_bodysize.standalone import SIZES, PBProject
+    from cx_bodysize.pb import ParallaxNetwork
 
     gnu_time = shutil.which("time") or (
         "/usr/bin/time" if os.path.exists("/usr/bin/time") else None
     )
     if gnu_time is None:
         return None
-    project = PBProject.get(DEFAULT_PB_PARAMS, max(SIZES), DecisionNeuron())
+    net = ParallaxNetwork(DEFAULT_PB_PARAMS, engine="standalone", readout=DecisionNeuron())
+    project = net._network(max(SIZES))  # the compiled runner of the largest chunk
     with tempfile.TemporaryDirectory() as tmp:
         out = subprocess.run(
-            [gnu_time, "-f", "%M", str(project.binary), "--results_dir", tmp + os.sep],
+            [
+                gnu_time,
+                "-f",
+                "%M",
+                str(project.path / project.manifest["binary"]),
+                "--results_dir",
+                tmp + os.sep,
+            ],
             cwd=project.path,
             capture_output=True,
             text=True,

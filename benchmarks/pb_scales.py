@@ -3,7 +3,7 @@
     python benchmarks/pb_scales.py
 
 For each candidate (input_scale, layer1_offset, weight_unit, tau_syn_ms) it decodes the
-accuracy grid of ``cx_bodysize.sweep`` for three alpha draws (seeds 0, 1, 2) and prints
+accuracy grid of ``cx_bodysize.accuracy`` for three alpha draws (seeds 0, 1, 2) and prints
 the fraction within 0.1 of Eq. 1, the fraction with exactly one layer-2 winner, the
 largest error and the latest winner spike. The table in docs/model.md comes from here.
 """
@@ -14,8 +14,8 @@ import dataclasses
 
 import numpy as np
 
+from cx_bodysize.accuracy import AccuracyConfig, accuracy_grid
 from cx_bodysize.pb import ParallaxNetwork, ParallaxParams
-from cx_bodysize.sweep import SweepConfig, accuracy_grid
 
 DEFAULT = ParallaxParams()
 CANDIDATES = {
@@ -30,7 +30,7 @@ def score(params: ParallaxParams) -> dict:
     net = ParallaxNetwork(params)
     acc, one, worst, late = [], [], 0.0, 0.0
     for seed in (0, 1, 2):
-        a, b, k = accuracy_grid(SweepConfig(n=240), seed=seed)
+        a, b, k = accuracy_grid(AccuracyConfig(n=240), seed=seed)
         r = net.run_batch(a, b)
         err = np.abs(r.k - k)
         acc.append(np.mean(err <= 0.1))

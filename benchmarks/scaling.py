@@ -23,10 +23,10 @@ import statistics
 import time
 from pathlib import Path
 
+from cx_bodysize.accuracy import AccuracyConfig, accuracy_grid
 from cx_bodysize.model import DEFAULT_PB_PARAMS
 from cx_bodysize.output import DecisionNeuron
 from cx_bodysize.pb import ParallaxNetwork
-from cx_bodysize.sweep import SweepConfig, accuracy_grid
 
 NS = (46, 90, 180, 360)
 BATCHES = (1, 16, 256, 4096, 16384)
@@ -65,7 +65,7 @@ def main() -> None:
     if args.replot:
         plot(json.loads(args.json.read_text()), args.plot)
         return
-    a, b, _ = accuracy_grid(SweepConfig(n=max(BATCHES), k_hi=5.3), seed=0)
+    a, b, _ = accuracy_grid(AccuracyConfig(n=max(BATCHES), k_hi=5.3), seed=0)
     rows = []
     for n in NS:
         p = params_for(n)

@@ -3,7 +3,7 @@
     python benchmarks/window_dt.py [--json FILE]
 
 For each Euler step dt it runs the PB network with the decision neuron over the accuracy
-grid of ``cx_bodysize.sweep`` (three alpha draws) at thresholds V_th from 0 to 6 mV, with a
+grid of ``cx_bodysize.accuracy`` (three alpha draws) at thresholds V_th from 0 to 6 mV, with a
 long window (200 ms), and reports:
 
 - ``accuracy``: decoded k within 0.1 of Eq. 1; ``one_winner``: exactly one layer-2 winner;
@@ -23,10 +23,10 @@ import json
 
 import numpy as np
 
+from cx_bodysize.accuracy import AccuracyConfig, accuracy_grid
 from cx_bodysize.model import DEFAULT_PB_PARAMS
 from cx_bodysize.output import DecisionNeuron
 from cx_bodysize.pb import ParallaxNetwork
-from cx_bodysize.sweep import SweepConfig, accuracy_grid
 
 DTS = (0.05, 0.1, 0.2, 0.25)
 V_TH = np.round(np.arange(0.0, 6.01, 0.25), 2)
@@ -36,7 +36,7 @@ WINDOW_MS = 200.0
 def run(dt_ms: float, engine: str | None = None) -> dict:
     params = dataclasses.replace(DEFAULT_PB_PARAMS, dt_ms=dt_ms, window_ms=WINDOW_MS)
     net = ParallaxNetwork(params, engine=engine, readout=DecisionNeuron(), max_chunk=4000)
-    grids = [accuracy_grid(SweepConfig(n=240), seed=s) for s in (0, 1, 2)]
+    grids = [accuracy_grid(AccuracyConfig(n=240), seed=s) for s in (0, 1, 2)]
     a = np.concatenate([g[0] for g in grids])
     b = np.concatenate([g[1] for g in grids])
     k = np.concatenate([g[2] for g in grids])

@@ -20,9 +20,6 @@ from pathlib import Path
 
 __all__ = ["main", "build_parser"]
 
-#: The engine names (``cx_bodysize.engine.ENGINES``, checked equal by the tests).
-ENGINE_CHOICES = ("auto", "standalone", "runtime", "numpy", "cython")
-
 
 class UsageError(Exception):
     """A bad argument; reported in one line with exit status 2."""
@@ -117,11 +114,12 @@ def _add_common(p: argparse.ArgumentParser, *, out_required: bool = False) -> No
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for the docs and the tests); one command per experiment."""
     from cx_bodysize import experiment
+    from cx_bodysize.engine import engine_names
 
     parser = _Parser(prog="cx-bodysize", description=__doc__.split("\n\n")[1].replace("\n", " "))
     parser.add_argument(
         "--engine",
-        choices=ENGINE_CHOICES,
+        choices=engine_names(),
         default=None,
         help="how Brian2 runs the networks (default: $CX_BODYSIZE_ENGINE or auto)",
     )

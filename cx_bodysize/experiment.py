@@ -52,6 +52,7 @@ __all__ = [
     "names",
     "register",
     "run_and_write",
+    "write_reproduce_configs",
 ]
 
 _log = logging.getLogger(__name__)
@@ -565,3 +566,24 @@ def run_and_write(
             write(out / name)
         write_json(out / "summary.json", result.summary, kind=exp.name)
     return result
+
+
+def write_reproduce_configs(folder: str | os.PathLike, seed: int = 0) -> list[Path]:
+    """Write one TOML file per run of ``reproduce`` (``configs/`` holds these); returns them.
+
+    Each file lists every config field with its value, so that it documents the knobs; the
+    tests check that ``configs/`` matches what ``reproduce`` runs.
+    """
+    root = ensure_out_dir(folder)
+    written = []
+    for exp in experiments():
+        for name, config in exp.reproduce_runs():
+            doc = config_document(exp, seed, config)
+            doc.pop("version")
+            header = (
+                f"{exp.title[0].upper()}{exp.title[1:]}.\n\n"
+                f"Run it: cx-bodysize {exp.name} --config {root.name}/{name}.toml --out results/{name}\n"
+                "Every field of [config] is listed with its value (see the docs for what each means)."
+            )
+            written.append(write_toml(root / f"{name}.toml", doc, header=header))
+    return written

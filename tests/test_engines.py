@@ -121,9 +121,10 @@ def test_eb_and_fb_run_on_the_runtime_under_any_setting():
 
 
 def test_cli_engine_choices_match_the_engine_module():
-    from cx_bodysize.cli import ENGINE_CHOICES
+    from cx_bodysize.cli import build_parser
 
-    assert tuple(ENGINE_CHOICES) == engine.ENGINES
+    action = next(a for a in build_parser()._actions if a.dest == "engine")
+    assert tuple(action.choices) == engine.engine_names()
 
 
 @pytest.mark.parametrize("total", [1, 2, 15, 16, 17, 63, 64, 255, 1000, 4096, 4097, 10000, 100000])

@@ -30,10 +30,12 @@ from cx_bodysize.engine.network import (
     source_digest,
 )
 from cx_bodysize.engine.select import (
+    CUSTOM,
     ENGINES,
     codeobj_class,
     compiler_available,
     default_engine,
+    engine_names,
     missing_tools,
     resolve_engine,
     runtime_engine,
@@ -45,9 +47,11 @@ __all__ = [
     "codeobj_class",
     "compiler_available",
     "default_engine",
+    "engine_names",
     "load_builder",
     "missing_tools",
     "plain_brian2_runs",
+    "register_engine",
     "resolve_engine",
     "run_network",
     "runner",
@@ -77,6 +81,8 @@ def runner(builder: str, spec: Mapping, engine: str | None = None):
         stop_early=...)`` returning each monitor's (indices, times in ms).
     """
     name = resolve_engine(engine)
+    if name in CUSTOM:
+        return CUSTOM[name](builder, spec)
     if name == "standalone":
         from cx_bodysize.engine.compiled import CompiledRunner, is_plain
 
@@ -85,3 +91,25 @@ def runner(builder: str, spec: Mapping, engine: str | None = None):
     from cx_bodysize.engine.runtime import RuntimeRunner
 
     return RuntimeRunner(builder, spec, codeobj_class(name))
+
+
+def register_engine(name: str, make_runner) -> None:
+    """Add an engine: ``make_runner(builder, spec)`` returns a runner with ``run(inputs,
+    stop_early=...)`` (as :class:`~cx_bodysize.engine.runtime.RuntimeRunner`).
+
+    Networks built through :func:`runner` (the PB network and its readouts) then accept
+    ``engine=name``; circuits that step the runtime themselves (EB, FB) use the runtime's
+    best target under it. ``docs/contributing.md`` shows one.
+
+    Raises
+    ------
+    ValueError
+        For a name that is a built-in engine, or not an identifier.
+    """
+    if not isinstance(name, str) or not name.isidentifier() or name in ENGINES:
+        raise ValueError(
+            f"an engine needs a new identifier for a name (not one of {ENGINES}), got {name!r}"
+        )
+    if not callable(make_runner):
+        raise ValueError(f"make_runner must be callable, got {make_runner!r}")
+    CUSTOM[name] = make_runner

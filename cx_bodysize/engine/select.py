@@ -31,6 +31,8 @@ import brian2 as b2
 
 __all__ = [
     "ENGINES",
+    "CUSTOM",
+    "engine_names",
     "default_engine",
     "resolve_engine",
     "runtime_engine",
@@ -39,10 +41,17 @@ __all__ = [
     "compiler_available",
 ]
 
-#: The engine settings: ``"auto"`` (the fastest that works here), ``"standalone"``,
-#: ``"runtime"``, and the runtime's two targets ``"numpy"`` and ``"cython"``.
+#: The built-in engine settings: ``"auto"`` (the fastest that works here),
+#: ``"standalone"``, ``"runtime"``, and the runtime's two targets ``"numpy"`` and ``"cython"``.
 ENGINES = ("auto", "standalone", "runtime", "numpy", "cython")
 _log = logging.getLogger(__name__)
+#: Engines added with :func:`cx_bodysize.engine.register_engine`: name -> runner factory.
+CUSTOM: dict = {}
+
+
+def engine_names() -> tuple[str, ...]:
+    """Every engine setting: the built-in ones and the registered ones."""
+    return ENGINES + tuple(sorted(CUSTOM))
 
 
 def default_engine() -> str:
@@ -54,8 +63,8 @@ def default_engine() -> str:
         If ``$CX_BODYSIZE_ENGINE`` names no engine.
     """
     name = os.environ.get("CX_BODYSIZE_ENGINE", "auto")
-    if name not in ENGINES:
-        raise ValueError(f"CX_BODYSIZE_ENGINE must be one of {ENGINES}, got {name!r}")
+    if name not in engine_names():
+        raise ValueError(f"CX_BODYSIZE_ENGINE must be one of {engine_names()}, got {name!r}")
     return name
 
 
@@ -110,8 +119,10 @@ def resolve_engine(engine: str | None = None) -> str:
         For an unknown name, or an engine that cannot run here (naming what is missing).
     """
     name = default_engine() if engine is None else engine
+    if name in CUSTOM:
+        return name
     if name not in ENGINES:
-        raise ValueError(f"engine must be one of {ENGINES}, got engine={name!r}")
+        raise ValueError(f"engine must be one of {engine_names()}, got engine={name!r}")
     if name == "auto":
         if compiler_available():
             return "standalone"
@@ -136,10 +147,11 @@ def resolve_engine(engine: str | None = None) -> str:
 def runtime_engine(engine: str | None = None) -> str:
     """The runtime target (``"cython"`` or ``"numpy"``) for networks without a compiled form.
 
-    ``"standalone"`` (also reached through ``"auto"``) maps to the runtime's best target.
+    ``"standalone"`` (also reached through ``"auto"``) and registered engines map to the
+    runtime's best target.
     """
     name = resolve_engine(engine)
-    if name == "standalone":
+    if name == "standalone" or name in CUSTOM:
         return "cython" if _cython_works() else "numpy"
     return name
 
