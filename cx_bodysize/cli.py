@@ -67,6 +67,12 @@ def _setting(text: str) -> tuple[str, object]:
     return key.strip(), value
 
 
+def _out_dir(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a folder, got an empty path ('')")
+    return Path(text)
+
+
 def _add_common(p: argparse.ArgumentParser, *, out_required: bool = False) -> None:
     p.add_argument(
         "--config",
@@ -82,7 +88,7 @@ def _add_common(p: argparse.ArgumentParser, *, out_required: bool = False) -> No
     )
     p.add_argument(
         "--out",
-        type=Path,
+        type=_out_dir,
         required=out_required,
         metavar="DIR",
         help="output folder: config.toml, the tables, the figures and summary.json",
@@ -164,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--out",
-        type=Path,
+        type=_out_dir,
         default=Path("results"),
         metavar="DIR",
         help="output folder (default: ./results)",
@@ -326,7 +332,20 @@ def _cmd_reproduce(args) -> int:
                 exp.headline(r)
                 + (" (kept from before)" if r.resumed else f" ({r.summary['wall_s']:.1f} s)")
             )
-        sections += exp.report(results, out)
+        try:
+            sections += exp.report(results, out)
+        except KeyError as missing:  # a kept summary without a field the report needs: rerun
+            print(f"{exp.name}: a kept summary lacks {missing}; running it again")
+            for folder, config in exp.reproduce_runs():
+                results[folder] = experiment.run_and_write(
+                    exp,
+                    config,
+                    args.seed,
+                    out / folder,
+                    engine=args.engine,
+                    progress=_progress(args),
+                )
+            sections += exp.report(results, out)
     wall = time.perf_counter() - t0
     lines = [
         "# cx-bodysize reproduce",

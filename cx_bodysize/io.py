@@ -74,7 +74,10 @@ def check_writable_file(path: str | os.PathLike, *, what: str = "file") -> Path:
         raise ValueError(f"{what} must name a file, got {str(path)!r}")
     if p.is_dir():
         raise ValueError(f"{what} {str(p)!r} is a folder, not a file")
-    folder = ensure_out_dir(p.parent if str(p.parent) else ".")
+    try:
+        folder = ensure_out_dir(p.parent if str(p.parent) else ".")
+    except ValueError as exc:
+        raise ValueError(f"cannot write {what} {str(p)!r}: {exc}") from None
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".check", dir=folder)
     except OSError as exc:

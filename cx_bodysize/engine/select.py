@@ -26,6 +26,7 @@ import functools
 import logging
 import os
 import shutil
+import sys
 
 import brian2 as b2
 
@@ -40,6 +41,36 @@ __all__ = [
     "missing_tools",
     "compiler_available",
 ]
+
+
+def _install_excepthook() -> None:
+    """Leave Brian2's "unexpected error" banner (and its kept debug files) to Brian2's own errors.
+
+    Importing Brian2 replaces ``sys.excepthook`` with one that reports *any* uncaught
+    exception as a possible Brian2 bug and keeps a ``brian_debug_*`` log in the temporary
+    folder. A bad argument refused by this package (a ValueError, TypeError or OSError
+    raised outside Brian2's modules) is not one: it goes to Python's plain hook.
+    """
+    brian_hook = sys.excepthook
+    if getattr(brian_hook, "_cx_bodysize", False):
+        return
+
+    def hook(exc_type, exc, tb):
+        last = tb
+        while last is not None and last.tb_next is not None:
+            last = last.tb_next
+        module = last.tb_frame.f_globals.get("__name__", "") if last is not None else ""
+        if issubclass(exc_type, ValueError | TypeError | OSError) and not module.startswith(
+            "brian2"
+        ):
+            return sys.__excepthook__(exc_type, exc, tb)
+        return brian_hook(exc_type, exc, tb)
+
+    hook._cx_bodysize = True
+    sys.excepthook = hook
+
+
+_install_excepthook()
 
 #: The built-in engine settings: ``"auto"`` (the fastest that works here),
 #: ``"standalone"``, ``"runtime"``, and the runtime's two targets ``"numpy"`` and ``"cython"``.
