@@ -44,7 +44,32 @@ _LAZY = {
     "run_gap": "cx_bodysize.fly.experiment",
 }
 
-__all__ = sorted(_LAZY)
+__all__ = sorted([*_LAZY, "import_brian2"])
+
+
+def import_brian2():
+    """Import Brian2 from any thread (a Dask worker's task thread, a GUI's worker thread).
+
+    Brian2 installs a SIGINT handler when it is imported, which Python allows only in the
+    main thread; off it, the handler is skipped (Ctrl-C still reaches the main thread).
+    Returns the ``brian2`` module.
+    """
+    import sys
+    import threading
+
+    if "brian2" in sys.modules or threading.current_thread() is threading.main_thread():
+        import brian2
+
+        return brian2
+    import signal
+
+    real = signal.signal
+    signal.signal = lambda *args, **kwargs: None
+    try:
+        import brian2
+    finally:
+        signal.signal = real
+    return brian2
 
 
 def __getattr__(name: str):

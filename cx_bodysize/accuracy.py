@@ -98,6 +98,8 @@ class AccuracyExperiment(Experiment):
     title = "the PB parallax network's decoded k against Eq. 1 (Section III, Eq. 1 and 2)"
     order = 10
     tables = {"trials": TRIAL_COLUMNS}
+    #: The figures a sweep sums up.
+    key_figures = ("accuracy", "one_winner", "max_abs_error")
 
     def run(self, config: AccuracyConfig, seed: int, ctx: RunContext) -> Result:
         """Decode every case of :func:`accuracy_grid` with one batched network run."""

@@ -182,6 +182,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="keep experiments that finished before with the same config and seed",
     )
 
+    from cx_bodysize.sweep import add_parser as add_sweep
+
+    add_sweep(sub)
+
     c = sub.add_parser(
         "cache",
         help="the compiled builds: info, clear or prune",
@@ -409,7 +413,7 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_reproduce(args)
         if args.command == "cache":
             return _cmd_cache(args)
-        if args.command == "sweep":  # pragma: no cover - registered by the sweep module
+        if args.command == "sweep":
             from cx_bodysize.sweep import command
 
             return command(args)

@@ -199,6 +199,8 @@ class Experiment:
         Where :func:`experiments` (and ``reproduce``) puts it.
     tables : dict of str -> tuple of str
         The tables it writes (``NAME.csv``) and their columns.
+    key_figures : tuple of str
+        Summary figures (dotted for nested ones) that a sweep's ``summary.md`` sums up.
     """
 
     name: str = ""
@@ -206,6 +208,7 @@ class Experiment:
     title: str = ""
     order: int = 100
     tables: dict[str, tuple[str, ...]] = {}
+    key_figures: tuple[str, ...] = ()
 
     def __repr__(self) -> str:
         return f"<Experiment {self.name!r}: {self.title}>"

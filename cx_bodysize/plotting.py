@@ -26,6 +26,8 @@ __all__ = [
     "GAP_STYLE",
     "plot_gap_curves",
     "plot_development",
+    "plot_distribution",
+    "plot_trace_band",
 ]
 
 
@@ -436,5 +438,51 @@ def plot_development(v_th_history: dict, *, innate_v_th_mV: float | None = None,
         ax.axhline(innate_v_th_mV, color="k", ls="--", lw=0.8, label="innate")
     ax.set_xlabel("development round")
     ax.set_ylabel("V_th (mV)")
+    ax.legend(fontsize=7)
+    return ax
+
+
+def plot_distribution(labels, values, *, ax=None):
+    """The spread of one figure by config: a box per label with every value on top.
+
+    Parameters
+    ----------
+    labels : sequence of str, shape (n,)
+        The config of each value (its grid point, as text).
+    values : array_like of float, shape (n,)
+        The figure of each run (NaN and inf left out).
+    """
+    ax = _axes(ax)
+    labels = list(labels)
+    v = np.asarray(values, dtype=float)
+    names = list(dict.fromkeys(labels))
+    groups = [v[[lab == name for lab in labels]] for name in names]
+    groups = [g[np.isfinite(g)] for g in groups]
+    ax.boxplot(
+        [g if g.size else [np.nan] for g in groups],
+        positions=range(len(names)),
+        widths=0.5,
+        showfliers=False,
+    )
+    rng = np.random.default_rng(0)  # jitter only, the same every time
+    for i, g in enumerate(groups):
+        ax.plot(i + rng.uniform(-0.12, 0.12, g.size), g, ".", color="tab:blue", alpha=0.6, ms=5)
+    ax.set_xticks(range(len(names)), names, rotation=20, ha="right", fontsize=7)
+    return ax
+
+
+def plot_trace_band(traces: dict, *, ax=None):
+    """Median and quartile band over runs of traces of unequal length, one colour per config.
+
+    ``traces`` maps a config label to a list of traces (each a sequence of floats, e.g. V_th
+    in mV from trial 0); a trace that ended early holds its last value.
+    """
+    ax = _axes(ax)
+    for label, runs in traces.items():
+        n = max(len(r) for r in runs)
+        a = np.array([list(r) + [r[-1]] * (n - len(r)) for r in runs], dtype=float)
+        x = np.arange(n)
+        line = ax.plot(x, np.median(a, axis=0), label=f"{label} ({len(runs)} runs)")[0]
+        ax.fill_between(x, *np.percentile(a, [25, 75], axis=0), color=line.get_color(), alpha=0.2)
     ax.legend(fontsize=7)
     return ax

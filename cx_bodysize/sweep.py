@@ -1,14 +1,828 @@
 """Sweeps of any registered experiment over configs and seeds, on Dask.
 
-(The PB accuracy sweep that lived here is the ``parallax`` experiment of
-:mod:`cx_bodysize.accuracy`; its old names warn and forward there.)
+A sweep is a grid of config changes times a list of seeds. Each (config, seed) is one task:
+one :func:`~cx_bodysize.experiment.run_and_write` into ``DIR/runs/<key>/`` (the same path
+as a single run, so a task's folder holds its ``config.toml``, tables, figures and
+``summary.json``), where the key is a readable digest of the config and the seed. The
+tasks run on :mod:`dask.distributed`: an embedded ``LocalCluster`` (worker processes, one
+thread each, as many as cores) by default, or any cluster by its scheduler's address.
+
+``DIR/sweep.toml`` records the spec; ``DIR/results.parquet`` and ``DIR/results.csv`` hold
+one row per task (its grid values, seed, status and every scalar of its summary), rewritten
+atomically as tasks finish; ``DIR/summary.md`` and ``DIR/figures/`` sum them up. A task
+that raises is recorded as failed (its folder keeps ``traceback.txt``) and the sweep goes
+on; a task whose worker dies is retried once; ``resume=True`` runs only what is missing or
+failed, and only for the same spec.
+
+    cx-bodysize sweep catch --seeds 0-19 --grid tool_length_m=0,0.06,0.12 --out DIR
+    cx-bodysize sweep --file sweeps/reach.toml --out DIR
+
+``docs/sweeps.md`` shows how to run it on several machines and on SLURM.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import io as _io
+import itertools
+import json
+import math
+import os
+import re
+import sys
+import time
+import traceback
 import warnings
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
-__all__: list[str] = []
+import numpy as np
+
+from cx_bodysize import experiment as _experiment
+from cx_bodysize.io import (
+    atomic_write_bytes,
+    atomic_write_text,
+    ensure_out_dir,
+    read_toml,
+    write_toml,
+)
+from cx_bodysize.validation import ParamError, replace, to_dict
+
+__all__ = [
+    "SweepSpec",
+    "SweepResult",
+    "parse_seeds",
+    "parse_grid_item",
+    "load_spec",
+    "tasks_of",
+    "run_task",
+    "run_sweep",
+    "summarise",
+]
+
+#: Timing columns, left out when two sweeps' tables are compared.
+TIMING_COLUMNS = ("wall_s", "learn_wall_s", "development_s", "network_s", "task_s")
+
+
+# -- the spec -----------------------------------------------------------------------------------
+def parse_seeds(value: Any) -> tuple[int, ...]:
+    """Seeds from ``"0-19"``, ``"0-4,7,9"``, an int or a list of ints (all >= 0, no repeats).
+
+    Raises
+    ------
+    ValueError
+        For a malformed range, a negative seed, a repeat or an empty list.
+    """
+    if isinstance(value, str):
+        seeds: list[int] = []
+        for part in value.split(","):
+            part = part.strip()
+            m = re.fullmatch(r"(\d+)(?:\s*-\s*(\d+))?", part)
+            if not m:
+                raise ValueError(
+                    f"seeds must look like '0-19' or '0-4,7,9', got {value!r} (bad part {part!r})"
+                )
+            lo = int(m.group(1))
+            hi = int(m.group(2)) if m.group(2) is not None else lo
+            if hi < lo:
+                raise ValueError(f"seeds: the range {part!r} runs backwards, in {value!r}")
+            seeds += range(lo, hi + 1)
+    elif isinstance(value, int | np.integer) and not isinstance(value, bool):
+        seeds = [int(value)]
+    elif isinstance(value, Sequence):
+        seeds = [_experiment.check_seed(s) for s in value]
+    else:
+        raise ValueError(
+            f"seeds must be a range string, an integer or a list of integers, got {value!r}"
+        )
+    if not seeds:
+        raise ValueError("seeds are empty")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds repeat: {value!r}")
+    return tuple(_experiment.check_seed(s) for s in seeds)
+
+
+def _toml_value(text: str) -> Any:
+    import tomllib
+
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_grid_item(text: str) -> tuple[str, tuple]:
+    """``"KEY=V1,V2,..."`` as ``(key, (v1, v2, ...))``, each value read as TOML (else a string).
+
+    Raises
+    ------
+    ValueError
+        For a missing ``=`` or no values.
+    """
+    key, sep, raw = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ValueError(f"a grid is KEY=V1,V2,..., got {text!r}")
+    values = tuple(_toml_value(v.strip()) for v in raw.split(",") if v.strip())
+    if not values:
+        raise ValueError(f"the grid {key!r} has no values ({text!r})")
+    return key, values
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What a sweep runs.
+
+    Attributes
+    ----------
+    experiment : str
+        A registered experiment's name.
+    seeds : tuple of int
+        The seeds of every config.
+    grid : tuple of (str, tuple)
+        Config fields (dotted for nested ones) and the values each takes; the sweep runs
+        their product (in this order, the last fastest).
+    base : dict
+        Config changes for every task (dotted keys), on top of the experiment's default
+        config.
+    tolerance : dict of str -> float
+        Figures of the summary and the largest absolute value counted as within
+        tolerance (``summary.md`` gives the fraction of seeds within it).
+    """
+
+    experiment: str
+    seeds: tuple[int, ...]
+    grid: tuple[tuple[str, tuple], ...] = ()
+    base: dict = field(default_factory=dict)
+    tolerance: dict = field(default_factory=dict)
+
+    def to_document(self) -> dict:
+        """The spec as a TOML document (``sweep.toml``)."""
+        return {
+            "experiment": self.experiment,
+            "seeds": list(self.seeds),
+            "base": dict(self.base),
+            "grid": {k: list(v) for k, v in self.grid},
+            "tolerance": dict(self.tolerance),
+        }
+
+    @classmethod
+    def from_document(cls, doc: Mapping, source: str = "") -> SweepSpec:
+        """Read a spec from a TOML document (the format of ``sweep.toml`` and ``--file``).
+
+        Raises
+        ------
+        ValueError
+            For unknown keys, a missing experiment or malformed seeds and grids.
+        """
+        where = f"{source}: " if source else ""
+        unknown = sorted(set(doc) - {"experiment", "seeds", "base", "grid", "tolerance", "config"})
+        if unknown:
+            raise ValueError(
+                f"{where}unknown key {unknown[0]!r}; a sweep file holds experiment, seeds, "
+                "[base], [grid] and [tolerance]"
+            )
+        if "experiment" not in doc:
+            raise ValueError(f"{where}no 'experiment' key says which experiment to sweep")
+        try:
+            grid = tuple(
+                (k, tuple(v) if isinstance(v, list | tuple) else (v,))
+                for k, v in dict(doc.get("grid", {})).items()
+            )
+            base = _flatten(doc.get("base", {}))
+            base.update(_flatten(doc.get("config", {})))
+            return cls(
+                doc["experiment"],
+                parse_seeds(doc.get("seeds", "0")),
+                grid,
+                base,
+                {k: float(v) for k, v in dict(doc.get("tolerance", {})).items()},
+            )
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"{where}{exc}") from None
+
+
+def _flatten(table: Mapping, prefix: str = "") -> dict:
+    out = {}
+    for k, v in table.items():
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def load_spec(path: str | os.PathLike) -> SweepSpec:
+    """Read a sweep file (TOML: ``experiment``, ``seeds``, ``[base]``, ``[grid]``, ``[tolerance]``)."""
+    return SweepSpec.from_document(read_toml(path), str(path))
+
+
+# -- tasks ---------------------------------------------------------------------------------------
+def _slug(value: Any) -> str:
+    text = f"{value:g}" if isinstance(value, float) else str(value)
+    return re.sub(r"[^A-Za-z0-9.+-]", "_", text)[:24]
+
+
+def _task_key(point: Mapping[str, Any], seed: int, config: Any) -> str:
+    """A readable digest: the grid values, the seed, and a hash of the whole config."""
+    digest = hashlib.sha256(json.dumps(to_dict(config), sort_keys=True).encode()).hexdigest()[:8]
+    readable = "_".join(f"{k.split('.')[-1]}-{_slug(v)}" for k, v in point.items())
+    return f"{readable + '_' if readable else ''}seed{seed:03d}_{digest}"
+
+
+def tasks_of(spec: SweepSpec) -> list[dict]:
+    """Every task of a spec, checked: its key, config, seed and grid values.
+
+    Raises
+    ------
+    ValueError
+        Before anything runs: for an unknown experiment (naming the known ones), an unknown
+        config key (naming the valid ones), a value the config rejects (its own message,
+        with the key), or an empty grid.
+    """
+    exp = _experiment.get(spec.experiment)
+    try:
+        base = (
+            replace(exp.default_config(), spec.base, source="the sweep's base")
+            if spec.base
+            else exp.default_config()
+        )
+    except ParamError as exc:
+        raise ValueError(str(exc)) from None
+    for key, values in spec.grid:
+        if not values:
+            raise ValueError(f"the grid {key!r} has no values")
+    keys = [k for k, _ in spec.grid]
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"a grid key appears twice: {keys}")
+    tasks = []
+    for combo in itertools.product(*(values for _, values in spec.grid)):
+        point = dict(zip(keys, combo, strict=True))
+        try:
+            config = replace(base, point, source="the sweep's grid") if point else base
+        except ParamError as exc:
+            raise ValueError(str(exc)) from None
+        for seed in spec.seeds:
+            tasks.append(
+                {
+                    "key": _task_key(point, seed, config),
+                    "experiment": exp.name,
+                    "module": type(exp).__module__,
+                    "config": config,
+                    "seed": seed,
+                    "point": point,
+                }
+            )
+    return tasks
+
+
+def _scalars(summary: Mapping, prefix: str = "") -> dict:
+    """Every scalar of a summary (numbers, strings, booleans), nested dicts as dotted keys."""
+    out = {}
+    for k, v in summary.items():
+        if k in ("config", "rows", "experiment", "seed"):
+            continue
+        name = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_scalars(v, f"{name}."))
+        elif isinstance(v, bool | int | float | str) or v is None:
+            out[name] = v
+    return out
+
+
+def run_task(task: dict, out_dir: str, engine: str | None = None) -> dict:
+    """Run one task into ``out_dir/runs/<key>/`` and return its row (on any worker).
+
+    An exception is caught: the row says ``failed`` with the error, and the task's folder
+    keeps ``traceback.txt``. A finished task of the same config and seed is kept.
+    """
+    import importlib
+
+    from cx_bodysize import import_brian2
+
+    import_brian2()  # a worker runs tasks in a thread, where a plain first import fails
+    from cx_bodysize.engine import compiled
+
+    t0 = time.perf_counter()
+    folder = Path(out_dir) / "runs" / task["key"]
+    row = {"key": task["key"], "seed": task["seed"], **task["point"]}
+    builds = compiled.builds_made()
+    try:
+        importlib.import_module(task["module"])  # registers experiments not found by entry points
+        result = _experiment.run_and_write(
+            task["experiment"], task["config"], task["seed"], folder, engine=engine, resume=True
+        )
+        row.update(status="done", error="", resumed=result.resumed, **_scalars(result.summary))
+    except Exception as exc:  # recorded, and the sweep goes on
+        folder.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(folder / "traceback.txt", traceback.format_exc())
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}"[:500], resumed=False)
+    row["builds"] = compiled.builds_made() - builds
+    row["task_s"] = time.perf_counter() - t0
+    return row
+
+
+# -- the table ------------------------------------------------------------------------------------
+def _table(rows: Iterable[dict], order: list[str]):
+    import pandas as pd
+
+    by_key = {r["key"]: r for r in rows}
+    frame = pd.DataFrame([by_key[k] for k in order if k in by_key])
+    return frame
+
+
+def _write_table(out: Path, rows: dict, order: list[str]) -> None:
+    frame = _table(rows.values(), order)
+    buf = _io.BytesIO()
+    frame.to_parquet(buf, index=False)
+    atomic_write_bytes(out / "results.parquet", buf.getvalue())
+    atomic_write_text(out / "results.csv", frame.to_csv(index=False))
+
+
+def _read_table(out: Path) -> dict:
+    import pandas as pd
+
+    path = out / "results.parquet"
+    if not path.exists():
+        return {}
+    try:
+        frame = pd.read_parquet(path)
+    except Exception as exc:  # a damaged table: rebuild it from the runs rather than trust it
+        warnings.warn(f"{path} cannot be read ({exc}); rerunning what it lacks", stacklevel=2)
+        return {}
+    return {r["key"]: r for r in frame.to_dict("records")}
+
+
+# -- running ------------------------------------------------------------------------------------
+@dataclass
+class SweepResult:
+    """What :func:`run_sweep` did.
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        One row per task (as ``results.parquet``).
+    done, failed, kept : int
+        Tasks finished in this call, failed, and kept from an earlier call (``resume``).
+    builds : int
+        Compiled builds the tasks made.
+    wall_s : float, s
+        Wall time of the call.
+    out : pathlib.Path
+        The sweep's folder.
+    """
+
+    table: Any
+    done: int
+    failed: int
+    kept: int
+    builds: int
+    wall_s: float
+    out: Path
+
+
+def _check_folder(out: Path, spec: SweepSpec, resume: bool) -> None:
+    saved = out / "sweep.toml"
+    if not saved.exists():
+        return
+    try:
+        other = load_spec(saved)
+    except ValueError:
+        other = None
+    if not resume:
+        raise ValueError(
+            f"{str(out)!r} holds a sweep already: give --resume (resume=True) to go on with it, "
+            "or choose another output folder"
+        )
+    same = other is not None and (other.experiment, other.seeds, other.grid, other.base) == (
+        spec.experiment,
+        spec.seeds,
+        spec.grid,
+        spec.base,
+    )  # tolerances only change the summary
+    if not same:
+        raise ValueError(
+            f"{str(out)!r} holds a different sweep ({saved}); --resume goes on only with the same "
+            "spec: choose another output folder"
+        )
+
+
+@contextlib.contextmanager
+def _client(client=None, scheduler: str | None = None, workers: int | None = None, say=print):
+    """A Dask client: the one given, one connected to ``scheduler``, or an embedded LocalCluster."""
+    if client is not None:
+        yield client
+        return
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            c = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise ValueError(
+                f"cannot reach the Dask scheduler at {scheduler!r} within 10 s: {exc}"
+            ) from None
+        say(f"sweep: on the cluster at {scheduler}; dashboard {c.dashboard_link}")
+        try:
+            yield c
+        finally:
+            c.close()
+        return
+    n = workers or os.cpu_count() or 1
+    dashboard = ":0" if _has_bokeh() else None
+    # A task whose worker dies is retried once (then it fails as KilledWorker).
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=dashboard,
+            silence_logs=50,
+        )
+        c = Client(cluster)
+    if dashboard:
+        say(f"sweep: {n} local workers; dashboard {c.dashboard_link}")
+    try:
+        yield c
+    finally:
+        c.close()
+        cluster.close()
+
+
+def _has_bokeh() -> bool:
+    try:
+        import bokeh  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def run_sweep(
+    spec: SweepSpec,
+    client=None,
+    *,
+    out_dir: str | os.PathLike,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    engine: str | None = None,
+    resume: bool = False,
+    progress: bool = False,
+    say=print,
+) -> SweepResult:
+    """Run every task of ``spec`` on Dask and write the sweep's folder.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+    client : distributed.Client, optional
+        Run on this client's cluster (it is left open); else ``scheduler`` or a LocalCluster.
+    out_dir : path-like
+        The sweep's folder.
+    scheduler : str, optional
+        A scheduler's address (``tcp://HOST:PORT``) to submit to.
+    workers : int, optional
+        Workers of the embedded LocalCluster (default: the cores).
+    engine : str, optional
+        See :mod:`cx_bodysize.engine`.
+    resume : bool
+        Go on with a sweep in ``out_dir`` of the same spec: run only the tasks missing or
+        failed.
+    progress : bool
+        Show a progress bar (done, failed, running, ETA).
+    say : callable
+        Gets the lines worth telling (the dashboard, the counts).
+
+    Returns
+    -------
+    SweepResult
+
+    Raises
+    ------
+    ValueError
+        Before anything runs, for a bad spec (see :func:`tasks_of`), a folder holding
+        another sweep, or an unreachable scheduler (within 15 s).
+    """
+    t0 = time.perf_counter()
+    tasks = tasks_of(spec)
+    out = ensure_out_dir(out_dir)
+    _check_folder(out, spec, resume)
+    write_toml(
+        out / "sweep.toml",
+        spec.to_document(),
+        header=f"cx-bodysize sweep {spec.experiment}: {len(tasks)} tasks; go on with --resume",
+    )
+    order = [t["key"] for t in tasks]
+    rows = {k: r for k, r in _read_table(out).items() if k in set(order)} if resume else {}
+    kept = {
+        k
+        for k, r in rows.items()
+        if r.get("status") == "done" and (out / "runs" / k / "summary.json").exists()
+    }
+    rows = {k: rows[k] for k in kept}
+    todo = [t for t in tasks if t["key"] not in kept]
+    done = failed = 0
+    if todo:
+        with _client(client, scheduler, workers, say) as c:
+            done, failed = _submit(c, todo, out, rows, order, engine, progress)
+    _write_table(out, rows, order)
+    table = _table(rows.values(), order)
+    summarise(spec, table, out)
+    builds = int(np.nansum(table["builds"])) if "builds" in table else 0
+    result = SweepResult(table, done, failed, len(kept), builds, time.perf_counter() - t0, out)
+    say(
+        f"sweep {spec.experiment}: {len(tasks)} tasks, {done} run, {len(kept)} kept from before, {failed} failed, "
+        f"{builds} compiled builds, {result.wall_s:.0f} s -> {out}"
+    )
+    return result
+
+
+def _submit(
+    client, todo: list[dict], out: Path, rows: dict, order: list[str], engine, progress: bool
+):
+    from distributed import as_completed
+    from distributed.client import FutureCancelledError
+
+    futures = {
+        client.submit(run_task, t, str(out), engine, key=f"cx-{t['key']}", pure=False): t
+        for t in todo
+    }
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), desc="sweep", unit="task")
+    done = failed = 0
+    try:
+        for fut in as_completed(futures):
+            task = futures[fut]
+            try:
+                row = fut.result()
+            except FutureCancelledError:  # pragma: no cover - only on shutdown
+                continue
+            except Exception as exc:  # the worker died twice (KilledWorker), or could not run it
+                row = {
+                    "key": task["key"],
+                    "seed": task["seed"],
+                    **task["point"],
+                    "status": "failed",
+                    "error": f"{type(exc).__name__}: {exc}"[:500],
+                    "resumed": False,
+                    "builds": 0,
+                }
+            rows[task["key"]] = row
+            if row["status"] == "done":
+                done += 1
+            else:
+                failed += 1
+            _write_table(out, rows, order)  # a crash loses at most the tasks that were running
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix_str(
+                    f"done {done} failed {failed} running {len(todo) - done - failed}"
+                )
+    except KeyboardInterrupt:
+        for fut in futures:
+            fut.cancel()
+        _write_table(out, rows, order)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    return done, failed
+
+
+# -- the summary --------------------------------------------------------------------------------
+def summarise(spec: SweepSpec, table, out: Path) -> None:
+    """Write ``summary.md`` (per config: median, quartiles, min and max of the experiment's
+    key figures over the seeds, and the fraction within each tolerance) and the figures."""
+    exp = _experiment.get(spec.experiment)
+    keys = [k for k, _ in spec.grid]
+    figures = [f for f in getattr(exp, "key_figures", ()) if f in table.columns]
+    figures += [f for f in spec.tolerance if f in table.columns and f not in figures]
+    ok = table[table["status"] == "done"] if "status" in table else table
+    lines = [
+        f"# Sweep of {spec.experiment}",
+        "",
+        f"{len(table)} tasks: {len(ok)} done, {len(table) - len(ok)} failed; seeds "
+        f"{_seed_text(spec.seeds)}; grid {', '.join(f'{k} = {list(v)}' for k, v in spec.grid) or 'none'}"
+        + (f"; base {spec.base}" if spec.base else "")
+        + ".",
+        "",
+        f"Made by `cx-bodysize sweep --file {out / 'sweep.toml'} --out {out} --resume`; the table is "
+        "`results.parquet` (and `results.csv`).",
+        "",
+    ]
+    groups = list(ok.groupby(keys, sort=False)) if keys else [((), ok)]
+    for name in figures:
+        lines += [
+            f"## {name}",
+            "",
+            "| "
+            + " | ".join(
+                [*keys, "runs", "median", "q1", "q3", "min", "max"]
+                + ([f"within {spec.tolerance[name]:g}"] if name in spec.tolerance else [])
+            )
+            + " |",
+            "|" + " --- |" * (len(keys) + 6 + (name in spec.tolerance)),
+        ]
+        for point, group in groups:
+            point = point if isinstance(point, tuple) else (point,)
+            v = np.asarray(group[name], dtype=float)
+            v = v[np.isfinite(v)]
+            stats = (
+                [f"{x:.4g}" for x in (np.median(v), *np.percentile(v, [25, 75]), v.min(), v.max())]
+                if v.size
+                else ["-"] * 5
+            )
+            cells = [str(p) for p in point] + [str(v.size), *stats]
+            if name in spec.tolerance:
+                within = np.mean(
+                    np.abs(np.asarray(group[name], dtype=float)) <= spec.tolerance[name]
+                )
+                cells.append(f"{within:.2f}")
+            lines.append("| " + " | ".join(cells) + " |")
+        lines += ["", f"![{name}](figures/{name.replace('.', '_')}.png)", ""]
+    if "failed" in set(table.get("status", [])):
+        lines += ["## Failed tasks", "", "| key | error |", "| --- | --- |"]
+        for r in table[table["status"] == "failed"].to_dict("records"):
+            lines.append(f"| {r['key']} | {str(r.get('error', '')).replace('|', '/')} |")
+        lines.append("")
+    traces = _traces(ok, keys, out)
+    if traces:
+        lines += ["## V_th over trials", "", "![V_th](figures/v_th.png)", ""]
+    atomic_write_text(out / "summary.md", "\n".join(lines))
+    _figures(ok, keys, figures, traces, out)
+
+
+def _seed_text(seeds: Sequence[int]) -> str:
+    s = list(seeds)
+    if s == list(range(s[0], s[-1] + 1)):
+        return f"{s[0]}-{s[-1]}"
+    return ", ".join(map(str, s))
+
+
+def _traces(ok, keys: list[str], out: Path) -> dict:
+    traces: dict = {}
+    for r in ok.to_dict("records"):
+        try:
+            s = json.loads((out / "runs" / r["key"] / "summary.json").read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(s.get("v_th_trace"), list) and s["v_th_trace"]:
+            label = ", ".join(f"{k}={r[k]}" for k in keys) or "all"
+            traces.setdefault(label, []).append([s.get("v_th_start", 0.0), *s["v_th_trace"]])
+    return traces
+
+
+def _figures(ok, keys: list[str], figures: list[str], traces: dict, out: Path) -> None:
+    if ok.empty:
+        return
+    from cx_bodysize.plotting import new_figure, plot_distribution, plot_trace_band, save_figure
+
+    folder = ensure_out_dir(out / "figures")
+    labels = [", ".join(f"{k}={r[k]}" for k in keys) or "all" for r in ok.to_dict("records")]
+    for name in figures:
+        fig, ax = new_figure(figsize=(max(4.0, 1.2 * len(set(labels)) + 2), 3.5))
+        plot_distribution(labels, np.asarray(ok[name], dtype=float), ax=ax)
+        ax.set_ylabel(name)
+        save_figure(fig, folder / f"{name.replace('.', '_')}.png")
+    if traces:
+        fig, ax = new_figure(figsize=(6, 3.8))
+        plot_trace_band(traces, ax=ax)
+        ax.set_xlabel("trial")
+        ax.set_ylabel("V_th (mV)")
+        save_figure(fig, folder / "v_th.png")
+
+
+# -- the command ----------------------------------------------------------------------------------
+def add_parser(sub) -> None:
+    """The ``sweep`` command's options (called by :mod:`cx_bodysize.cli`)."""
+    p = sub.add_parser(
+        "sweep",
+        help="run one experiment over many seeds and configs, on Dask",
+        description="Run one experiment over seeds and a grid of config changes, on Dask "
+        "(a local cluster by default), into DIR/runs, with DIR/results.parquet.",
+    )
+    p.add_argument("experiment", nargs="?", help="the experiment to sweep (or --file)")
+    p.add_argument(
+        "--file",
+        type=Path,
+        metavar="FILE",
+        help="a sweep file (TOML): experiment, seeds, [base], [grid], [tolerance]",
+    )
+    p.add_argument(
+        "--seeds", default=None, metavar="A-B", help="seeds: 0-19, or 0-4,7,9 (default 0)"
+    )
+    p.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2",
+        help="a config field and its values; repeatable (the sweep runs the product)",
+    )
+    p.add_argument(
+        "--set",
+        dest="settings",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a config change for every task; repeatable",
+    )
+    p.add_argument(
+        "--tolerance",
+        action="append",
+        default=[],
+        metavar="FIGURE=TOL",
+        help="summary.md gives the fraction of seeds with |FIGURE| <= TOL; repeatable",
+    )
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="the sweep's folder")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="workers of the local cluster (default: the cores)",
+    )
+    where.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a Dask scheduler to submit to, tcp://HOST:PORT",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on with the sweep in DIR: only what is missing or failed",
+    )
+
+
+def spec_from_args(args) -> SweepSpec:
+    """The spec of a ``sweep`` command line (a ``--file``, with the options on top).
+
+    Raises
+    ------
+    ValueError
+        For a missing experiment, malformed seeds, grids, settings or tolerances.
+    """
+    if args.file is not None:
+        spec = load_spec(args.file)
+        if args.experiment and args.experiment != spec.experiment:
+            raise ValueError(f"{args.file} sweeps {spec.experiment!r}, not {args.experiment!r}")
+    elif not args.experiment:
+        raise ValueError("sweep needs an experiment (cx-bodysize sweep catch ...) or --file")
+    else:
+        spec = SweepSpec(args.experiment, (0,))
+    seeds = parse_seeds(args.seeds) if args.seeds is not None else spec.seeds
+    grid = dict(spec.grid)
+    for item in args.grid:
+        key, values = parse_grid_item(item)
+        grid[key] = values
+    base = dict(spec.base)
+    for item in args.settings:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set takes KEY=VALUE, got {item!r}")
+        base[key.strip()] = _toml_value(raw.strip())
+    tolerance = dict(spec.tolerance)
+    for item in args.tolerance:
+        key, sep, raw = item.partition("=")
+        try:
+            tolerance[key.strip()] = float(raw)
+        except ValueError:
+            raise ValueError(f"--tolerance takes FIGURE=NUMBER, got {item!r}") from None
+        if not sep or not math.isfinite(tolerance[key.strip()]):
+            raise ValueError(f"--tolerance takes FIGURE=NUMBER, got {item!r}")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    return SweepSpec(spec.experiment, seeds, tuple(grid.items()), base, tolerance)
+
+
+def command(args) -> int:
+    """Run ``cx-bodysize sweep``; the exit status is 1 if any task failed."""
+    spec = spec_from_args(args)
+    result = run_sweep(
+        spec,
+        out_dir=args.out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        engine=args.engine,
+        resume=args.resume,
+        progress=sys.stderr.isatty() and os.environ.get("CX_BODYSIZE_QUIET") != "1",
+    )
+    if result.failed:
+        print(
+            f"cx-bodysize sweep: {result.failed} of {len(result.table)} tasks failed (see {args.out / 'summary.md'} "
+            "and each failed run's traceback.txt); rerun with --resume to retry them",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
 
 _MOVED = {
     "SweepConfig": "AccuracyConfig",
@@ -18,6 +832,7 @@ _MOVED = {
 
 
 def __getattr__(name: str):
+    """The PB accuracy sweep's old names, deprecated: they forward to :mod:`cx_bodysize.accuracy`."""
     if name in _MOVED:
         from cx_bodysize import accuracy
 

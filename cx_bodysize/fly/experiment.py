@@ -209,6 +209,8 @@ class GapExperiment(Experiment):
     )
     order = 40
     tables = {"attempts": tuple(ATTEMPT_COLUMNS), "development": tuple(DEVELOPMENT_COLUMNS)}
+    #: The figures a sweep sums up: each condition's 50% boundary (mm).
+    key_figures = tuple(f"conditions.{name}.boundary_mm" for name in CONDITIONS)
 
     def run(self, config: GapConfig, seed: int, ctx: RunContext) -> Result:
         """Develop the five populations of flies and test them on the gaps (see :func:`run_gap`)."""

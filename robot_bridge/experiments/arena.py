@@ -224,6 +224,8 @@ class ArenaExperiment(Experiment):
     title = "the top-view arena with EB memory and FB steering (Fig. 5a, 7, 8a)"
     order = 50
     tables = {"events": EVENT_COLUMNS}
+    #: The figures a sweep sums up.
+    key_figures = ("balls_caught", "trials", "v_th_final")
 
     def run(self, config: ArenaConfig, seed: int, ctx: RunContext) -> Result:
         """Catch ``config.balls`` red balls, then (optionally) Fig. 7; see :func:`run_arena`."""

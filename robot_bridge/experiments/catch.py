@@ -175,6 +175,8 @@ class CatchExperiment(Experiment):
     )
     order = 20
     tables = {"trials": TRIAL_COLUMNS}
+    #: The figures a sweep sums up.
+    key_figures = ("learned_reach_error", "v_th_final", "trials", "test_accuracy")
 
     def run(self, config: CatchConfig, seed: int, ctx: RunContext) -> Result:
         """Run the catch-trial protocol of Fig. 5 (with the tool) or Fig. 8 (without).
