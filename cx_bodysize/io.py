@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import io as _io
 import json
 import math
@@ -33,6 +34,9 @@ __all__ = [
     "check_writable_file",
     "to_jsonable",
     "RowLog",
+    "NWBContent",
+    "write_nwb",
+    "to_neo",
 ]
 
 #: Version of every JSON file this package writes; bumped when a field changes meaning.
@@ -282,3 +286,208 @@ class RowLog:
             self._fh.flush()
             os.fsync(self._fh.fileno())
             self._fh.close()
+
+
+# -- NWB and Neo -----------------------------------------------------------------------------------
+def _need(module: str, extra: str):
+    """Import an optional dependency, or say which extra installs it."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise ImportError(
+            f"{module} is needed for this; install the extra: pip install 'cx_bodysize[{extra}]'"
+        ) from None
+
+
+@dataclasses.dataclass
+class NWBContent:
+    """What an experiment puts into an NWB file (see :func:`write_nwb`).
+
+    Attributes
+    ----------
+    trials : list of dict
+        One row per trial, each with ``start_time`` and ``stop_time`` (s, session time) and
+        the columns of ``trial_columns``.
+    trial_columns : dict of str -> str
+        Column name -> description (the unit in it).
+    units : list of dict
+        One per recorded neuron: ``spike_times`` (s, session time), ``layer`` (str) and
+        ``index`` (int, 0-based within its layer).
+    series : dict of str -> dict
+        Time series for the processing module "learning": name -> ``data``, ``timestamps``
+        (s), ``unit`` and ``description``.
+    """
+
+    trials: list = dataclasses.field(default_factory=list)
+    trial_columns: dict = dataclasses.field(default_factory=dict)
+    units: list = dataclasses.field(default_factory=list)
+    series: dict = dataclasses.field(default_factory=dict)
+
+
+def write_nwb(
+    path: str | os.PathLike,
+    content: NWBContent,
+    *,
+    experiment: str,
+    seed: int,
+    config_text: str,
+    description: str,
+) -> Path:
+    """Write one run as an NWB file (pynwb), atomically.
+
+    The trials table (``TimeIntervals``), the recorded neurons' spikes as units (with their
+    layer and index as columns), the time series in a processing module "learning", and the
+    config (TOML text) in the file's ``experiment_description``; the package version, the
+    experiment and the seed in its metadata.
+
+    Raises
+    ------
+    ImportError
+        Without pynwb (the ``nwb`` extra).
+    ValueError
+        If the destination folder is not writable.
+    """
+    import datetime
+    import uuid
+
+    pynwb = _need("pynwb", "nwb")
+    from cx_bodysize import __version__
+
+    p = Path(path)
+    check_writable_file(p, what="the NWB file")
+    nwbfile = pynwb.NWBFile(
+        session_description=description,
+        identifier=str(uuid.uuid4()),
+        session_start_time=datetime.datetime.now(datetime.timezone.utc),
+        experiment_description=config_text,
+        session_id=f"{experiment}-seed{seed}",
+        source_script=f"cx_bodysize {__version__} (cx-bodysize {experiment} --seed {seed})",
+        source_script_file_name="cx_bodysize",
+        notes=f"Simulated with cx_bodysize {__version__}: experiment {experiment!r}, seed {seed}.",
+        keywords=["cx_bodysize", "simulation", "body size", "central complex"],
+        institution="simulation",
+        lab="cx_bodysize",
+        experimenter=["cx_bodysize"],
+    )
+    if content.trials:
+        for name, text in content.trial_columns.items():
+            nwbfile.add_trial_column(name=name, description=text)
+        for row in content.trials:
+            nwbfile.add_trial(**{k: _nwb_value(v) for k, v in row.items()})
+    if content.units:
+        nwbfile.add_unit_column(
+            name="layer", description="the population of the neuron (PB layer 1, 2, output)"
+        )
+        nwbfile.add_unit_column(
+            name="index", description="the neuron's 0-based index in its population"
+        )
+        for u in content.units:
+            nwbfile.add_unit(
+                spike_times=np.asarray(u["spike_times"], dtype=float),
+                layer=str(u["layer"]),
+                index=int(u["index"]),
+            )
+    if content.series:
+        module = nwbfile.create_processing_module(
+            name="learning", description="what the model learned, over time"
+        )
+        for name, s in content.series.items():
+            module.add(
+                pynwb.TimeSeries(
+                    name=name,
+                    data=np.asarray(s["data"], dtype=float),
+                    timestamps=np.asarray(s["timestamps"], dtype=float),
+                    unit=s["unit"],
+                    description=s["description"],
+                )
+            )
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    os.close(fd)
+    try:
+        with pynwb.NWBHDF5IO(tmp, "w") as io_:
+            io_.write(nwbfile)
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, p)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return p
+
+
+def _nwb_value(v: Any) -> Any:
+    if v is None:
+        return "" if not isinstance(v, float) else math.nan
+    if isinstance(v, bool | np.bool_):
+        return bool(v)
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def to_neo(
+    spikes: Mapping[str, tuple],
+    *,
+    t_stop_ms: float,
+    sizes: Mapping[str, int] | None = None,
+    name: str = "cx_bodysize",
+):
+    """Spikes of a decision (or any run) as a ``neo.Block`` of ``SpikeTrain`` objects, in ms.
+
+    Parameters
+    ----------
+    spikes : mapping of str -> (indices, times in ms)
+        Per population (e.g. ``"pb_layer1"``, ``"pb_layer2"``, ``"decision"``).
+    t_stop_ms : float, ms
+        The end of the recording (the decision window).
+    sizes : mapping of str -> int, optional
+        Neurons per population (default: one more than the largest index that fired); every
+        neuron gets a train, silent ones an empty one.
+    name : str
+        The block's name.
+
+    Returns
+    -------
+    neo.Block
+        One segment; one ``SpikeTrain`` per neuron, annotated with ``population`` and
+        ``index``, and one ``Group`` per population, so that Elephant works on them.
+
+    Raises
+    ------
+    ValueError
+        For no spikes at all, or a spike after ``t_stop_ms``.
+    ImportError
+        Without neo (the ``nwb`` extra).
+    """
+    neo = _need("neo", "nwb")
+    pq = _need("quantities", "nwb")
+    if not spikes or all(np.asarray(t).size == 0 for _, t in spikes.values()) and not sizes:
+        raise ValueError(
+            "to_neo needs spikes: the run has none (give sizes= to export silent neurons)"
+        )
+    block = neo.Block(name=name)
+    segment = neo.Segment(name="decision")
+    block.segments.append(segment)
+    for population, (indices, times) in spikes.items():
+        i = np.asarray(indices, dtype=int)
+        t = np.asarray(times, dtype=float)
+        if t.size and t.max() > t_stop_ms:
+            raise ValueError(
+                f"{population}: a spike at {t.max():g} ms lies after t_stop_ms={t_stop_ms:g} ms"
+            )
+        n = (sizes or {}).get(population, int(i.max()) + 1 if i.size else 0)
+        group = neo.Group(name=population)
+        for k in range(n):
+            train = neo.SpikeTrain(
+                np.sort(t[i == k]) * pq.ms,
+                t_stop=t_stop_ms * pq.ms,
+                name=f"{population}[{k}]",
+                population=population,
+                index=k,
+            )
+            segment.spiketrains.append(train)
+            group.add(train)
+        block.groups.append(group)
+    return block

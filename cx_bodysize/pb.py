@@ -582,7 +582,10 @@ class ParallaxNetwork:
     def _inputs(
         self, alphas: np.ndarray, betas: np.ndarray, readout_inputs: dict, batch: int
     ) -> dict:
-        g_inh, g_exc = afferent_gains(self.params.gains, alphas, betas)
+        if alphas is None:  # no visual input: the afferents are silent
+            g_inh = g_exc = np.zeros(batch * self.params.n)
+        else:
+            g_inh, g_exc = afferent_gains(self.params.gains, alphas, betas)
         values = {"g_inh": g_inh, "g_exc": g_exc}
         if self.readout is not None:
             values.update(self.readout.inputs(batch=batch, **readout_inputs))
@@ -680,7 +683,20 @@ class ParallaxNetwork:
             (the readout says which; see its ``inputs``).
         """
         a, b = validate_angle_arrays(alphas, betas)
-        total = a.size
+        return self._run_cases(a, b, a.size, readout_inputs)
+
+    def run_dark(self, n: int, **readout_inputs) -> ParallaxBatch:
+        """``n`` runs with no visual input at all (both afferents silent): what the network
+        and its readout do in the dark, as a dark-reared fly's development has it.
+
+        ``n`` is an int >= 1; readout inputs as for :meth:`run_batch`. Layer 1 then stays
+        at rest, no layer-2 neuron wins (k is NaN), and the readout gets no drive.
+        """
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise ValueError(f"n must be an integer >= 1, got n={n!r}")
+        return self._run_cases(None, None, int(n), readout_inputs)
+
+    def _run_cases(self, a, b, total: int, readout_inputs: dict) -> ParallaxBatch:
         self._check_readout_inputs(readout_inputs)
         per_case = (
             {} if self.readout is None else self.readout.per_case_inputs(total, **readout_inputs)
@@ -697,6 +713,8 @@ class ParallaxNetwork:
             pad = size - (hi - lo)
 
             def chunk(x):
+                if x is None:
+                    return None
                 return np.concatenate([x[lo:hi], np.repeat(x[lo : lo + 1], pad, axis=0)])
 
             spikes = runners[size].run(

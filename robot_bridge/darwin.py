@@ -231,7 +231,7 @@ class DarwinOP:
             "hip": (0.0, p.thigh_length_m),
             "neck": (0.0, torso_frame + p.neck_above_torso_frame_m),
             "shoulder": (0.0, torso_frame + p.shoulder_above_torso_frame_m),
-            "elbow": (0.0, -p.upper_arm_length_m),
+            "elbow": (p.upper_arm_offset_m, -p.upper_arm_length_m),
         }
         self.servos: dict[str, _Servo] = {}
         for joint, (parent, child, n) in self._PARENTS.items():
@@ -275,7 +275,9 @@ class DarwinOP:
     def camera_position(self) -> np.ndarray:
         """World position of the camera, shape (2,), m."""
         head = self.bodies["head"]
-        return np.array(head.local_to_world((self.params.camera_offset_m, 0.0)))
+        return np.array(
+            head.local_to_world((self.params.camera_offset_m, self.params.camera_height_m))
+        )
 
     def head_pitch(self) -> float:
         """World angle of the camera's optical axis above horizontal, rad (IMU + encoders)."""

@@ -65,10 +65,11 @@ JOINT_LIMITS_RAD = {
 class DarwinOPParams(Validated):
     """Dimensions, masses and servos of the sagittal Darwin-OP model.
 
-    Lengths follow the ROBOTIS Darwin-OP manual and framework kinematics (DESIGN.md,
-    "Reference facts"); masses are the per-link masses of the ROBOTIS model summed over
-    the left and right sides (total 2.94 kg, manual: 2.9 kg). Foot size and limb radii are
-    this model's choices (docs/robot.md).
+    Lengths follow the ROBOTIS Darwin-OP manual and framework kinematics, and the arm,
+    camera and torso the ROBOTIS OP2 description (ROBOTIS-GIT/ROBOTIS-OP2-Common, its xacro
+    files; the OP2 keeps the Darwin-OP's body); masses are the per-link masses of the
+    ROBOTIS model summed over the left and right sides (3.12 kg in all; the manual says
+    2.9 kg, see docs/robot.md). Foot size and limb radii are this model's choices.
 
     Parameters
     ----------
@@ -90,9 +91,17 @@ class DarwinOPParams(Validated):
         Shoulder axis above the torso frame (manual: 26 mm; its 82 mm sideways offset
         vanishes in the side view).
     camera_offset_m : float, m, > 0
-        Camera ahead of the neck tilt axis, along the head's line of sight (manual: 33.2 mm).
-    upper_arm_length_m, forearm_length_m : float, m, > 0
-        Shoulder to elbow (60 mm) and elbow to hand tip (129 mm).
+        Camera ahead of the neck tilt axis, along the head's line of sight (33.2 mm).
+    camera_height_m : float, m, >= 0
+        Camera above the neck tilt axis, across the line of sight (OP2 xacro: 34.4 mm).
+    upper_arm_length_m : float, m, > 0
+        The elbow's drop below the shoulder pitch axis, along the hanging arm: 16 mm from
+        the pitch to the roll axis, then 60 mm (OP2 xacro).
+    upper_arm_offset_m : float, m, >= 0
+        The elbow's forward offset from the shoulder pitch axis, across the hanging arm
+        (OP2 xacro: 16 mm); with the drop, the elbow is 77.7 mm from the shoulder.
+    forearm_length_m : float, m, > 0
+        Elbow to hand tip (129 mm).
     tool_length_m : float, m, in [0, 0.5]
         Length of the stick fixed to the end of the forearm; 0 for no tool, 0.12 in the
         paper.
@@ -131,8 +140,10 @@ class DarwinOPParams(Validated):
     hip_to_torso_frame_m: float = param(0.096, gt=0)  # m, ROBOTIS manual
     neck_above_torso_frame_m: float = param(0.0765, gt=0)  # m, ROBOTIS manual
     shoulder_above_torso_frame_m: float = param(0.026, ge=0)  # m, ROBOTIS manual
-    camera_offset_m: float = param(0.0332, gt=0)  # m, ROBOTIS manual
-    upper_arm_length_m: float = param(0.060, gt=0)  # m, ROBOTIS manual
+    camera_offset_m: float = param(0.0332, gt=0)  # m, ROBOTIS manual and OP2 xacro
+    camera_height_m: float = param(0.0344, ge=0)  # m, OP2 xacro
+    upper_arm_length_m: float = param(0.076, gt=0)  # m, OP2 xacro: 16 + 60 mm
+    upper_arm_offset_m: float = param(0.016, ge=0)  # m, OP2 xacro
     forearm_length_m: float = param(0.129, gt=0)  # m, ROBOTIS manual
     tool_length_m: float = param(0.0, ge=0, le=0.5)  # m, 0.12 in the paper
     limb_radius_m: float = param(0.012, gt=0)  # m
@@ -141,7 +152,7 @@ class DarwinOPParams(Validated):
     foot_mass_kg: float = param(0.49, gt=0)  # kg, 2 x (foot 0.079 + ankle 0.167)
     shank_mass_kg: float = param(0.14, gt=0)  # kg, 2 x 0.070
     thigh_mass_kg: float = param(0.24, gt=0)  # kg, 2 x 0.119
-    torso_mass_kg: float = param(1.365, gt=0)  # kg, body 0.975 + 2 x (hip 0.167 + 0.028)
+    torso_mass_kg: float = param(1.547, gt=0)  # kg, OP2 xacro: torso with pelvis and hip servos
     head_mass_kg: float = param(0.18, gt=0)  # kg, neck + head
     upper_arm_mass_kg: float = param(0.41, gt=0)  # kg, 2 x (shoulder 0.011 + upper arm 0.194)
     forearm_mass_kg: float = param(0.118, gt=0)  # kg, 2 x 0.059
@@ -172,9 +183,20 @@ class DarwinOPParams(Validated):
             )
 
     @property
+    def upper_arm_link_m(self) -> float:
+        """Shoulder pitch axis to the elbow, m (77.7 mm on the Darwin-OP)."""
+        return math.hypot(self.upper_arm_length_m, self.upper_arm_offset_m)
+
+    @property
+    def upper_arm_angle_rad(self) -> float:
+        """Angle of the shoulder-to-elbow line forward of the hanging arm's axis, rad."""
+        return math.atan2(self.upper_arm_offset_m, self.upper_arm_length_m)
+
+    @property
     def arm_length_m(self) -> float:
-        """Shoulder to the end of the hand or tool, in m (without capsule radius)."""
-        return self.upper_arm_length_m + self.forearm_length_m + self.tool_length_m
+        """Shoulder to the end of the hand or tool with the elbow in line with the
+        shoulder-to-elbow link (the longest reach), in m (without capsule radius)."""
+        return self.upper_arm_link_m + self.forearm_length_m + self.tool_length_m
 
     @property
     def total_mass_kg(self) -> float:
@@ -309,7 +331,7 @@ def forward_kinematics(
     shoulder = hip + _rot((0.0, p.hip_to_torso_frame_m + p.shoulder_above_torso_frame_m), th_torso)
     th_ua = th_torso + posture.shoulder
     out["upper_arm"] = (shoulder, th_ua)
-    elbow = shoulder + _rot((0.0, -p.upper_arm_length_m), th_ua)
+    elbow = shoulder + _rot((p.upper_arm_offset_m, -p.upper_arm_length_m), th_ua)
     out["forearm"] = (elbow, th_ua + posture.elbow)
     return out
 
@@ -356,8 +378,8 @@ def body_specs(p: DarwinOPParams) -> dict[str, dict]:
         "head": {"mass": p.head_mass_kg, "com": (0.005, 0.02), "box": head_box},
         "upper_arm": {
             "mass": p.upper_arm_mass_kg,
-            "com": (0.0, -p.upper_arm_length_m / 2),
-            "seg": ((0.0, 0.0), (0.0, -p.upper_arm_length_m)),
+            "com": (p.upper_arm_offset_m / 2, -p.upper_arm_length_m / 2),
+            "seg": ((0.0, 0.0), (p.upper_arm_offset_m, -p.upper_arm_length_m)),
         },
         "forearm": {
             "mass": forearm_mass,
@@ -392,41 +414,45 @@ def arm_ik(
     gives the straight arm pointing at it; one too close is moved outwards along the ground
     until the elbow's range can reach it.
     """
-    lo_e, hi_e = JOINT_LIMITS_RAD["elbow"]
-    l1 = params.upper_arm_length_m
+    hi_e = JOINT_LIMITS_RAD["elbow"][1]
+    # Two links: shoulder -> elbow (l1, at delta forward of the upper arm's axis) and
+    # elbow -> tip (l2, along the forearm); e1 is the forearm's angle to the first link.
+    l1, delta = params.upper_arm_link_m, params.upper_arm_angle_rad
     l2 = params.forearm_length_m + params.tool_length_m + tip_radius(params)
     sx, sy = shoulder
     tx, ty = target
     h = sy - ty
-    d_min = math.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * math.cos(hi_e))
+    d_min = math.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * math.cos(hi_e - delta))
     if math.hypot(tx - sx, h) < d_min:
         tx = sx + math.sqrt(max(d_min**2 - h**2, 0.0))
     dx, dy = tx - sx, ty - sy
     d = math.hypot(dx, dy)
     phi = math.atan2(dx, -dy)  # direction from hanging straight down, CCW (forward) positive
     if d >= l1 + l2:
-        elbow = 0.0
+        e1 = 0.0
     else:
         c = (d**2 - l1**2 - l2**2) / (2 * l1 * l2)
-        elbow = min(hi_e, math.acos(max(-1.0, min(1.0, c))))
-    upper = phi - math.atan2(l2 * math.sin(elbow), l1 + l2 * math.cos(elbow))
-    return upper - torso_angle, elbow
+        e1 = min(hi_e - delta, math.acos(max(-1.0, min(1.0, c))))
+    link = phi - math.atan2(l2 * math.sin(e1), l1 + l2 * math.cos(e1))
+    return link - delta - torso_angle, e1 + delta
 
 
 def reach_swing_angle(params: DarwinOPParams, tip_clearance_m: float) -> float:
     """Shoulder joint angle (rad) at the far end of the reach: the tip ``tip_clearance_m`` (m)
     above the ground.
 
-    The straight arm in `REACH_UP`; computed from the robot's own kinematics (arm and tool
-    length), not from the ball.
+    The arm of `REACH_UP` (its elbow at 0); computed from the robot's own kinematics (arm
+    and tool length), not from the ball.
     """
     p = params
     fk = forward_kinematics(p, REACH_UP)
     shoulder_y = float(fk["upper_arm"][0][1])
     torso = fk["torso"][1]
-    length = p.arm_length_m + tip_radius(p)
+    # The tip in the upper arm's frame, elbow at 0: the elbow's offset, then down the forearm.
+    down = p.upper_arm_length_m + p.forearm_length_m + p.tool_length_m + tip_radius(p)
+    length, ahead = math.hypot(p.upper_arm_offset_m, down), math.atan2(p.upper_arm_offset_m, down)
     c = (shoulder_y - tip_clearance_m) / length
-    world = math.acos(min(1.0, max(-1.0, c)))  # arm angle from hanging straight down
+    world = math.acos(min(1.0, max(-1.0, c))) - ahead  # the arm's axis from hanging straight down
     return world - torso  # child (arm) minus parent (torso); torso angle is negative
 
 
@@ -464,9 +490,9 @@ def reach_near_posture(
     "Known limitations").
     """
     hi_e = JOINT_LIMITS_RAD["elbow"][1]
-    l1 = params.upper_arm_length_m
+    l1, delta = params.upper_arm_link_m, params.upper_arm_angle_rad
     l2 = params.forearm_length_m + params.tool_length_m + tip_radius(params)
-    d_min = math.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * math.cos(hi_e))
+    d_min = math.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * math.cos(hi_e - delta))
     d_max = l1 + l2
     candidates = []
     for u in np.linspace(0.0, 1.0, 41):

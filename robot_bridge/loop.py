@@ -27,7 +27,11 @@ from cx_bodysize.validation import Validated, param
 
 __all__ = ["LoopParams", "CatchLoop", "TRIAL_COLUMNS", "network_angles"]
 
-#: Columns of a trial row (trials.csv).
+#: Columns of a trial row (trials.csv): the trial and ball (0-based), the true toe-to-ball
+#: distance (m, for the record only), the angles alpha and beta (rad) and the baseline E
+#: (m) the camera measured, the PB's k and Eq. 1's, whether the decision neuron fired,
+#: whether it explored, whether an attempt was made and took the ball, the Outcome value,
+#: V_th after the trial (mV), the toes' and the ball's positions (m) and the tool (m).
 TRIAL_COLUMNS = (
     "trial",
     "ball",
@@ -45,6 +49,7 @@ TRIAL_COLUMNS = (
     "v_th",
     "robot_x_m",
     "ball_x_m",
+    "tool_length_m",
 )
 
 
@@ -80,12 +85,21 @@ class LoopParams(Validated):
     far_approach_steps : int
         Steps of the pre-filter approach (the paper: five).
     give_up_steps : int
-        Steps after a silent decision. Six steps are 15 cm, +-1.8 cm at three standard
-        deviations of the 10% step noise: the largest count that cannot carry the robot
-        across the band of reachable distances without the tool (from the ball touching
-        the toes, 3.5 cm, to the reach, 21 cm) without a decision in between.
+        Steps after a silent decision while the ball looks far (smaller than
+        ``near_ball_px``). Six steps are 15 cm, +-1.8 cm at three standard deviations of
+        the 10% step noise.
+    near_ball_px : float, px
+        A ball image at least this large (standing) looks near: about 0.5 m, beyond the
+        reach of every tool up to 0.2 m. Near, the robot approaches in ``near_give_up_steps``
+        and explores; far, it approaches in ``give_up_steps`` and never explores (an
+        attempt there can only fail).
+    near_give_up_steps : int
+        Steps after a silent decision (or a failed exploratory attempt) while the ball
+        looks near: one step (2.5 cm) tests the reach boundary every 2.5 cm of the
+        approach. Chosen on the tuning seeds 0-9 (docs/model.md, "Closed loop").
     after_failure_steps : int
-        Steps after a failed attempt ("firing and not taken"). 0, the default, makes the
+        Steps after a failed attempt of a fired decision ("firing and not taken"); a
+        failed exploratory attempt is followed by the give-up approach. 0, the default, makes the
         robot decide again from where it stands, so V_th keeps rising while the neuron
         still fires for a ball out of reach; walking on after a failure instead leaves
         V_th lagging behind the approach, and after ten balls it has not settled
@@ -97,6 +111,8 @@ class LoopParams(Validated):
     min_ball_px: float = param(24.0, ge=0)  # px
     far_approach_steps: int = param(5, ge=1)
     give_up_steps: int = param(6, ge=1)
+    near_ball_px: float = param(31.0, ge=0)  # px
+    near_give_up_steps: int = param(1, ge=1)
     after_failure_steps: int = param(0, ge=0)
     max_blind_moves: int = param(5, ge=1)
 
@@ -125,6 +141,7 @@ class CatchLoop:
         self.trial = 0
         self.ball = 0
         self.last_decision = None
+        self._ball_px = math.nan  # the ball's image size at the last look, standing
 
     def reset(self) -> None:
         """Reset the scene and the trial counters (the model keeps what it learned)."""
@@ -147,8 +164,15 @@ class CatchLoop:
                 self.scene.approach(1)
                 continue
             if det.size_px >= self.params.min_ball_px:
+                self._ball_px = det.size_px
                 return True
             self.scene.approach(self.params.far_approach_steps)
+
+    def _near(self) -> bool:
+        return self._ball_px >= self.params.near_ball_px
+
+    def _give_up_steps(self) -> int:
+        return self.params.near_give_up_steps if self._near() else self.params.give_up_steps
 
     def step(self) -> dict:
         """Run one trial; return its row (see ``TRIAL_COLUMNS``).
@@ -181,9 +205,11 @@ class CatchLoop:
                 success=None,
                 outcome=Outcome.NO_PARALLAX.value,
             )
-            self.scene.approach(self.params.give_up_steps)
+            self.scene.approach(self._give_up_steps())
         else:
-            decision = self.model.decide(*angles, explore=None if self.learn else False)
+            # Exploration tests the reach boundary: only where the ball looks near.
+            explore = None if self.learn and self._near() else False
+            decision = self.model.decide(*angles, explore=explore)
             self.last_decision = decision
             success = self.scene.attempt_catch() if decision.reach else None
             # A frozen model learns nothing, but its trial is labelled the same way.
@@ -203,11 +229,11 @@ class CatchLoop:
             )
             if success:
                 self.ball += 1
-            elif decision.reach:
+            elif decision.fired:
                 if self.params.after_failure_steps:
                     self.scene.approach(self.params.after_failure_steps)
-            else:
-                self.scene.approach(self.params.give_up_steps)
+            else:  # silent, or a failed exploratory attempt: the give-up was right, approach
+                self.scene.approach(self._give_up_steps())
         row["v_th"] = self.model.v_th
         row["robot_x_m"] = float(self.scene.robot.toe_x())
         row["ball_x_m"] = float(self.scene.world.ball.position.x)

@@ -1,4 +1,8 @@
-"""The paper's central result in closed loop (Fig. 5, 8): seeds 0-4, with and without the tool."""
+"""The paper's central result in closed loop (Fig. 5, 8), checked run by run.
+
+The loop's settings were chosen on the tuning seeds 0-9 and docs/reproduction.md reports
+seeds 100-119; the slow tests here check seeds 200-204, which neither used.
+"""
 
 import functools
 import math
@@ -8,13 +12,13 @@ import pytest
 
 from robot_bridge.experiments.catch import CatchConfig, ball_sequence, run_catch
 
-SEEDS = range(5)
+SEEDS = range(200, 205)  # neither the tuning seeds (0-9) nor the reported ones (100-119)
 
 
 @functools.cache
-def result(seed: int, tool: bool, noise_px: float = 0.0):
-    config = CatchConfig(tool_length_m=0.12 if tool else 0.0, centroid_noise_px=noise_px)
-    return run_catch(config, seed)
+def result(seed: int, tool: float, noise_px: float = 0.5):
+    config = CatchConfig(tool_length_m=tool, centroid_noise_px=noise_px)
+    return run_catch(config, seed, figures=False)
 
 
 def settled(trace, tail=10, tol=0.2):
@@ -30,51 +34,72 @@ def test_same_balls_with_and_without_tool():
     assert np.all((a >= 0.4) & (a <= 1.5))
 
 
+TOOLS = (0.0, 0.06, 0.12)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("noise_px", [0.0, 0.5])
+@pytest.mark.parametrize("tool", TOOLS)
 @pytest.mark.parametrize("seed", SEEDS)
-def test_learns_the_reach_in_closed_loop(seed, noise_px):
-    tool, no_tool = result(seed, True, noise_px), result(seed, False, noise_px)
-    for r in (tool, no_tool):
-        # Catching: all balls, in at most 100 trials.
-        assert r["balls_caught"] == 10, r["trials"]
-        assert r["trials"] <= 100
-        # Learning: V_th rose from 0 and settled.
-        assert r["v_th_final"] > r["v_th_start"]
-        assert settled(r["v_th_trace"]), r["v_th_trace"][-10:]
-        # Reach: the learned decision boundary, in metres on the ground. Eq. 3 moves V_th
-        # in steps of 0.1 mV, and V_th stops moving once no ball falls between the learned
-        # and the true boundary, so a run ends within a step or two of the true reach:
-        # near the feet one step is about 2 cm, 10% of the reach without the tool. Over
-        # seeds 0-12 single runs ended within 20% (docs/reproduction.md); the median over
-        # runs is checked to 10% below.
-        assert abs(r["learned_reach_m"] - r["true_reach_m"]) <= 0.25 * r["true_reach_m"]
-        # Testing: the frozen model decides right on the grid.
-        assert r["test_accuracy"] >= 0.9
-    # A different body model with and without the tool: the paper's 1.9 > 1.5.
-    assert no_tool["v_th_final"] > tool["v_th_final"]
-    assert tool["true_reach_m"] > no_tool["true_reach_m"]
+def test_learns_the_reach_in_every_unseen_run(seed, tool):
+    r = result(seed, tool)
+    # Catching: all balls.
+    assert r["balls_caught"] == 10, r["trials"]
+    # Learning: V_th rose from 0 and settled.
+    assert r["v_th_final"] > r["v_th_start"]
+    assert settled(r["v_th_trace"]), r["v_th_trace"][-10:]
+    # Reach: the learned decision boundary, in metres on the ground. Every run ends within
+    # two steps of Eq. 3 of the true reach (20%), and nine in ten within 10% (below).
+    assert abs(r["learned_reach_error"]) <= 0.20, (r["learned_reach_m"], r["true_reach_m"])
+    # Testing: the frozen model decides right on the grid.
+    assert r["test_accuracy"] >= 0.9
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("tool", [True, False])
-def test_learned_reach_is_right_to_ten_percent_over_seeds(tool):
-    runs = [result(seed, tool, noise) for seed in SEEDS for noise in (0.0, 0.5)]
-    errors = [(r["learned_reach_m"] - r["true_reach_m"]) / r["true_reach_m"] for r in runs]
-    assert abs(float(np.median(errors))) <= 0.10, errors
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", SEEDS)
-def test_relearns_when_the_tool_is_removed(seed):
-    trained = result(seed, True).model
-    model = trained.copy()
-    v_before = model.v_th
-    r = run_catch(
-        CatchConfig(tool_length_m=0.0, max_trials=30), seed + 100, model=model, figures=False
+def test_nine_in_ten_unseen_runs_learn_the_reach_within_ten_percent():
+    errors = np.array(
+        [result(seed, tool)["learned_reach_error"] for seed in SEEDS for tool in TOOLS]
     )
-    assert r["v_th_start"] == pytest.approx(v_before)
-    assert max(r["v_th_trace"][:30]) > v_before + 0.2
+    assert np.mean(np.abs(errors) <= 0.10) >= 0.9, errors
+    # Pooled over the tools: five seeds per tool are too few for a median per tool (without
+    # the tool one step of Eq. 3 either side of the best V_th is about 7%); the 20-seed
+    # medians per tool are in docs/reproduction.md.
+    assert np.median(np.abs(errors)) <= 0.05, errors
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+def test_a_different_body_model_with_and_without_the_tool(seed):
+    tool, no_tool = result(seed, 0.12), result(seed, 0.0)
+    assert no_tool["v_th_final"] > tool["v_th_final"]  # the paper's 1.9 > 1.5
+    assert tool["true_reach_m"] > no_tool["true_reach_m"]
+    assert tool["ball_distances_m"] == no_tool["ball_distances_m"]  # the same balls
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("before, after", [(0.0, 0.12), (0.12, 0.0)])
+@pytest.mark.parametrize("seed", [200, 201])
+def test_a_tool_given_is_adopted_and_a_tool_taken_is_given_up(seed, before, after):
+    config = CatchConfig(
+        tool_length_m=before,
+        switch_tool_length_m=after,
+        switch_tool_at_ball=10,
+        balls=25,
+        max_trials=400,
+        centroid_noise_px=0.5,
+    )
+    r = run_catch(config, seed, figures=False)
+    sw = r["switch"]
+    assert sw["true_reach_after_m"] != pytest.approx(sw["true_reach_before_m"], abs=0.05)
+    # The learned reach moved to the new body's within 60 catching attempts (the paper's
+    # trials), by the lowering branch of Eq. 3 when the tool was given, the raising one when
+    # it was taken, and stayed there.
+    assert sw["attempts_to_adopt"] is not None and sw["attempts_to_adopt"] <= 60, sw[
+        "attempts_to_adopt"
+    ]
+    assert abs(r["learned_reach_error"]) <= 0.10
+    rows = r.trial_rows[sw["at_trial"] :]
+    branch = "incorrect_give_up" if after > before else "incorrect_attempt"
+    assert sum(row["outcome"] == branch for row in rows) >= 3
 
 
 def test_every_trial_is_recorded_and_learning_uses_only_the_camera(tmp_path):

@@ -44,7 +44,7 @@ def test_crouch_displaces_the_camera_by_a_plausible_E():
     scene.crouch()
     p2 = scene.robot.camera_position()
     E = np.linalg.norm(p2 - p1)
-    assert 0.05 <= E <= 0.15
+    assert 0.05 <= E <= 0.20
     assert p2[1] < p1[1] - 0.05  # mostly downwards
     assert scene.is_upright()
 

@@ -127,25 +127,46 @@ def _pop(n, rearing, body=2.33, seed=0):
     )
 
 
-def test_failed_attempts_at_impossible_gaps_raise_threshold_only_in_light(brain):
+def test_every_rearing_runs_the_same_development_with_its_own_deficit(brain):
     params = DevelopmentParams(trials=6, gap_lo_mm=5.5, gap_hi_mm=6.0)
-    for rearing, learns in (
-        (Rearing.LIGHT, True),
-        (Rearing.DARK, False),
-        (Rearing.PB_BLOCKED, False),
-    ):
+    innate = params.innate_v_th_mV
+    out = {}
+    for rearing in Rearing:
         flies, rearings, rngs = _pop(4, rearing)
         res = develop(brain, GapArena(), flies, rearings, rngs, params)
-        innate = params.innate_v_th_mV
         assert res.v_th_history.shape == (7, 4)
-        if learns:
-            # A small fly (limit ~4 mm) fails every 5.5-6 mm attempt while its neuron fires.
-            assert np.all(res.v_th > innate)
-            assert np.all(np.diff(res.v_th_history, axis=0) >= 0)
-            assert set(res.outcome.ravel()) <= {"incorrect_attempt", "correct_give_up"}
-        else:
-            np.testing.assert_array_equal(res.v_th, innate)
-            assert np.all(np.isnan(res.gap_mm))
+        assert np.all(np.isfinite(res.gap_mm)) and np.all(
+            np.isfinite(res.baseline_mm)
+        )  # they all walk
+        out[rearing] = res
+    light, dark, blocked = out[Rearing.LIGHT], out[Rearing.DARK], out[Rearing.PB_BLOCKED]
+    # In the light a small fly (limit ~4 mm) fails every 5.5-6 mm attempt while its neuron
+    # fires: V_th rises.
+    assert np.all(light.v_th > innate)
+    assert set(light.outcome.ravel()) <= {"incorrect_attempt", "correct_give_up"}
+    # PB blocked: the same decisions and outcomes, but no change is kept.
+    assert (
+        np.isfinite(blocked.k).mean() > 0.5
+    )  # the PB sees the gaps (the widest can lie beyond its range)
+    assert "incorrect_attempt" in set(blocked.outcome.ravel())
+    np.testing.assert_array_equal(blocked.v_th, innate)
+    # In the dark no winner (k NaN): the neuron gets no drive, so at the innate V_th it is
+    # silent; the failed explorations are right give-ups and change nothing.
+    assert np.all(np.isnan(dark.k))
+    assert not dark.fired.any()
+    np.testing.assert_array_equal(dark.v_th, innate)
+
+
+def test_in_the_dark_v_th_drifts_to_where_the_neuron_fires_by_itself(brain):
+    # Easy gaps in the dark: a silent neuron's give-ups are wrong (the fly crosses), so V_th
+    # falls, until I_A = -g_A V_th alone makes the neuron fire; then failures hold it there.
+    params = DevelopmentParams(trials=40, gap_lo_mm=1.0, gap_hi_mm=6.5)
+    flies, rearings, rngs = _pop(6, Rearing.DARK)
+    res = develop(brain, GapArena(), flies, rearings, rngs, params)
+    assert np.all(res.v_th < 0.0)
+    assert res.fired.any() and "incorrect_give_up" in set(res.outcome.ravel())
+    fires = brain.decide_dark(np.array([res.v_th.min() - 0.3, res.v_th.max() + 0.5]))
+    assert fires.tolist() == [True, False]
 
 
 def test_successful_give_ups_lower_threshold(brain):

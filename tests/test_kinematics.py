@@ -55,8 +55,10 @@ def test_inverse_kinematics_puts_the_tip_on_the_target(tool):
     p = DarwinOPParams(tool_length_m=tool)
     fk = forward_kinematics(p, REACH_UP)
     shoulder, torso = tuple(fk["upper_arm"][0]), fk["torso"][1]
-    l1, l2 = p.upper_arm_length_m, p.forearm_length_m + p.tool_length_m + tip_radius(p)
-    d_min = math.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * math.cos(JOINT_LIMITS_RAD["elbow"][1]))
+    l1, l2 = p.upper_arm_link_m, p.forearm_length_m + p.tool_length_m + tip_radius(p)
+    d_min = math.sqrt(
+        l1**2 + l2**2 + 2 * l1 * l2 * math.cos(JOINT_LIMITS_RAD["elbow"][1] - p.upper_arm_angle_rad)
+    )
     for frac in (
         0.3,
         0.6,
@@ -99,4 +101,19 @@ def test_params_are_frozen():
     p = DarwinOPParams()
     with pytest.raises(AttributeError):
         p.tool_length_m = 0.1  # type: ignore[misc]
-    assert math.isclose(p.arm_length_m, p.upper_arm_length_m + p.forearm_length_m)
+    assert math.isclose(p.arm_length_m, p.upper_arm_link_m + p.forearm_length_m)
+    # The OP2 description: the elbow 77.7 mm from the shoulder pitch axis in the side view.
+    assert p.upper_arm_link_m == pytest.approx(0.0777, abs=2e-4)
+
+
+def test_the_elbow_and_camera_sit_where_the_op2_description_puts_them():
+    p = DarwinOPParams()
+    fk = forward_kinematics(p, STAND._replace(shoulder=0.0, elbow=0.0))
+    shoulder, torso = fk["upper_arm"][0], fk["torso"][1]
+    elbow = fk["forearm"][0]
+    # In the torso's frame, the hanging arm's elbow is 76 mm down and 16 mm forward.
+    c, s = math.cos(-torso), math.sin(-torso)
+    rel = elbow - shoulder
+    assert (c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]) == pytest.approx(
+        (0.016, -0.076), abs=1e-9
+    )

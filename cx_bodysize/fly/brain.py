@@ -66,3 +66,14 @@ class FlyBrain:
         """
         batch = self.network.run_batch(alphas, betas, v_th=v_th)
         return np.asarray(batch.readout["fired"], dtype=bool), batch.k
+
+    def decide_dark(self, v_th) -> np.ndarray:
+        """Whether the decision neuron fires with no visual input, for each V_th.
+
+        ``v_th`` is an array_like of float in mV, shape (n,). In the dark the PB gives no
+        winner and so no drive: only the decision neuron's bias and I_A = -g_A V_th act.
+        Returns ndarray of bool, shape (n,).
+        """
+        v = np.atleast_1d(np.asarray(v_th, dtype=float))
+        batch = self.network.run_dark(int(v.size), v_th=v)
+        return np.asarray(batch.readout["fired"], dtype=bool)

@@ -252,6 +252,8 @@ class GapExperiment(Experiment):
             fly_nominal = config.fly.with_body_length(config.body_mm(group))
             mean_p = p_cross[m].mean(axis=0)
             crossable = gaps[mean_p >= 0.5]
+            failures = (a & ~s).sum(axis=(0, 2))
+            beyond = gaps > fly_nominal.limit_mm
             conditions[name] = {
                 "rearing": rearing.value,
                 "body_length_mm": fly_nominal.body_length_mm,
@@ -259,8 +261,12 @@ class GapExperiment(Experiment):
                 "gaps_mm": gaps,
                 "attempt_rate": a.sum(axis=(0, 2)) / approaches,
                 "success_rate": s.sum(axis=(0, 2)) / approaches,
-                "failures": (a & ~s).sum(axis=(0, 2)),
+                "failures": failures,
                 "approaches": np.full(n_g, approaches),
+                "failure_peak_mm": float(gaps[int(np.argmax(failures))]),
+                "attempt_rate_beyond_limit": float(a[:, beyond].mean())
+                if beyond.any()
+                else math.nan,
                 "crossing_probability": mean_p,
                 "widest_crossable_mm": float(crossable.max()) if crossable.size else math.nan,
                 "boundary_mm": boundary_from_trials(np.broadcast_to(gap_b[m], a.shape), a),
@@ -285,9 +291,7 @@ class GapExperiment(Experiment):
         limits_mm = {
             g: config.fly.with_body_length(config.body_mm(g)).limit_mm for g in ("small", "large")
         }
-        history = {
-            name: dev.v_th_history[:, names_a == name] for name in ("light_small", "light_large")
-        }
+        history = {name: dev.v_th_history[:, names_a == name] for name in CONDITIONS}
 
         def curves(key):
             def draw():
@@ -320,7 +324,7 @@ class GapExperiment(Experiment):
         """The 50% boundary of each condition."""
         c = result.summary["conditions"]
         return "gap climbing: 50% decision boundary (mm): " + ", ".join(
-            f"{name} {c[name]['boundary_mm']:.2f}" for name in c
+            f"{name} {_mm(c[name]['boundary_mm'])}" for name in c
         )
 
     def add_arguments(self, parser) -> None:
@@ -349,18 +353,19 @@ class GapExperiment(Experiment):
         ]
         for name, cond in c.items():
             lines.append(
-                f"| {name} | {cond['boundary_mm']:.2f} | {cond['limit_mm']:.2f} | "
+                f"| {name} | {_mm(cond['boundary_mm'])} | {cond['limit_mm']:.2f} | "
                 f"{cond['v_th_mV_mean']:.2f} | {cond['attempt_rate'][-1]:.2f} |"
             )
         ls, ll = c["light_small"]["boundary_mm"], c["light_large"]["boundary_mm"]
-        ds, dl = c["dark_small"]["boundary_mm"], c["dark_large"]["boundary_mm"]
-        ratio = ll / ls if ls else math.nan
+        ratio = ll / ls if ls and ll else math.nan
+        ds, dl = c["dark_small"], c["dark_large"]
         lines += [
             "",
-            f"Light-reared large flies' boundary is {ratio:.2f} times the small flies' "
-            f"({'wider' if ll > ls else 'not wider'}); dark-reared large and small flies' boundaries "
-            f"differ by {100 * abs(dl - ds) / ((dl + ds) / 2):.1f}% of their mean; PB-blocked flies' "
-            f"boundary is {c['pb_blocked']['boundary_mm']:.2f} mm (docs/fly.md).",
+            f"Light-reared large flies' boundary is {ratio:.2f} times the small flies'. Dark-reared flies "
+            f"end at V_th {ds['v_th_mV_mean']:.2f} mV (small) and {dl['v_th_mV_mean']:.2f} mV (large) and "
+            f"attempt {100 * ds['attempt_rate_beyond_limit']:.0f}% and {100 * dl['attempt_rate_beyond_limit']:.0f}% "
+            f"of the gaps they cannot cross; PB-blocked flies' boundary is {_mm(c['pb_blocked']['boundary_mm'])} mm "
+            "(docs/fly.md).",
             "",
         ]
         for name in ("attempt_rate", "failures", "development"):
@@ -370,6 +375,11 @@ class GapExperiment(Experiment):
 
 #: The registered experiment.
 EXPERIMENT = register(GapExperiment())
+
+
+def _mm(x) -> str:
+    """A boundary for a sentence: NaN (none fitted) and None (its JSON form) say so."""
+    return "none" if x is None or not math.isfinite(x) else f"{x:.2f}"
 
 
 def run_gap(

@@ -1,14 +1,21 @@
-"""Rearing conditions and the development phase in which light-reared flies learn V_th.
+"""Rearing conditions as mechanisms, and the development phase of every fly.
 
-Light-reared flies walk, see parallax and try gaps during development: each attempt's
-outcome, seen by the fly, changes the decision neuron's threshold by Eq. 3. Dark-reared
-flies see no parallax during development, so nothing drives Eq. 3 and V_th stays at its
-innate value, the same for every body size. In "PB blocked" flies (dCREB2 knocked down in
-the protocerebral bridge) the experience is there but the threshold change is not kept:
-V_th stays innate too.
+Every fly develops through the same code: it walks up to gaps, its PB and decision neuron
+decide, it tries the gap, and Eq. 3 judges the decision by the outcome the fly feels. The
+rearing conditions differ only in what that development lacks:
 
-Many flies learn in parallel: the development runs in rounds; in each, one batched network
-run gives every learning fly one decision, then Eq. 3 updates each fly's V_th.
+* light-reared: vision (the far edge's parallax reaches the PB) and plasticity (Eq. 3's
+  changes are consolidated);
+* dark-reared: no vision. The PB gets no visual input, so no layer-2 neuron wins and the
+  decision neuron gets no drive: it fires or not by its own excitability and V_th alone,
+  whatever the gap. Eq. 3 still acts on the outcomes;
+* PB blocked (dCREB2 knocked down in the protocerebral bridge, Krause et al. 2019): vision
+  and decisions as in the light, but Eq. 3's changes are not consolidated (the memory
+  needs the PB neurons' CREB-dependent plasticity): V_th stays innate.
+
+What each condition's flies then do in the test is measured, not assigned
+(``docs/fly.md``). Many flies develop in parallel: in each round one batched network run
+gives every sighted fly a decision and one gives every blind fly its own.
 """
 
 from __future__ import annotations
@@ -30,17 +37,23 @@ __all__ = ["Rearing", "DevelopmentParams", "DevelopmentResult", "develop", "appr
 class Rearing(Enum):
     """How a fly grew up."""
 
-    #: Reared in the light: parallax and visual feedback; V_th learned by Eq. 3.
+    #: Reared in the light: parallax during development, Eq. 3's changes kept.
     LIGHT = "light"
-    #: Reared in the dark: no parallax during development; V_th stays innate.
+    #: Reared in the dark: no visual input during development; Eq. 3 acts on what the
+    #: decision neuron does without it.
     DARK = "dark"
-    #: Light-reared, PB plasticity blocked (dCREB2 knock-down): V_th stays innate.
+    #: Light-reared, PB plasticity blocked (dCREB2 knock-down): Eq. 3's changes not kept.
     PB_BLOCKED = "pb_blocked"
 
     @property
-    def learns(self) -> bool:
-        """Whether development changes V_th."""
-        return self is Rearing.LIGHT
+    def vision(self) -> bool:
+        """Whether the PB gets the far edge's parallax during development."""
+        return self is not Rearing.DARK
+
+    @property
+    def consolidation(self) -> float:
+        """The fraction of each Eq. 3 change that is kept (1: all, 0: none)."""
+        return 0.0 if self is Rearing.PB_BLOCKED else 1.0
 
 
 @dataclass(frozen=True)
@@ -94,10 +107,10 @@ class DevelopmentResult:
     v_th_history : ndarray, mV, shape (trials + 1, n_flies)
         V_th before round 1, after round 1, ...
     gap_mm, baseline_mm : ndarray, mm, shape (trials, n_flies)
-        Gap met and parallax baseline E; NaN for flies that do not learn.
+        Gap met and parallax baseline E (the distance walked in the integration time, also
+        in the dark).
     k : ndarray, shape (trials, n_flies)
-        The PB estimate of D/E (dimensionless); NaN for flies that do not learn (no
-        decision simulated).
+        The PB estimate of D/E (dimensionless); NaN in the dark (no winner).
     fired, explored, success : ndarray of bool, shape (trials, n_flies)
         Decision, exploratory attempt, and crossing success (False when not attempted).
     outcome : ndarray of str, shape (trials, n_flies)
@@ -154,11 +167,12 @@ def develop(
 
     Notes
     -----
-    Only light-reared flies are simulated: without parallax (dark) or without plasticity
-    (PB blocked) a decision would leave V_th unchanged, so their V_th is the innate value.
-    An outcome is judged by the fly alone (did it reach the far side?): a fired decision
-    that fails raises V_th (incorrect attempt), a silent decision followed by a successful
-    exploratory attempt lowers it (incorrect give-up); Eq. 3 of the paper.
+    Every fly is simulated through the same steps; its rearing sets only whether the PB
+    sees the gap (``Rearing.vision``) and how much of each V_th change is kept
+    (``Rearing.consolidation``). An outcome is judged by the fly alone (did it reach the
+    far side?): a fired decision that fails raises V_th (incorrect attempt), a silent
+    decision followed by a successful exploratory attempt lowers it (incorrect give-up);
+    Eq. 3 of the paper.
     """
     n = len(flies)
     if not (len(rearings) == len(rngs) == n):
@@ -180,49 +194,43 @@ def develop(
     }
     history = np.empty((rounds + 1, n))
     history[0] = v_th
-    learners = np.array([r.learns for r in rearings], dtype=bool)
-    idx = np.flatnonzero(learners)
-    limits = np.array([flies[i].limit_mm for i in idx])
-    widths = np.array([flies[i].limit_width_body_lengths * flies[i].body_length_mm for i in idx])
+    sighted = np.array([r.vision for r in rearings], dtype=bool)
+    kept = np.array([r.consolidation for r in rearings], dtype=float)
+    limits = np.array([f.limit_mm for f in flies])
+    widths = np.array([f.limit_width_body_lengths * f.body_length_mm for f in flies])
     it = range(rounds)
     if progress:
         from tqdm import tqdm
 
         it = tqdm(it, desc="development", unit="round")
     for r in it:
-        if idx.size == 0:
-            history[r + 1] = v_th
-            continue
-        gap = np.empty(idx.size)
-        z = np.empty(idx.size)
-        u = np.empty((idx.size, 2))
-        for j, i in enumerate(idx):
-            g = rngs[i]
-            gap[j] = g.uniform(params.gap_lo_mm, params.gap_hi_mm)
-            z[j] = g.standard_normal()
-            u[j] = g.random(2)  # exploration, crossing outcome
+        gap = np.empty(n)
+        z = np.empty(n)
+        u = np.empty((n, 2))
+        for i, g in enumerate(rngs):
+            gap[i] = g.uniform(params.gap_lo_mm, params.gap_hi_mm)
+            z[i] = g.standard_normal()
+            u[i] = g.random(2)  # exploration, crossing outcome
         baseline = np.array(
-            [
-                approach_speeds(flies[i], z[j]) * flies[i].integration_time_s
-                for j, i in enumerate(idx)
-            ]
+            [approach_speeds(flies[i], z[i]) * flies[i].integration_time_s for i in range(n)]
         )
-        alpha, beta = arena.angles(gap, baseline)
-        fired, k = brain.decide(alpha, beta, v_th[idx])
+        fired = np.zeros(n, dtype=bool)
+        k = np.full(n, np.nan)
+        if sighted.any():
+            alpha, beta = arena.angles(gap[sighted], baseline[sighted])
+            fired[sighted], k[sighted] = brain.decide(alpha, beta, v_th[sighted])
+        if (~sighted).any():
+            fired[~sighted] = brain.decide_dark(v_th[~sighted])
         explored = ~fired & (u[:, 0] < plast.explore_prob)
         attempted = fired | explored
         success = attempted & (u[:, 1] < crossing_probability(gap, limits, widths))
-        for j, i in enumerate(idx):
+        for i in range(n):
             outcome = classify(
-                bool(fired[j]), bool(attempted[j]), bool(success[j]) if attempted[j] else None
+                bool(fired[i]), bool(attempted[i]), bool(success[i]) if attempted[i] else None
             )
-            v_th[i] = update_threshold(v_th[i], outcome, plast)
+            v_th[i] = v_th[i] + kept[i] * (update_threshold(v_th[i], outcome, plast) - v_th[i])
             res["outcome"][r, i] = outcome.value
-        res["gap_mm"][r, idx], res["baseline_mm"][r, idx], res["k"][r, idx] = gap, baseline, k
-        res["fired"][r, idx], res["explored"][r, idx], res["success"][r, idx] = (
-            fired,
-            explored,
-            success,
-        )
+        res["gap_mm"][r], res["baseline_mm"][r], res["k"][r] = gap, baseline, k
+        res["fired"][r], res["explored"][r], res["success"][r] = fired, explored, success
         history[r + 1] = v_th
     return DevelopmentResult(v_th=v_th.copy(), v_th_history=history, **res)

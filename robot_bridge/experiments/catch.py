@@ -19,6 +19,7 @@ last, ``summary.json``.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +36,7 @@ from robot_bridge.loop import TRIAL_COLUMNS, CatchLoop, network_angles
 from robot_bridge.scene import CatchScene
 
 __all__ = [
+    "ADOPTION",
     "CatchConfig",
     "CatchExperiment",
     "EXPERIMENT",
@@ -67,25 +69,46 @@ class CatchConfig(RobotConfig):
         Camera noise on the ball's image centre.
     step_noise : float
         Relative step-length noise of the approach.
+    frames_per_look : int
+        Camera frames averaged for each elevation of a parallax acquisition
+        (``CatchScene.frames_per_look``).
     test_lo_m, test_hi_m, test_step_m, test_exclusion_m : float, m
         The test grid of the frozen model, and the band around the true reach left out.
     init_model : str
         A ``model.json`` to go on training (e.g. one trained with the tool, now without
         it); empty for a fresh model with V_th = 0.
+    switch_tool_at_ball : int
+        After this many balls the robot's tool changes to ``switch_tool_length_m`` and
+        learning goes on (0: no change): tool adoption when a tool is given, the reverse
+        when it is taken away.
+    switch_tool_length_m : float, m, in [0, 0.2]
+        The tool after the change.
+    adopt_tolerance : float
+        The learned reach counts as adopted once it is within this fraction of the new
+        body's true reach (``trials_to_adopt`` in the summary).
     """
 
-    max_trials: int = param(150, ge=1)
+    max_trials: int = param(300, ge=1)
     d_min_m: float = param(0.4, gt=0.05)  # m
     d_max_m: float = param(1.5, gt=0.05, le=5.0)  # m
     centroid_noise_px: float = param(0.0, ge=0)  # px
     step_noise: float = param(0.10, ge=0, le=1)
+    frames_per_look: int = param(4, ge=1)
     test_lo_m: float = param(0.1, gt=0)  # m
     test_hi_m: float = param(0.8, gt=0, le=5.0)  # m
     test_step_m: float = param(0.01, gt=0)  # m
     test_exclusion_m: float = param(0.02, ge=0)  # m
     init_model: str = ""
+    switch_tool_at_ball: int = param(0, ge=0)
+    switch_tool_length_m: float = param(0.12, ge=0, le=0.2)  # m
+    adopt_tolerance: float = param(0.10, gt=0)
 
     def _check(self) -> None:
+        if self.switch_tool_at_ball and self.switch_tool_at_ball >= self.balls:
+            raise self.fail(
+                f"needs switch_tool_at_ball < balls, got switch_tool_at_ball={self.switch_tool_at_ball!r}, "
+                f"balls={self.balls!r}"
+            )
         if not self.d_min_m <= self.d_max_m:
             raise self.fail(
                 f"needs d_min_m <= d_max_m, got d_min_m={self.d_min_m!r}, d_max_m={self.d_max_m!r}"
@@ -112,20 +135,53 @@ def _streams(seed: int) -> tuple[np.random.SeedSequence, np.random.SeedSequence]
     return scene_ss, model_ss
 
 
-def evaluate_model(model: BodySizeModel, config: CatchConfig, true_reach_m: float) -> dict:
-    """Test a frozen model on the distance grid; find its learned reach in metres.
-
-    Each grid distance is measured through the camera (a noise-free scene); all the
-    decisions are made in one batched network run with the model's V_th.
-    """
-    grid = np.arange(config.test_lo_m, config.test_hi_m + 1e-9, config.test_step_m)
-    scene = CatchScene(config.tool_length_m, float(grid[0]), seed=0, step_noise=0.0)
+@functools.lru_cache(maxsize=16)
+def _k_curve(tool_length_m: float, lo_m: float, hi_m: float, step_m: float) -> tuple:
+    """The distance grid, the network's angles and Eq. 1's k measured through a noise-free
+    camera at each distance: the body's own k(d), from its geometry only."""
+    grid = np.arange(lo_m, hi_m + 1e-9, step_m)
+    scene = CatchScene(tool_length_m, float(grid[0]), seed=0, step_noise=0.0)
     angles, k_measured = [], np.full(grid.size, np.nan)
     for i, d in enumerate(grid):
         scene.place_ball(float(d))
         angles.append(network_angles(*scene.acquire_parallax()[:2]))
         if angles[-1] is not None:
             k_measured[i] = parallax_ratio(*angles[-1])
+    return grid, tuple(angles), k_measured
+
+
+def reach_of_boundary(boundary_k: float, grid: np.ndarray, k_measured: np.ndarray) -> float:
+    """A decision boundary in k = D/E as a distance from the toes (m), through a body's k(d).
+
+    k(d) wobbles by a few hundredths (the head tracks the ball), so it is made
+    non-decreasing before it is inverted. 0 if the boundary lies below the nearest
+    distance, inf beyond the farthest.
+    """
+    ok = np.isfinite(k_measured)
+    kd, dd = np.maximum.accumulate(k_measured[ok]), grid[ok]
+    if not math.isfinite(boundary_k) or boundary_k < kd[0]:
+        return 0.0
+    if boundary_k >= kd[-1]:
+        return math.inf
+    return float(np.interp(boundary_k, kd, dd))
+
+
+def evaluate_model(
+    model: BodySizeModel,
+    config: CatchConfig,
+    true_reach_m: float,
+    tool_length_m: float | None = None,
+) -> dict:
+    """Test a frozen model on the distance grid; find its learned reach in metres.
+
+    Each grid distance is measured through the camera (a noise-free scene of the body with
+    ``tool_length_m``, default ``config.tool_length_m``); all the decisions are made in one
+    batched network run with the model's V_th.
+    """
+    tool = config.tool_length_m if tool_length_m is None else tool_length_m
+    grid, angles, k_measured = _k_curve(
+        tool, config.test_lo_m, config.test_hi_m, config.test_step_m
+    )
     usable = np.array([a is not None for a in angles])
     fired = np.zeros(grid.size, dtype=bool)  # no parallax: no decision to reach
     if usable.any():
@@ -134,27 +190,44 @@ def evaluate_model(model: BodySizeModel, config: CatchConfig, true_reach_m: floa
     reachable = grid <= true_reach_m
     keep = np.abs(grid - true_reach_m) > config.test_exclusion_m
     accuracy = float(np.mean(fired[keep] == reachable[keep]))
-    # The learned reach: the model's decision boundary k converted to metres on the ground
-    # through the camera's own k(d) on this grid. k(d) wobbles by a few hundredths (the
-    # head tracks the ball), so it is made non-decreasing before it is inverted.
     boundary_k = model.boundary_k()
-    ok = np.isfinite(k_measured)
-    kd, dd = np.maximum.accumulate(k_measured[ok]), grid[ok]
-    if not math.isfinite(boundary_k) or boundary_k < kd[0]:
-        learned = 0.0
-    elif boundary_k >= kd[-1]:
-        learned = math.inf
-    else:
-        learned = float(np.interp(boundary_k, kd, dd))
     return {
         "grid_m": grid,
         "fired": fired,
         "reachable": reachable,
         "usable": usable,
         "test_accuracy": accuracy,
-        "learned_reach_m": learned,
+        "learned_reach_m": reach_of_boundary(boundary_k, grid, k_measured),
         "learned_reach_k": boundary_k,
         "k_measured": k_measured,
+    }
+
+
+def _adoption(
+    model: BodySizeModel,
+    config: CatchConfig,
+    trace_after: list[float],
+    attempted_after: list[bool],
+    true_after: float,
+) -> dict:
+    """The learned reach of the new body after each trial since the tool changed."""
+    grid, _, k_measured = _k_curve(
+        config.switch_tool_length_m, config.test_lo_m, config.test_hi_m, config.test_step_m
+    )
+    reach_at = {
+        v: reach_of_boundary(model.boundary_k(v), grid, k_measured)
+        for v in sorted(set(trace_after))
+    }
+    reach = [reach_at[v] for v in trace_after]
+    within = [abs(r - true_after) <= config.adopt_tolerance * true_after for r in reach]
+    first = next((i + 1 for i, w in enumerate(within) if w), None)
+    return {
+        "learned_reach_after_m": reach,
+        "trials_to_adopt": first,
+        "attempts_to_adopt": None
+        if first is None
+        else sum(bool(a) for a in attempted_after[:first]),
+        "adopted_at_end": bool(within[-1]) if within else False,
     }
 
 
@@ -202,31 +275,64 @@ class CatchExperiment(Experiment):
             seed=scene_ss,
             centroid_noise_px=config.centroid_noise_px,
             step_noise=config.step_noise,
+            frames_per_look=config.frames_per_look,
         )
         loop = CatchLoop(scene, model, ctx.inputs.get("loop_params") or config.loop)
         log = ctx.table("trials", TRIAL_COLUMNS)
         bar = ctx.bar(config.balls, f"catch ({config.label})", "ball")
+        switch = None
         try:
             while loop.ball < config.balls and loop.trial < config.max_trials:
                 ball_before = loop.ball
-                log.append(loop.step())
+                row = loop.step()
+                row["tool_length_m"] = scene.params.tool_length_m
+                log.append(row)
                 if loop.ball > ball_before:
                     bar.update(1)
                     if loop.ball < config.balls:
-                        scene.stand()
-                        scene.place_ball(float(distances[loop.ball]))
+                        if config.switch_tool_at_ball and loop.ball == config.switch_tool_at_ball:
+                            # The tool changes: the same robot, another arm; learning goes on.
+                            switch = {
+                                "at_ball": loop.ball,
+                                "at_trial": loop.trial,
+                                "tool_before_m": scene.params.tool_length_m,
+                                "tool_after_m": config.switch_tool_length_m,
+                                "true_reach_before_m": scene.true_reach_m(),
+                                "v_th_at_switch": model.v_th,
+                            }
+                            scene = CatchScene(
+                                config.switch_tool_length_m,
+                                float(distances[loop.ball]),
+                                seed=np.random.SeedSequence([int(seed), 0x5A17]),
+                                centroid_noise_px=config.centroid_noise_px,
+                                step_noise=config.step_noise,
+                                frames_per_look=config.frames_per_look,
+                            )
+                            loop.scene = scene
+                        else:
+                            scene.stand()
+                            scene.place_ball(float(distances[loop.ball]))
         finally:
             bar.close()
         learn_wall = time.perf_counter() - t0
         rows = log.rows
         true_reach = scene.true_reach_m()
-        test = evaluate_model(model, config, true_reach)
+        test = evaluate_model(model, config, true_reach, scene.params.tool_length_m)
         trace = [r["v_th"] for r in rows]
+        if switch is not None:
+            switch["true_reach_after_m"] = true_reach
+            after = rows[switch["at_trial"] :]
+            attempted = [r["attempted"] for r in after]
+            switch.update(
+                _adoption(model, config, trace[switch["at_trial"] :], attempted, true_reach)
+            )
         summary = {
-            "tool_length_m": config.tool_length_m,
+            "tool_length_m": scene.params.tool_length_m,
+            "tool_length_start_m": config.tool_length_m,
             "balls": config.balls,
             "balls_caught": loop.ball,
             "trials": loop.trial,
+            "attempts": sum(bool(r["attempted"]) for r in rows),
             "v_th_start": v_th_start,
             "v_th_trace": trace,
             "v_th_final": model.v_th,
@@ -241,7 +347,10 @@ class CatchExperiment(Experiment):
                 o: sum(r["outcome"] == o for r in rows)
                 for o in sorted({str(r["outcome"]) for r in rows})
             },
-            "paper": paper_figures(config.tool_length_m),
+            "paper": paper_figures(scene.params.tool_length_m),
+            "switch": switch,
+            "trials_to_adopt": None if switch is None else switch["trials_to_adopt"],
+            "attempts_to_adopt": None if switch is None else switch["attempts_to_adopt"],
             "engine": model.network.engine,
             "learn_wall_s": learn_wall,
         }
@@ -329,10 +438,12 @@ class CatchExperiment(Experiment):
         return out
 
     def reproduce_runs(self) -> list[tuple[str, CatchConfig]]:
-        """With the 12 cm tool and without it, the same balls."""
+        """With the 12 cm tool and without it (the same balls), and tool adoption: ten balls
+        without the tool, then fifteen with it."""
         return [
             ("catch_tool", CatchConfig(tool_length_m=0.12)),
             ("catch_no_tool", CatchConfig(tool_length_m=0.0)),
+            ("catch_adoption", ADOPTION),
         ]
 
     def report(self, results: dict[str, Result], out: Path) -> list[str]:
@@ -374,7 +485,8 @@ class CatchExperiment(Experiment):
             "| figure | ours, with the tool | paper, tool (Fig. 5) | ours, no tool | paper, no tool (Fig. 8) |",
             "| --- | --- | --- | --- | --- |",
             row("balls caught", "balls_caught", "{}", "balls"),
-            row("trials", "trials", "{}", "trials"),
+            row("catching attempts (the paper's trials)", "attempts", "{}", "trials"),
+            row("parallax decisions", "trials", "{}"),
             row("last change of V_th, at trial", "last_change_trial", "{}"),
             row("V_th at the end (mV)", "v_th_final", "{:.2f}", "v_th_final"),
             row("true reach (m)", "true_reach_m", "{:.3f}", "reach_m"),
@@ -397,8 +509,43 @@ class CatchExperiment(Experiment):
             "| frozen model on the test grid | ![](catch_tool/test.png) | ![](catch_no_tool/test.png) |",
             "| one decision, all layers | ![](catch_tool/decision_raster.png) | ![](catch_no_tool/decision_raster.png) |",
             "",
+            *self._adoption_report(results.get("catch_adoption")),
         ]
 
+    @staticmethod
+    def _adoption_report(result: Result | None) -> list[str]:
+        if result is None or not result.summary.get("switch"):
+            return []
+        sw = result.summary["switch"]
+        adopted = sw["attempts_to_adopt"]
+        when = (
+            "never came within "
+            if adopted is None
+            else f"came within {100 * ADOPTION.adopt_tolerance:.0f}% of "
+        )
+        return [
+            "## Tool adoption (the lowering branch of Eq. 3; Iriki, Tanaka and Iwamura 1996)",
+            "",
+            f"{sw['at_ball']} balls without the tool (V_th {sw['v_th_at_switch']:.2f} mV, true reach "
+            f"{sw['true_reach_before_m']:.3f} m), then the {100 * sw['tool_after_m']:.0f} cm tool (true reach "
+            f"{sw['true_reach_after_m']:.3f} m). The learned reach {when}the new true reach"
+            + (
+                ""
+                if adopted is None
+                else f" after {adopted} attempts ({sw['trials_to_adopt']} decisions)"
+            )
+            + f"; V_th ended at {result.summary['v_th_final']:.2f} mV, the learned reach "
+            f"{result.summary['learned_reach_m']:.3f} m.",
+            "",
+            "![V_th with the tool given at the dashed line](catch_adoption/threshold.png)",
+            "",
+        ]
+
+
+#: Tool adoption: ten balls without the tool, then the 12 cm tool for fifteen more.
+ADOPTION = CatchConfig(
+    tool_length_m=0.0, balls=25, switch_tool_at_ball=10, switch_tool_length_m=0.12, max_trials=400
+)
 
 #: The registered experiment (entry point ``catch`` of ``cx_bodysize.experiments``).
 EXPERIMENT = register(CatchExperiment())
@@ -480,6 +627,16 @@ def _figures(summary: dict, rows: list[dict], test: dict, loop: CatchLoop) -> di
             v_th_start=summary["v_th_start"],
             paper_v_th=summary["paper"]["v_th_final"],
         )
+        sw = summary.get("switch")
+        if sw:
+            ax.axvline(
+                sw["at_trial"] + 0.5,
+                color="k",
+                ls="--",
+                lw=0.8,
+                label=f"tool {100 * sw['tool_before_m']:.0f} -> {100 * sw['tool_after_m']:.0f} cm",
+            )
+            ax.legend(fontsize=8)
         ax.set_title(
             f"V_th, {summary['tool_length_m'] * 100:.0f} cm tool (cf. paper Fig. {summary['paper']['figure']})"
         )

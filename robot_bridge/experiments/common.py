@@ -43,8 +43,10 @@ class RobotConfig(Validated):
     delta_v_th : float, mV
         Eq. 3's dV_th.
     explore_prob : float, in [0, 1]
-        Probability of an exploratory attempt after a silent decision
-        (:class:`~cx_bodysize.plasticity.PlasticityParams`).
+        Probability of an exploratory attempt after a silent decision while the ball looks
+        near (:class:`~cx_bodysize.plasticity.PlasticityParams`; far balls are never
+        explored, see ``LoopParams.near_ball_px``). Chosen on the tuning seeds 0-9
+        (docs/model.md, "Closed loop").
     loop : LoopParams
         The closed loop's action sizes (pre-filter, approach steps).
     """
@@ -52,7 +54,7 @@ class RobotConfig(Validated):
     tool_length_m: float = param(0.12, ge=0, le=0.2)  # m
     balls: int = param(10, ge=1)
     delta_v_th: float = param(0.1, gt=0)  # mV
-    explore_prob: float = param(0.1, ge=0, le=1)
+    explore_prob: float = param(0.5, ge=0, le=1)
     loop: LoopParams = field(default_factory=LoopParams)
 
     @property
