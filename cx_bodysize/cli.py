@@ -115,6 +115,11 @@ def _add_common(p: argparse.ArgumentParser, *, out_required: bool = False) -> No
     p.add_argument(
         "--no-figures", dest="figures", action="store_false", help="skip the PNG figures"
     )
+    p.add_argument(
+        "--nwb",
+        action="store_true",
+        help="also write run.nwb (trials, spikes, V_th; the nwb extra)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -299,6 +304,7 @@ def _cmd_experiment(args) -> int:
         progress=_progress(args),
         say=print,
         inputs=inputs,
+        nwb=args.nwb,
     )
     print(exp.headline(result) + f" ({result.summary.get('wall_s', math.nan):.1f} s)")
     print(f"written to {args.out}")

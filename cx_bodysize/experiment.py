@@ -201,6 +201,9 @@ class Experiment:
         The tables it writes (``NAME.csv``) and their columns.
     key_figures : tuple of str
         Summary figures (dotted for nested ones) that a sweep's ``summary.md`` sums up.
+    nwb : bool
+        Whether its results can be written as NWB (its :meth:`run` then puts an
+        ``"nwb"`` function in ``Result.data`` returning a :class:`~cx_bodysize.io.NWBContent`).
     """
 
     name: str = ""
@@ -209,6 +212,7 @@ class Experiment:
     order: int = 100
     tables: dict[str, tuple[str, ...]] = {}
     key_figures: tuple[str, ...] = ()
+    nwb: bool = False
 
     def __repr__(self) -> str:
         return f"<Experiment {self.name!r}: {self.title}>"
@@ -475,6 +479,7 @@ def run_and_write(
     progress: bool = False,
     say: Callable[[str], None] | None = None,
     inputs: Mapping[str, Any] | None = None,
+    nwb: bool = False,
 ) -> Result:
     """Run an experiment and write its folder; the one path of every command and sweep task.
 
@@ -503,6 +508,9 @@ def run_and_write(
     inputs : mapping, optional
         In-memory inputs for the experiment (:attr:`RunContext.inputs`). A run given inputs
         is never resumed (they are not in its config).
+    nwb : bool
+        Also write ``run.nwb`` (pynwb, the ``nwb`` extra) beside ``summary.json``. An output
+        option, not part of the config: it changes no result.
 
     Returns
     -------
@@ -523,11 +531,19 @@ def run_and_write(
         raise ValueError(
             f"config of {exp.name!r} must be a {exp.config_type.__name__}, got {config!r}"
         )
+    if nwb:
+        if not exp.nwb:
+            raise ValueError(f"experiment {exp.name!r} has no NWB export")
+        from cx_bodysize.io import _need
+
+        _need("pynwb", "nwb")
+        if out_dir is None:
+            raise ValueError("nwb=True needs an output folder (out_dir) for run.nwb")
     out = None
     if out_dir is not None:
         out = ensure_out_dir(out_dir)
         _check_out(out, exp, force)
-        if resume and not inputs:
+        if resume and not inputs and not (nwb and not (out / "run.nwb").exists()):
             summary, why = _same_run(out, exp, seed, config)
             if summary is not None:
                 if say:
@@ -567,6 +583,18 @@ def run_and_write(
                 save_figure(draw(), out / f"{name}.png")
         for name, write in result.files.items():
             write(out / name)
+        if nwb:
+            from cx_bodysize.io import write_nwb
+
+            toml_text = (out / "config.toml").read_text(encoding="utf-8")
+            write_nwb(
+                out / "run.nwb",
+                result.data["nwb"](),
+                experiment=exp.name,
+                seed=seed,
+                config_text=toml_text,
+                description=f"cx_bodysize {exp.name}: {exp.title}",
+            )
         write_json(out / "summary.json", result.summary, kind=exp.name)
     return result
 

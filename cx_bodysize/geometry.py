@@ -85,8 +85,9 @@ def parallax_ratio(alpha: float, beta: float) -> float:
     ----------
     alpha : float, rad, in (0, pi)
         Angle to the target at t1, from the direction of the displacement.
-    beta : float, rad, in (alpha, pi)
-        Angle to the target at t2, from the direction of the displacement.
+    beta : float, rad
+        Angle to the target at t2, from the direction of the displacement; in
+        (alpha, pi).
 
     Returns
     -------

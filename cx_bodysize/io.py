@@ -36,6 +36,8 @@ __all__ = [
     "RowLog",
     "NWBContent",
     "write_nwb",
+    "inspect_nwb",
+    "NWB_INSPECTOR_IGNORE",
     "to_neo",
 ]
 
@@ -318,12 +320,28 @@ class NWBContent:
     series : dict of str -> dict
         Time series for the processing module "learning": name -> ``data``, ``timestamps``
         (s), ``unit`` and ``description``.
+    subject : dict
+        The simulated subject: ``subject_id``, ``description``, ``sex`` and, for an
+        animal, ``species`` (Latin binomial).
+    notes : str
+        Added to the file's ``notes``: what its timeline means, for instance.
+    spike_resolution_s : float, s, optional
+        The smallest difference between two spike times (the network's time step).
     """
 
     trials: list = dataclasses.field(default_factory=list)
     trial_columns: dict = dataclasses.field(default_factory=dict)
     units: list = dataclasses.field(default_factory=list)
     series: dict = dataclasses.field(default_factory=dict)
+    subject: dict = dataclasses.field(
+        default_factory=lambda: {
+            "subject_id": "cx_bodysize-model",
+            "sex": "O",
+            "description": "a simulated central-complex model",
+        }
+    )
+    notes: str = ""
+    spike_resolution_s: float | None = None
 
 
 def write_nwb(
@@ -365,18 +383,25 @@ def write_nwb(
         session_id=f"{experiment}-seed{seed}",
         source_script=f"cx_bodysize {__version__} (cx-bodysize {experiment} --seed {seed})",
         source_script_file_name="cx_bodysize",
-        notes=f"Simulated with cx_bodysize {__version__}: experiment {experiment!r}, seed {seed}.",
+        notes=f"Simulated with cx_bodysize {__version__}: experiment {experiment!r}, "
+        f"seed {seed}." + (f" {content.notes}" if content.notes else ""),
         keywords=["cx_bodysize", "simulation", "body size", "central complex"],
         institution="simulation",
         lab="cx_bodysize",
-        experimenter=["cx_bodysize"],
     )
+    nwbfile.subject = pynwb.file.Subject(**content.subject)
     if content.trials:
         for name, text in content.trial_columns.items():
             nwbfile.add_trial_column(name=name, description=text)
         for row in content.trials:
             nwbfile.add_trial(**{k: _nwb_value(v) for k, v in row.items()})
     if content.units:
+        if content.spike_resolution_s is not None:
+            nwbfile.units = pynwb.misc.Units(
+                name="units",
+                description="the recorded neurons of the model",
+                resolution=float(content.spike_resolution_s),
+            )
         nwbfile.add_unit_column(
             name="layer", description="the population of the neuron (PB layer 1, 2, output)"
         )
@@ -403,7 +428,7 @@ def write_nwb(
                     description=s["description"],
                 )
             )
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=".tmp.nwb", dir=p.parent)
     os.close(fd)
     try:
         with pynwb.NWBHDF5IO(tmp, "w") as io_:
@@ -417,9 +442,33 @@ def write_nwb(
     return p
 
 
+#: nwbinspector checks that do not apply to a simulation: a model has no age (the
+#: inspector asks for ``age`` or ``date_of_birth`` of every subject, for DANDI). We do not
+#: invent one; see docs/ecosystem.md.
+NWB_INSPECTOR_IGNORE = ("check_subject_age",)
+
+
+def inspect_nwb(path: str | os.PathLike, *, ignore: Sequence[str] = NWB_INSPECTOR_IGNORE):
+    """Run nwbinspector on a file and return its messages (a list).
+
+    The checks in ``NWB_INSPECTOR_IGNORE`` are skipped: a simulated subject has no age.
+    Files written by ``write_nwb`` give no CRITICAL or ERROR message (the tests check it).
+
+    Raises
+    ------
+    ImportError
+        Without nwbinspector (the ``nwb`` extra).
+    """
+    nwbinspector = _need("nwbinspector", "nwb")
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"inspect_nwb: no NWB file at path={str(p)!r}")
+    return list(nwbinspector.inspect_nwbfile(nwbfile_path=str(p), ignore=list(ignore)))
+
+
 def _nwb_value(v: Any) -> Any:
     if v is None:
-        return "" if not isinstance(v, float) else math.nan
+        return ""
     if isinstance(v, bool | np.bool_):
         return bool(v)
     if isinstance(v, np.generic):

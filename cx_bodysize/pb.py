@@ -616,8 +616,8 @@ class ParallaxNetwork:
         ----------
         alpha : float, rad, in (0, pi)
             Angle at t1 from the displacement direction.
-        beta : float, rad, in (alpha, pi)
-            Angle at t2 from the displacement direction.
+        beta : float, rad
+            Angle at t2 from the displacement direction; in (alpha, pi).
         stop_early : bool, optional
             With a readout: end the run in the time step in which the readout neuron first
             fires, instead of at the end of the window. What the readout decides is final

@@ -150,8 +150,19 @@ def _numpydoc_tolerance(app, what, name, obj, options, lines: list[str]) -> None
     lines[:] = out
 
 
+def _skip_namedtuple_fields(app, what, name, obj, skip, options):
+    """NamedTuple fields are documented in their class's Attributes section; autodoc's
+    own entries for them ("Alias for field number 0") only repeat them, and two classes
+    with a field of one name (``alpha``) make every ``alpha`` in a type ambiguous."""
+    doc = getattr(obj, "__doc__", None) or ""
+    if doc.startswith("Alias for field number"):
+        return True
+    return None
+
+
 def setup(app):
     app.add_directive("api-modules", ApiModules)
+    app.connect("autodoc-skip-member", _skip_namedtuple_fields)
     # Before napoleon (priority 500) turns the numpydoc sections into RST.
     app.connect("autodoc-process-docstring", _numpydoc_tolerance, priority=100)
     return {"parallel_read_safe": True}

@@ -20,18 +20,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import IntEnum
+from typing import NamedTuple
 
 from cx_bodysize.model import BodySizeModel
 from cx_bodysize.plasticity import Outcome, classify
 from cx_bodysize.validation import Validated, param
 
-__all__ = ["LoopParams", "CatchLoop", "TRIAL_COLUMNS", "network_angles"]
+__all__ = ["Action", "LoopParams", "CatchLoop", "Observation", "TRIAL_COLUMNS", "network_angles"]
 
 #: Columns of a trial row (trials.csv): the trial and ball (0-based), the true toe-to-ball
 #: distance (m, for the record only), the angles alpha and beta (rad) and the baseline E
 #: (m) the camera measured, the PB's k and Eq. 1's, whether the decision neuron fired,
 #: whether it explored, whether an attempt was made and took the ball, the Outcome value,
-#: V_th after the trial (mV), the toes' and the ball's positions (m) and the tool (m).
+#: V_th after the trial (mV), the toes' and the ball's positions (m), the tool (m), and the
+#: scene times (s) at the start and at the end of the trial.
 TRIAL_COLUMNS = (
     "trial",
     "ball",
@@ -50,7 +53,51 @@ TRIAL_COLUMNS = (
     "robot_x_m",
     "ball_x_m",
     "tool_length_m",
+    "t_start_s",
+    "t_stop_s",
 )
+
+
+class Action(IntEnum):
+    """The motor programs a decision leads to."""
+
+    #: Walk on (a give-up): the give-up steps, near or far.
+    APPROACH = 0
+    #: Reach; after a miss, stay and decide again (the neuron fired).
+    REACH = 1
+    #: Reach to explore; after a miss, walk on as after a give-up (the neuron was silent).
+    EXPLORE = 2
+
+
+class Observation(NamedTuple):
+    """What the robot senses for one decision.
+
+    Attributes
+    ----------
+    alpha, beta : float, rad
+        The camera's signed angles from the displacement direction (NaN if not visible).
+    E_m : float, m
+        The baseline.
+    ball_px : float, px
+        The ball's image size, standing.
+    angles : tuple of float or None
+        The network's inputs (unsigned, rad), None without usable parallax.
+    near : bool
+        Whether the ball looks near (``LoopParams.near_ball_px``).
+    distance_m : float, m
+        The true distance from the toes (ground truth, for the record only).
+    t_start_s : float, s
+        Scene time when the observation started.
+    """
+
+    alpha: float
+    beta: float
+    E_m: float
+    ball_px: float
+    angles: tuple | None
+    near: bool
+    distance_m: float
+    t_start_s: float
 
 
 def network_angles(alpha: float, beta: float) -> tuple[float, float] | None:
@@ -124,15 +171,21 @@ class CatchLoop:
     ----------
     scene : robot_bridge.CatchScene
         The body.
-    model : cx_bodysize.BodySizeModel
-        The brain.
+    model : cx_bodysize.BodySizeModel or None
+        The brain (None for an agent that decides outside the loop: :meth:`observe` and
+        :meth:`act` need none).
     params : LoopParams, optional
     learn : bool
         Apply Eq. 3 after each trial (False: a frozen model, no exploration).
     """
 
     def __init__(
-        self, scene, model: BodySizeModel, params: LoopParams | None = None, *, learn: bool = True
+        self,
+        scene,
+        model: BodySizeModel | None,
+        params: LoopParams | None = None,
+        *,
+        learn: bool = True,
     ) -> None:
         self.scene = scene
         self.model = model
@@ -141,6 +194,8 @@ class CatchLoop:
         self.trial = 0
         self.ball = 0
         self.last_decision = None
+        #: (scene time in s, Decision) of every decision, for exports (NWB, Neo).
+        self.decisions: list = []
         self._ball_px = math.nan  # the ball's image size at the last look, standing
 
     def reset(self) -> None:
@@ -149,6 +204,7 @@ class CatchLoop:
         self.trial = 0
         self.ball = 0
         self.last_decision = None
+        self.decisions = []
 
     def _prefilter(self) -> bool:
         """Approach while the ball looks too small; False if it stays out of view."""
@@ -174,6 +230,46 @@ class CatchLoop:
     def _give_up_steps(self) -> int:
         return self.params.near_give_up_steps if self._near() else self.params.give_up_steps
 
+    def observe(self) -> Observation:
+        """The senses of one decision: approach while the ball looks too small, then stand
+        and look, crouch and look.
+
+        Raises
+        ------
+        RuntimeError
+            If the ball cannot be seen any more (it was lost), so no trial is possible.
+        """
+        t0 = self.scene.time_s
+        if not self._prefilter():
+            raise RuntimeError(f"ball {self.ball} is out of view; the trial cannot be run")
+        alpha, beta, E = self.scene.acquire_parallax()
+        return Observation(
+            alpha,
+            beta,
+            E,
+            self._ball_px,
+            network_angles(alpha, beta),
+            self._near(),
+            self.scene.ball_distance_m,
+            t0,
+        )
+
+    def act(self, action: Action, observation: Observation | None = None) -> bool | None:
+        """Run the motor program of ``action``; the camera's judgement of a reach (None for an
+        approach). A catch counts the ball."""
+        if action is Action.APPROACH:
+            self.scene.approach(self._give_up_steps())
+            return None
+        success = self.scene.attempt_catch()
+        if success:
+            self.ball += 1
+        elif action is Action.REACH:
+            if self.params.after_failure_steps:
+                self.scene.approach(self.params.after_failure_steps)
+        else:  # a failed exploratory attempt: the give-up was right, approach
+            self.scene.approach(self._give_up_steps())
+        return success
+
     def step(self) -> dict:
         """Run one trial; return its row (see ``TRIAL_COLUMNS``).
 
@@ -182,19 +278,17 @@ class CatchLoop:
         RuntimeError
             If the ball cannot be seen any more (it was lost), so no trial is possible.
         """
-        if not self._prefilter():
-            raise RuntimeError(f"ball {self.ball} is out of view; the trial cannot be run")
-        alpha, beta, E = self.scene.acquire_parallax()
+        obs = self.observe()
         row = {
             "trial": self.trial,
             "ball": self.ball,
-            "distance_m": self.scene.ball_distance_m,  # ground truth, for the record only
-            "alpha": alpha,
-            "beta": beta,
-            "E_m": E,
+            "distance_m": obs.distance_m,  # ground truth, for the record only
+            "alpha": obs.alpha,
+            "beta": obs.beta,
+            "E_m": obs.E_m,
+            "t_start_s": obs.t_start_s,
         }
-        angles = network_angles(alpha, beta)
-        if angles is None:
+        if obs.angles is None:
             # No usable parallax (e.g. noise made beta <= alpha): treat as too far.
             row.update(
                 k=math.nan,
@@ -205,13 +299,21 @@ class CatchLoop:
                 success=None,
                 outcome=Outcome.NO_PARALLAX.value,
             )
-            self.scene.approach(self._give_up_steps())
+            self.act(Action.APPROACH, obs)
         else:
             # Exploration tests the reach boundary: only where the ball looks near.
-            explore = None if self.learn and self._near() else False
-            decision = self.model.decide(*angles, explore=explore)
+            explore = None if self.learn and obs.near else False
+            decision = self.model.decide(*obs.angles, explore=explore)
             self.last_decision = decision
-            success = self.scene.attempt_catch() if decision.reach else None
+            self.decisions.append((self.scene.time_s, decision))
+            action = (
+                Action.REACH
+                if decision.fired
+                else Action.EXPLORE
+                if decision.explore
+                else Action.APPROACH
+            )
+            success = self.act(action, obs)
             # A frozen model learns nothing, but its trial is labelled the same way.
             outcome = (
                 self.model.learn(decision, success)
@@ -227,13 +329,7 @@ class CatchLoop:
                 success=success,
                 outcome=outcome.value,
             )
-            if success:
-                self.ball += 1
-            elif decision.fired:
-                if self.params.after_failure_steps:
-                    self.scene.approach(self.params.after_failure_steps)
-            else:  # silent, or a failed exploratory attempt: the give-up was right, approach
-                self.scene.approach(self._give_up_steps())
+        row["t_stop_s"] = self.scene.time_s
         row["v_th"] = self.model.v_th
         row["robot_x_m"] = float(self.scene.robot.toe_x())
         row["ball_x_m"] = float(self.scene.world.ball.position.x)

@@ -53,8 +53,8 @@ class GapArena(Validated):
 
         Returns
         -------
-        alpha, beta : ndarray, rad, in (0, pi/2), beta > alpha
-            Angles from the walking direction, as :func:`cx_bodysize.parallax_ratio` takes.
+        alpha, beta : ndarray, rad, in (0, pi/2)
+            Angles from the walking direction (beta > alpha), as :func:`cx_bodysize.parallax_ratio` takes.
         """
         g = np.asarray(gap_mm, dtype=float)
         e = np.asarray(baseline_mm, dtype=float)

@@ -211,6 +211,7 @@ class GapExperiment(Experiment):
     tables = {"attempts": tuple(ATTEMPT_COLUMNS), "development": tuple(DEVELOPMENT_COLUMNS)}
     #: The figures a sweep sums up: each condition's 50% boundary (mm).
     key_figures = tuple(f"conditions.{name}.boundary_mm" for name in CONDITIONS)
+    nwb = True
 
     def run(self, config: GapConfig, seed: int, ctx: RunContext) -> Result:
         """Develop the five populations of flies and test them on the gaps (see :func:`run_gap`)."""
@@ -316,8 +317,16 @@ class GapExperiment(Experiment):
             "failures": curves("failures"),
             "development": development_figure,
         }
+        table = ctx._tables["attempts"].rows
+        step_s = config.fly.integration_time_s
+
+        def nwb():
+            return gap_nwb_content(table, history, step_s)
+
         return Result(
-            summary, figures, {"development": dev, "attempt": attempt, "success": success}
+            summary,
+            figures,
+            {"development": dev, "attempt": attempt, "success": success, "nwb": nwb},
         )
 
     def headline(self, result: Result) -> str:
@@ -375,6 +384,66 @@ class GapExperiment(Experiment):
 
 #: The registered experiment.
 EXPERIMENT = register(GapExperiment())
+
+
+#: The trials table's columns of a gap run's NWB file: one row per test approach.
+NWB_TRIAL_COLUMNS = {
+    "condition": "the rearing condition and body-size group",
+    "fly": "the fly (0-based over the whole population)",
+    "gap_mm": "the gap's width, mm",
+    "baseline_mm": "the parallax baseline E walked before the edge, mm",
+    "k": "the PB network's decoded k = D/E (NaN out of range)",
+    "attempt": "whether the decision neuron fired (the fly attempts)",
+    "success": "1 if the attempt crossed, 0 if not, NaN without an attempt",
+    "v_th_mV": "the fly's V_th after development, mV",
+}
+
+
+def gap_nwb_content(rows: list[dict], history: dict, step_s: float):
+    """A gap run for :func:`cx_bodysize.io.write_nwb`: the test approaches one after another,
+    each the fly's integration time long (a nominal timeline: the flies' approaches are
+    independent), and each condition's mean V_th over the development rounds (one round a
+    nominal second). The batched decisions record no spikes, so there are no units."""
+    from cx_bodysize.io import NWBContent
+
+    trials = []
+    for j, r in enumerate(rows):
+        success = math.nan if r["success"] is None else float(bool(r["success"]))
+        trials.append(
+            {
+                "start_time": j * step_s,
+                "stop_time": (j + 1) * step_s,
+                "condition": str(r["condition"]),
+                "fly": int(r["fly"]),
+                "gap_mm": float(r["gap_mm"]),
+                "baseline_mm": float(r["baseline_mm"]),
+                "k": float(r["k_est"]),
+                "attempt": bool(r["attempt"]),
+                "success": success,
+                "v_th_mV": float(r["v_th_mV"]),
+            }
+        )
+    series = {
+        name: {
+            "data": np.asarray(h).mean(axis=1),
+            "timestamps": np.arange(np.asarray(h).shape[0], dtype=float),
+            "unit": "mV",
+            "description": f"mean V_th of the {name} flies over development rounds "
+            "(one round a nominal second)",
+        }
+        for name, h in history.items()
+    }
+    subject = {
+        "subject_id": "simulated-flies",
+        "species": "Drosophila melanogaster",
+        "sex": "U",
+        "description": "a simulated population of flies of cx_bodysize.fly (five rearing conditions)",
+    }
+    notes = (
+        f"The timeline is nominal: the flies' test approaches are independent, laid end to "
+        f"end, {step_s:g} s each; V_th over development has one round a nominal second."
+    )
+    return NWBContent(trials, NWB_TRIAL_COLUMNS, [], series, subject, notes)
 
 
 def _mm(x) -> str:

@@ -37,6 +37,8 @@ from robot_bridge.scene import CatchScene
 
 __all__ = [
     "ADOPTION",
+    "NWB_TRIAL_COLUMNS",
+    "nwb_content",
     "CatchConfig",
     "CatchExperiment",
     "EXPERIMENT",
@@ -231,6 +233,78 @@ def _adoption(
     }
 
 
+#: The trials table's columns in an NWB file, with their meaning and unit.
+NWB_TRIAL_COLUMNS = {
+    "ball": "the ball (0-based, in order of appearance)",
+    "distance_m": "true distance of the ball from the toes, m (ground truth, not used by the model)",
+    "alpha": "angle to the ball standing, from the camera's displacement, rad",
+    "beta": "angle to the ball crouched, from the camera's displacement, rad",
+    "k": "the PB network's decoded distance k = D/E (NaN out of range)",
+    "fired": "whether the decision neuron fired",
+    "attempted": "whether a catch was attempted",
+    "success": "1 if the attempt took the ball, 0 if not, NaN without an attempt",
+    "outcome": "the Outcome of Eq. 3",
+    "v_th": "V_th after the trial, mV",
+}
+
+
+def nwb_content(rows: list[dict], decisions: list, n: int, dt_s: float):
+    """A catch run for :func:`cx_bodysize.io.write_nwb`: one trial per decision, the spikes of
+    PB layers 1 and 2 and of the decision neuron (each decision's, in session time: the scene
+    time of the decision plus the network's time; resolved to the network's time step
+    ``dt_s``, s), and V_th after each trial."""
+    from cx_bodysize.io import NWBContent
+
+    trials = []
+    for r in rows:
+        success = math.nan if r["success"] is None else float(bool(r["success"]))
+        trials.append(
+            {
+                "start_time": r["t_start_s"],
+                "stop_time": max(r["t_stop_s"], r["t_start_s"] + 1e-3),
+                "ball": int(r["ball"]),
+                "distance_m": float(r["distance_m"]),
+                "alpha": float(r["alpha"]),
+                "beta": float(r["beta"]),
+                "k": float(r["k"]),
+                "fired": bool(r["fired"]),
+                "attempted": bool(r["attempted"]),
+                "success": success,
+                "outcome": str(r["outcome"]),
+                "v_th": float(r["v_th"]),
+            }
+        )
+    spikes: dict = {}
+    for t_s, d in decisions:
+        for layer, (i, t) in (
+            ("pb_layer1", d.estimate.layer1_spikes),
+            ("pb_layer2", d.estimate.layer2_spikes),
+            ("decision", (np.zeros(d.output_spikes.size, dtype=int), d.output_spikes)),
+        ):
+            for k, tk in zip(np.asarray(i, dtype=int), np.asarray(t, dtype=float), strict=True):
+                spikes.setdefault((layer, int(k)), []).append(t_s + tk / 1e3)
+    units = [
+        {"layer": layer, "index": k, "spike_times": sorted(spikes.get((layer, k), []))}
+        for layer, size in (("pb_layer1", n), ("pb_layer2", n), ("decision", 1))
+        for k in range(size)
+    ]
+    series = {
+        "V_th": {
+            "data": [r["v_th"] for r in rows],
+            "timestamps": [r["t_stop_s"] for r in rows],
+            "unit": "mV",
+            "description": "the decision neuron's threshold after each trial (Eq. 3)",
+        }
+    }
+    subject = {
+        "subject_id": "darwin-op-sim",
+        "sex": "O",  # NWB's "other": a robot has none (the inspector requires the field)
+        "description": "a simulated Darwin-OP humanoid (robot_bridge, "
+        "pymunk) controlled by the cx_bodysize body-size model",
+    }
+    return NWBContent(trials, NWB_TRIAL_COLUMNS, units, series, subject, spike_resolution_s=dt_s)
+
+
 def _last_change(trace: list[float], start: float) -> int:
     """The trial (1-based) after which V_th last changed; 0 if it never did."""
     v = [start, *trace]
@@ -250,6 +324,7 @@ class CatchExperiment(Experiment):
     tables = {"trials": TRIAL_COLUMNS}
     #: The figures a sweep sums up.
     key_figures = ("learned_reach_error", "v_th_final", "trials", "test_accuracy")
+    nwb = True
 
     def run(self, config: CatchConfig, seed: int, ctx: RunContext) -> Result:
         """Run the catch-trial protocol of Fig. 5 (with the tool) or Fig. 8 (without).
@@ -358,7 +433,15 @@ class CatchExperiment(Experiment):
         files = {"model.json": model.save}
         if ctx.inputs.get("animate"):
             files["trial.gif"] = lambda path: _animate(config, seed, path)
-        return Result(summary, figures, {"trial_rows": rows, "test": test, "model": model}, files)
+        n, dt_s = model.pb_params.n, model.pb_params.dt_ms / 1e3
+        data = {
+            "trial_rows": rows,
+            "test": test,
+            "model": model,
+            "decisions": loop.decisions,
+            "nwb": lambda: nwb_content(rows, loop.decisions, n, dt_s),
+        }
+        return Result(summary, figures, data, files)
 
     def headline(self, result: Result) -> str:
         """Balls, trials, V_th and the learned against the true reach."""
