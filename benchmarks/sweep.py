@@ -24,7 +24,7 @@ def _timed_sweep(spec, workers: int, out: Path) -> dict:
     import dask
     from distributed import Client, LocalCluster
 
-    from cx_bodysize.sweep import run_sweep
+    from cx_bodysize.sweep import run_sweep, warm_worker
 
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
         cluster = LocalCluster(
@@ -36,9 +36,7 @@ def _timed_sweep(spec, workers: int, out: Path) -> dict:
         )
         client = Client(cluster)
     try:
-        client.run(
-            lambda: __import__("cx_bodysize").import_brian2()
-        )  # warm imports, as a long sweep has them
+        client.run(warm_worker)  # warm imports, as a long sweep has them
         t0 = time.perf_counter()
         result = run_sweep(spec, client, out_dir=out, say=lambda s: None)
         wall = time.perf_counter() - t0

@@ -59,6 +59,7 @@ __all__ = [
     "load_spec",
     "tasks_of",
     "run_task",
+    "warm_worker",
     "run_sweep",
     "summarise",
 ]
@@ -291,6 +292,19 @@ def _scalars(summary: Mapping, prefix: str = "") -> dict:
         elif isinstance(v, bool | int | float | str) or v is None:
             out[name] = v
     return out
+
+
+def warm_worker() -> None:
+    """Import Brian2 and the registered experiments on a worker (``client.run(warm_worker)``).
+
+    Returns None: a function run by ``client.run`` sends its result back, and a module
+    cannot be sent (unpickling ``brian2`` imports it in the client's communication thread,
+    where Brian2's import fails).
+    """
+    from cx_bodysize import import_brian2
+
+    import_brian2()
+    _experiment.names()
 
 
 def run_task(task: dict, out_dir: str, engine: str | None = None) -> dict:

@@ -361,3 +361,22 @@ def test_result_pages_are_what_their_generator_writes_from_a_fresh_run():
             f"docs/{name} differs from what `python docs/generate.py` writes from results/ and docs/data/: "
             "regenerate it (and rerun the sweeps of sweeps/ if the model changed)"
         )
+
+
+def test_the_sweep_speed_figures_are_those_of_the_committed_benchmark():
+    """docs/sweeps.md's speed table is benchmarks/results/sweep.json, rounded as printed."""
+    import json
+
+    figures = json.loads((ROOT / "benchmarks" / "results" / "sweep.json").read_text())
+    page = (ROOT / "docs" / "sweeps.md").read_text(encoding="utf-8")
+    one, two = figures["one_worker"], figures["two_workers"]
+    expected = [
+        f"| wall time, 1 worker | {one['wall_s']:.1f} s |",
+        f"| wall time, 2 workers | {two['wall_s']:.1f} s |",
+        f"| speed-up, 2 workers | {figures['speedup_2_workers']:.2f}x |",
+        f"| scheduling overhead per task | {figures['overhead_per_task_s']:.3f} s, "
+        f"{100 * figures['overhead_fraction_of_task']:.1f}% of a task ({one['task_s_mean']:.1f} s) |",
+        f"({one['tasks']} catch tasks",
+    ]
+    for text in expected:
+        assert text in page, f"docs/sweeps.md does not say {text!r}"
