@@ -364,11 +364,11 @@ def test_result_pages_are_what_their_generator_writes_from_a_fresh_run():
 
 
 def test_the_sweep_speed_figures_are_those_of_the_committed_benchmark():
-    """docs/sweeps.md's speed table is benchmarks/results/sweep.json, rounded as printed."""
+    """docs/performance.md's sweep table is benchmarks/results/sweep.json, rounded as printed."""
     import json
 
     figures = json.loads((ROOT / "benchmarks" / "results" / "sweep.json").read_text())
-    page = (ROOT / "docs" / "sweeps.md").read_text(encoding="utf-8")
+    page = (ROOT / "docs" / "performance.md").read_text(encoding="utf-8")
     one, two = figures["one_worker"], figures["two_workers"]
     expected = [
         f"| wall time, 1 worker | {one['wall_s']:.1f} s |",
@@ -379,4 +379,4 @@ def test_the_sweep_speed_figures_are_those_of_the_committed_benchmark():
         f"({one['tasks']} catch tasks",
     ]
     for text in expected:
-        assert text in page, f"docs/sweeps.md does not say {text!r}"
+        assert text in page, f"docs/performance.md does not say {text!r}"
