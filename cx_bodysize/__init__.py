@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import importlib
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 _LAZY = {
     "parallax_angles": "cx_bodysize.geometry",
@@ -25,10 +25,13 @@ _LAZY = {
     "ParallaxParams": "cx_bodysize.pb",
     "DecisionParams": "cx_bodysize.output",
     "DecisionNeuron": "cx_bodysize.output",
+    "OutputNeurons": "cx_bodysize.output",
     "PlasticityParams": "cx_bodysize.plasticity",
     "Outcome": "cx_bodysize.plasticity",
     "BodySizeModel": "cx_bodysize.model",
     "Decision": "cx_bodysize.model",
+    "MultiOutputModel": "cx_bodysize.model",
+    "MultiDecision": "cx_bodysize.model",
     "EllipsoidBody": "cx_bodysize.eb",
     "EBParams": "cx_bodysize.eb",
     "FanShapedBody": "cx_bodysize.fb",

@@ -160,8 +160,9 @@ def write_json(path: str | os.PathLike, data: Mapping[str, Any], *, kind: str) -
     return atomic_write_text(path, json.dumps(payload, indent=2, allow_nan=False) + "\n")
 
 
-def read_json(path: str | os.PathLike, *, kind: str) -> dict[str, Any]:
-    """Read a file written by :func:`write_json`, checking its schema and kind.
+def read_json(path: str | os.PathLike, *, kind: str | tuple[str, ...]) -> dict[str, Any]:
+    """Read a file written by :func:`write_json`, checking its schema and kind (one kind,
+    or a tuple of the kinds accepted; ``data["kind"]`` says which it is).
 
     Raises
     ------
@@ -179,8 +180,10 @@ def read_json(path: str | os.PathLike, *, kind: str) -> dict[str, Any]:
         raise ValueError(f"{str(p)!r} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
     if not isinstance(data, dict) or "schema" not in data or "kind" not in data:
         raise ValueError(f"{str(p)!r} is not a cx_bodysize file (no schema/kind fields)")
-    if data["kind"] != kind:
-        raise ValueError(f"{str(p)!r} holds a {data['kind']!r}, not a {kind!r}")
+    kinds = (kind,) if isinstance(kind, str) else tuple(kind)
+    if data["kind"] not in kinds:
+        wanted = " or ".join(repr(k) for k in kinds)
+        raise ValueError(f"{str(p)!r} holds a {data['kind']!r}, not a {wanted}")
     if data["schema"] != SCHEMA_VERSION:
         raise ValueError(
             f"{str(p)!r} has schema {data['schema']!r}; this version reads schema {SCHEMA_VERSION}"

@@ -20,7 +20,7 @@ from cx_bodysize.pb import ParallaxEstimate, ParallaxNetwork, ParallaxParams
 from cx_bodysize.plasticity import Outcome, PlasticityParams, classify, update_threshold
 from cx_bodysize.validation import from_dict, to_dict
 
-__all__ = ["Decision", "BodySizeModel", "DEFAULT_PB_PARAMS"]
+__all__ = ["Decision", "BodySizeModel", "DEFAULT_PB_PARAMS", "MultiDecision", "MultiOutputModel"]
 
 #: The decision network. The decision neuron fires up to ~30 ms after the layer-2 winner
 #: (itself by ~40 ms): on the accuracy grid at 25 thresholds no decision neuron fired after
@@ -348,3 +348,381 @@ class BodySizeModel:
             except (TypeError, ValueError, KeyError) as exc:
                 raise ValueError(f"{str(path)!r} has an invalid rng_state: {exc}") from None
         return model
+
+
+# -- several output neurons ------------------------------------------------------------------
+_MULTI_KIND = "multi_output_model"
+
+
+@dataclass(frozen=True)
+class MultiDecision:
+    """The decisions of every output neuron for one pair of angles (one PB run).
+
+    Attributes
+    ----------
+    alpha, beta : float, rad
+        The parallax angles.
+    k : float
+        Decoded D/E (NaN when out of the network's range).
+    winner : int or None
+        The PB layer-2 winner.
+    names : tuple of str
+        The output neurons, in order.
+    fired : dict of str -> bool
+        Whether each output neuron fired.
+    v_th : dict of str -> float, mV
+        The thresholds the decisions were made with.
+    output_spikes : dict of str -> ndarray, ms
+        Each output neuron's spike times.
+    estimate : ParallaxEstimate
+        The PB run behind them.
+    """
+
+    alpha: float
+    beta: float
+    k: float
+    winner: int | None
+    names: tuple
+    fired: dict
+    v_th: dict
+    output_spikes: dict = field(repr=False)
+    estimate: ParallaxEstimate = field(repr=False)
+
+    def first_fired(self, names=None) -> str | None:
+        """The first of ``names`` (default: all, in order) whose neuron fired, or None."""
+        for name in self.names if names is None else names:
+            if self.fired[name]:
+                return name
+        return None
+
+
+def _per_neuron(value, names: tuple, cls: type, what: str) -> dict:
+    """One parameter object for every neuron, or a mapping name -> object."""
+    if isinstance(value, cls):
+        return dict.fromkeys(names, value)
+    if isinstance(value, dict):
+        missing = [n for n in names if n not in value]
+        extra = [n for n in value if n not in names]
+        if missing or extra:
+            raise ValueError(
+                f"{what} must name exactly the output neurons {list(names)}, got {sorted(value)}"
+            )
+        bad = [n for n, v in value.items() if not isinstance(v, cls)]
+        if bad:
+            raise ValueError(f"{what}[{bad[0]!r}] must be {cls.__name__}, got {value[bad[0]]!r}")
+        return {n: value[n] for n in names}
+    raise ValueError(f"{what} must be {cls.__name__} or a dict of them by name, got {value!r}")
+
+
+class MultiOutputModel:
+    """One PB and several named output neurons, each with its own V_th and its own Eq. 3.
+
+    The paper's conclusion names the extension: "multiple output neurons that can be
+    separately tuned in order to represent different aspects", such as the reachability of
+    an object within a given number of steps. Every neuron is a decision neuron of its own
+    (its own V_th, its own drive from the PB winner, see :class:`~cx_bodysize.output.OutputNeurons`);
+    one network run decides for all of them, and each learns only from the outcomes of the
+    actions it led to (:meth:`learn`). What the neurons mean is the body's business: the
+    model only names them.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The output neurons, in order (unique, non-empty).
+    pb_params : ParallaxParams, optional
+        The PB network (default as :class:`BodySizeModel`).
+    decision_params : DecisionParams or dict of str -> DecisionParams, optional
+        Every neuron's, or each neuron's.
+    plasticity : PlasticityParams or dict of str -> PlasticityParams, optional
+        Eq. 3 for every neuron, or for each; V_th starts at its ``v_th_init``.
+    seed : int or numpy.random.Generator, optional
+        Draws the exploratory attempts (:meth:`draw_explore`).
+    engine : str, optional
+        See :mod:`cx_bodysize.engine`.
+    network : ParallaxNetwork, optional
+        An already built network with this model's ``OutputNeurons`` readout, to share.
+
+    Notes
+    -----
+    A decision runs the whole window: an early stop at the first output spike would cut
+    the other neurons' decisions short.
+    """
+
+    def __init__(
+        self,
+        names,
+        pb_params: ParallaxParams | None = None,
+        decision_params=None,
+        plasticity=None,
+        *,
+        seed: int | np.random.Generator | None = None,
+        engine: str | None = None,
+        network: ParallaxNetwork | None = None,
+    ) -> None:
+        from cx_bodysize.output import OutputNeurons, check_names
+
+        self.names = check_names(names)
+        self.pb_params = DEFAULT_PB_PARAMS if pb_params is None else pb_params
+        if not isinstance(self.pb_params, ParallaxParams):
+            raise ValueError(f"pb_params must be ParallaxParams, got {self.pb_params!r}")
+        self.decision_params = _per_neuron(
+            DecisionParams() if decision_params is None else decision_params,
+            self.names,
+            DecisionParams,
+            "decision_params",
+        )
+        self.plasticity = _per_neuron(
+            PlasticityParams() if plasticity is None else plasticity,
+            self.names,
+            PlasticityParams,
+            "plasticity",
+        )
+        self.readout = OutputNeurons(self.names, [self.decision_params[n] for n in self.names])
+        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        self._engine = engine
+        self._net: ParallaxNetwork | None = None
+        if network is not None:
+            if (
+                not isinstance(network, ParallaxNetwork)
+                or network.params != self.pb_params
+                or getattr(network, "readout", None) != self.readout
+            ):
+                raise ValueError(
+                    "network must be a ParallaxNetwork with this model's pb_params and its "
+                    f"OutputNeurons readout, got {network!r}"
+                )
+            self._net = network
+        self.v_th = {n: float(self.plasticity[n].v_th_init) for n in self.names}
+        #: Eq. 3 updates applied to each neuron (its trials).
+        self.trials = dict.fromkeys(self.names, 0)
+
+    def __repr__(self) -> str:
+        v = ", ".join(f"{n}={self.v_th[n]:.3f}" for n in self.names)
+        return f"MultiOutputModel(v_th: {v} mV)"
+
+    @property
+    def network(self) -> ParallaxNetwork:
+        """The PB network with the output neurons as its readout (built on first use)."""
+        if self._net is None:
+            self._net = ParallaxNetwork(self.pb_params, engine=self._engine, readout=self.readout)
+        return self._net
+
+    def _check_name(self, name: str) -> str:
+        if name not in self.v_th:
+            raise ValueError(f"no output neuron {name!r}; this model has {list(self.names)}")
+        return name
+
+    def _v_th_array(self, v_th=None) -> np.ndarray:
+        if v_th is None:
+            v_th = self.v_th
+        if isinstance(v_th, dict):
+            missing = [n for n in self.names if n not in v_th]
+            if missing:
+                raise ValueError(f"v_th lacks the output neuron {missing[0]!r}")
+            return np.array([float(v_th[n]) for n in self.names])
+        return np.asarray(v_th, dtype=float)
+
+    def decide(self, alpha: float, beta: float) -> MultiDecision:
+        """Every output neuron's decision for a target seen at (alpha, beta) (rad)."""
+        a, b = validate_angles(alpha, beta)
+        est = self.network.estimate(a, b, v_th=self._v_th_array())
+        fired = est.readout["fired"][0]
+        spikes = est.readout["spike_times_ms"][0]
+        return MultiDecision(
+            alpha=a,
+            beta=b,
+            k=est.k,
+            winner=est.winner,
+            names=self.names,
+            fired={n: bool(fired[j]) for j, n in enumerate(self.names)},
+            v_th=dict(self.v_th),
+            output_spikes={
+                n: np.asarray(spikes[j] if spikes[j] is not None else [], dtype=float)
+                for j, n in enumerate(self.names)
+            },
+            estimate=est,
+        )
+
+    def draw_explore(self, name: str) -> bool:
+        """Whether to explore with neuron ``name`` now: True with its ``explore_prob``."""
+        return bool(self.rng.random() < self.plasticity[self._check_name(name)].explore_prob)
+
+    def learn(
+        self, name: str, decision: MultiDecision, *, attempted: bool, success: bool | None
+    ) -> Outcome:
+        """Apply Eq. 3 to neuron ``name`` for the outcome of the action it led to.
+
+        Parameters
+        ----------
+        name : str
+            The neuron whose decision was acted on: the one whose firing led to the attempt,
+            or the silent one an exploratory attempt tested.
+        decision : MultiDecision
+            From :meth:`decide`.
+        attempted : bool
+            Whether an attempt was made on this neuron's account.
+        success : bool or None
+            Whether it took the target; None without an attempt.
+
+        Returns
+        -------
+        Outcome
+            Eq. 3's case for this neuron (the others are unchanged).
+        """
+        self._check_name(name)
+        if not isinstance(decision, MultiDecision):
+            raise ValueError(f"decision must be a MultiDecision, got {decision!r}")
+        if success is not None and not isinstance(success, bool | np.bool_):
+            raise ValueError(f"success must be True, False or None, got success={success!r}")
+        outcome = classify(decision.fired[name], bool(attempted), success)
+        self.v_th[name] = update_threshold(self.v_th[name], outcome, self.plasticity[name])
+        self.trials[name] += 1
+        return outcome
+
+    def fires_batch(self, alphas, betas, v_th=None) -> np.ndarray:
+        """Whether each output neuron fires for many angle pairs: bool, shape (n, M).
+
+        ``v_th`` (mV): a dict by name, one value per neuron, or (n, M); default the model's.
+        """
+        return np.asarray(
+            self.network.run_batch(alphas, betas, v_th=self._v_th_array(v_th)).readout["fired"],
+            dtype=bool,
+        )
+
+    def boundary_k(self, v_th=None, alpha: float = math.radians(45.0)) -> dict:
+        """Each neuron's decision boundary in k = D/E, as :meth:`BodySizeModel.boundary_k`
+        (one batched run for all of them): a dict by name."""
+        p = self.pb_params
+        ks = p.gains[:-1] + p.gain_step / 2
+        ks = ks[np.sin(alpha) / ks < 1]
+        betas = alpha + np.arcsin(np.sin(alpha) / ks)
+        fired = self.fires_batch(np.full(ks.size, alpha), betas, v_th)
+        out = {}
+        for j, name in enumerate(self.names):
+            f = fired[:, j]
+            if not f.any():
+                out[name] = math.nan
+            elif f.all():
+                out[name] = float(p.k_max)
+            else:
+                out[name] = float(ks[int(np.flatnonzero(f).max())] + p.gain_step / 2)
+        return out
+
+    def copy(self) -> MultiOutputModel:
+        """An independent copy (V_th, trials, RNG state); the built network is shared."""
+        new = MultiOutputModel(
+            self.names,
+            self.pb_params,
+            self.decision_params,
+            self.plasticity,
+            engine=self._engine,
+            network=self._net,
+        )
+        new.v_th, new.trials = dict(self.v_th), dict(self.trials)
+        new.rng.bit_generator.state = self.rng.bit_generator.state
+        return new
+
+    # -- files -------------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """Everything needed to continue learning: parameters, every V_th, trials, RNG."""
+        return {
+            "names": list(self.names),
+            "v_th": dict(self.v_th),
+            "trials": dict(self.trials),
+            "pb_params": to_dict(self.pb_params),
+            "decision_params": {n: to_dict(self.decision_params[n]) for n in self.names},
+            "plasticity": {n: to_dict(self.plasticity[n]) for n in self.names},
+            "rng_state": self.rng.bit_generator.state,
+        }
+
+    def save(self, path: str | Path) -> Path:
+        """Write the model as JSON (schema-tagged), atomically; refuses a state that could
+        not be loaded again (a V_th not finite), writing nothing."""
+        for name in self.names:
+            _check_state(self.v_th[name], self.trials[name], f"cannot save {self!r} ({name})")
+        return write_json(path, self.to_dict(), kind=_MULTI_KIND)
+
+    @classmethod
+    def load(cls, path: str | Path, *, names=None, engine: str | None = None) -> MultiOutputModel:
+        """Read a model written by :meth:`save`, or a one-neuron :class:`BodySizeModel` file
+        (as one output neuron, named ``names[0]`` or ``"reach"``).
+
+        Parameters
+        ----------
+        names : sequence of str, optional
+            The neurons the caller expects; a file with other neurons is refused.
+
+        Raises
+        ------
+        ValueError
+            For a missing, corrupt or foreign file, invalid contents, or neurons other than
+            ``names``, naming what is wrong.
+        """
+        where = str(path)
+        data = read_json(path, kind=(_MULTI_KIND, _KIND))
+        kind = data["kind"]
+        want = None if names is None else list(_names_or_fail(names))
+        try:
+            if kind == _KIND:
+                single = BodySizeModel.load(path, engine=engine)
+                name = want[0] if want and len(want) == 1 else "reach"
+                found = [name]
+                if want is not None and want != found:
+                    raise ValueError(
+                        f"{where!r} holds one output neuron (a BodySizeModel), not {want}"
+                    )
+                model = cls(
+                    found,
+                    single.pb_params,
+                    single.decision_params,
+                    single.plasticity,
+                    engine=engine,
+                )
+                model.v_th[name], model.trials[name] = single.v_th, single.trials
+                model.rng.bit_generator.state = single.rng.bit_generator.state
+                return model
+            found = list(data["names"])
+            if want is not None and want != found:
+                raise ValueError(f"{where!r} holds the output neurons {found}, not {want}")
+            model = cls(
+                found,
+                from_dict(ParallaxParams, data["pb_params"], source=where, prefix="pb_params."),
+                {
+                    n: from_dict(
+                        DecisionParams,
+                        data["decision_params"][n],
+                        source=where,
+                        prefix=f"decision_params.{n}.",
+                    )
+                    for n in found
+                },
+                {
+                    n: from_dict(
+                        PlasticityParams,
+                        data["plasticity"][n],
+                        source=where,
+                        prefix=f"plasticity.{n}.",
+                    )
+                    for n in found
+                },
+                engine=engine,
+            )
+            for n in found:
+                v_th, trials = data["v_th"][n], data["trials"][n]
+                _check_state(v_th, trials, f"{where!r} has an invalid state ({n})")
+                model.v_th[n], model.trials[n] = float(v_th), trials
+        except KeyError as exc:
+            raise ValueError(f"{where!r} lacks the field {exc.args[0]!r}") from None
+        state = data.get("rng_state")
+        if state is not None:
+            try:
+                model.rng.bit_generator.state = state
+            except (TypeError, ValueError, KeyError) as exc:
+                raise ValueError(f"{where!r} has an invalid rng_state: {exc}") from None
+        return model
+
+
+def _names_or_fail(names):
+    from cx_bodysize.output import check_names
+
+    return check_names(names)

@@ -33,7 +33,7 @@ import numpy as np
 from cx_bodysize.neurons import IzhikevichParams, class_2, make_izhikevich_group
 from cx_bodysize.validation import Validated, from_dict, param, to_dict
 
-__all__ = ["DecisionParams", "DecisionNeuron"]
+__all__ = ["DecisionParams", "DecisionNeuron", "OutputNeurons", "check_names"]
 
 _DRIVE_CODE = "I_D_post = clip(w_drive, I_D_post, inf*mV/ms)"
 
@@ -246,3 +246,202 @@ class DecisionNeuron:
             "first_spike_ms": first,
             "spike_times_ms": per,
         }
+
+
+def check_names(names) -> tuple[str, ...]:
+    """Output-neuron names as a tuple: non-empty, unique strings without spaces.
+
+    Raises
+    ------
+    ValueError
+        For no names, an empty or non-string name, a name with whitespace, or a duplicate,
+        naming it.
+    """
+    if isinstance(names, str) or not hasattr(names, "__iter__"):
+        raise ValueError(f"names must be a sequence of strings, got names={names!r}")
+    out = tuple(names)
+    if not out:
+        raise ValueError("names must name at least one output neuron, got names=()")
+    for name in out:
+        if not isinstance(name, str) or not name or any(c.isspace() for c in name):
+            raise ValueError(
+                f"every output-neuron name must be a non-empty string without spaces, got {name!r}"
+            )
+    seen = set()
+    for name in out:
+        if name in seen:
+            raise ValueError(f"output-neuron names must be unique, {name!r} appears twice")
+        seen.add(name)
+    return out
+
+
+class OutputNeurons:
+    """A readout of several named decision neurons per estimate, each with its own V_th.
+
+    Every neuron is the decision neuron of :class:`DecisionNeuron` (class 2, I_A = -g_A V_th,
+    driven by the layer-2 winner through its own synapses, ``drive_offset + g_D (N-1-w)/(N-1)``)
+    and reads the same PB; each has its own V_th input and may have its own g_A, g_D and
+    drive offset. So one PB run gives every neuron's decision: the paper's "multiple output
+    neurons that can be separately tuned in order to represent different aspects".
+
+    Parameters
+    ----------
+    names : sequence of str
+        The neurons, in order (e.g. ``("steps0", "steps1", "steps2", "steps3")``).
+    params : DecisionParams or sequence of DecisionParams, optional
+        One for all, or one per neuron (default ``DecisionParams()``). All must share one
+        neuron type (``params.neuron``): the group's Izhikevich parameters are shared.
+
+    Notes
+    -----
+    Its per-run input is ``v_th`` (mV): shape (M,) for M neurons, or (batch, M). It reports
+    ``fired``, ``n_spikes`` and ``first_spike_ms`` of shape (batch, M) and, for batches
+    under 64, each neuron's spike times (``spike_times_ms``, an object array (batch, M)).
+    Its runs are not stopped at a first spike (every neuron's decision is wanted), so a
+    decision runs the whole window.
+    """
+
+    #: The group's per-run variables.
+    input_variables = ("V_th",)
+    #: Early stop at the first output spike would cut the other neurons' decisions short.
+    stops_at_first_spike = False
+
+    def __init__(self, names, params=None) -> None:
+        self.names = check_names(names)
+        m = len(self.names)
+        if params is None:
+            params = DecisionParams()
+        if isinstance(params, DecisionParams):
+            params = (params,) * m
+        params = tuple(params)
+        if len(params) != m or not all(isinstance(p, DecisionParams) for p in params):
+            raise ValueError(
+                f"params must be one DecisionParams or one per neuron ({m}), got {params!r}"
+            )
+        if len({p.neuron for p in params}) != 1:
+            raise ValueError("every output neuron must have the same neuron type (params.neuron)")
+        self.params = params
+
+    def __repr__(self) -> str:
+        return f"OutputNeurons({list(self.names)!r})"
+
+    def __eq__(self, other) -> bool:
+        return (
+            isinstance(other, OutputNeurons)
+            and other.names == self.names
+            and other.params == self.params
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.names, self.params))
+
+    @property
+    def size(self) -> int:
+        """M, the number of output neurons."""
+        return len(self.names)
+
+    def to_spec(self) -> dict:
+        """This readout as plain data, for compiled builds (:meth:`from_spec` reads it back)."""
+        return {
+            "factory": "cx_bodysize.output:OutputNeurons",
+            "names": list(self.names),
+            "params": [to_dict(p) for p in self.params],
+        }
+
+    @classmethod
+    def from_spec(cls, spec: dict) -> OutputNeurons:
+        """The readout of :meth:`to_spec`."""
+        return cls(spec["names"], [from_dict(DecisionParams, p) for p in spec["params"]])
+
+    def build(self, pb_params, layer2, clock, codeobj_class, batch: int) -> _State:
+        """Create M output neurons per estimate and their synapses from layer 2."""
+        n, m = pb_params.n, self.size
+        mV, ms = b2.mV, b2.ms
+        eqs = """
+        I_A = -g_A*V_th : volt/second
+        g_A : 1/second (constant)
+        I_D : volt/second
+        V_th : volt
+        """
+        group = make_izhikevich_group(
+            batch * m,
+            self.params[0].neuron,
+            extra_equations=eqs,
+            extra_current="+ I_D + I_A",
+            clock=clock,
+            codeobj_class=codeobj_class,
+            name="outputs",
+            shared_params=True,
+        )
+        group.g_A = np.tile([p.g_A for p in self.params], batch) / ms
+        # Layer-2 neuron i of estimate b projects to every output neuron (b, j), with
+        # output j's own drive for winner i; the larger drive wins within a step.
+        b_idx, j_idx, i_idx = np.meshgrid(
+            np.arange(batch), np.arange(m), np.arange(n), indexing="ij"
+        )
+        syn = b2.Synapses(
+            layer2,
+            group,
+            model="w_drive : volt/second",
+            on_pre=_DRIVE_CODE,
+            clock=clock,
+            codeobj_class=codeobj_class,
+            name="pb_to_outputs",
+        )
+        syn.connect(i=(b_idx * n + i_idx).ravel(), j=(b_idx * m + j_idx).ravel())
+        drives = np.stack([p.drive(np.arange(n), n) for p in self.params])  # (m, n)
+        syn.w_drive = np.broadcast_to(drives, (batch, m, n)).ravel() * mV / ms
+        mon = b2.SpikeMonitor(group, codeobj_class=codeobj_class, name="outputs_spikes")
+        return _State([group, syn, mon], group, mon)
+
+    def _v_th(self, v_th, rows: int | None) -> np.ndarray:
+        v = _real_array("v_th", v_th)
+        m = self.size
+        if v.ndim == 0:
+            v = np.full(m, float(v))
+        if v.shape[-1:] != (m,) or v.ndim > 2:
+            raise ValueError(
+                f"v_th must be one value per output neuron ({m}: {', '.join(self.names)}) or "
+                f"an array (estimates, {m}), got shape {v.shape}"
+            )
+        if rows is None:
+            return v
+        try:
+            return np.broadcast_to(v, (rows, m))
+        except ValueError:
+            raise ValueError(
+                f"v_th must have one row per estimate ({rows}), got shape {v.shape}"
+            ) from None
+
+    def inputs(self, batch: int | None = None, v_th=0.0) -> dict:
+        """The per-run variables, in SI base units: ``{"V_th": (batch * M,) in volt}``.
+
+        ``v_th`` (mV): a scalar, one value per neuron (M,), or (batch, M).
+        """
+        v = self._v_th(v_th, batch)
+        return {"V_th": np.ascontiguousarray(v).ravel() * 1e-3}
+
+    def per_case_inputs(self, total: int, v_th=0.0) -> dict:
+        """``v_th`` (mV) as one row per case, shape (total, M), for chunked batches."""
+        return {"v_th": self._v_th(v_th, total)}
+
+    def collect_spikes(self, i: np.ndarray, t: np.ndarray, batch: int) -> dict:
+        """Per estimate and neuron: fired, n_spikes, first_spike_ms (ms), each (batch, M);
+        and for batches under 64 the spike times (``spike_times_ms``, object (batch, M))."""
+        m = self.size
+        flat = DecisionNeuron.collect_spikes(i, t, batch * m)
+        out = {key: np.asarray(flat[key]).reshape(batch, m) for key in ("fired", "n_spikes")}
+        out["first_spike_ms"] = np.asarray(flat["first_spike_ms"]).reshape(batch, m)
+        per = flat["spike_times_ms"]
+        if batch * m < 64:
+            out["spike_times_ms"] = per.reshape(batch, m)
+        else:
+            i = np.asarray(i, dtype=int)
+            t = np.asarray(t, dtype=float)
+            times = np.empty((batch, m), dtype=object)
+            if batch < 64:
+                for b in range(batch):
+                    for j in range(m):
+                        times[b, j] = t[i == b * m + j]
+            out["spike_times_ms"] = times
+        return out

@@ -428,7 +428,8 @@ def build_network(spec: Mapping, codeobj_class: type | None) -> Built:
         Inputs ``g_inh`` and ``g_exc`` (layer 1's afferent gains, sin(alpha) and
         G_i sin(beta - alpha), one per neuron and estimate) and the readout's; monitors
         ``pb_spikes2`` (layer 2), ``pb_spikes1`` (layer 1, single estimates only) and
-        ``readout``; a single estimate with a readout may stop at the readout's first spike.
+        ``readout``; a single estimate with a readout may stop at the readout's first spike
+        (unless the readout's ``stops_at_first_spike`` is False).
     """
     raw = spec["params"]
     params = raw if isinstance(raw, ParallaxParams) else from_dict(ParallaxParams, raw)
@@ -444,7 +445,10 @@ def build_network(spec: Mapping, codeobj_class: type | None) -> Built:
         group = o.readout_state.group
         inputs.update({name: (group, name) for name in readout.input_variables})
         monitors["readout"] = o.readout_state.monitor
-        stop_on = "readout" if batch == 1 else None
+        # A readout may decline the early stop (several output neurons: the first spike of
+        # one would cut the others' decisions short).
+        stops = getattr(readout, "stops_at_first_spike", True)
+        stop_on = "readout" if batch == 1 and stops else None
     objects = {"layer1": o.l1, "layer2": o.l2, "l1_l2": o.s12, "l2_l2": o.s22, "clock": o.clock}
     if readout is not None:
         objects["readout"] = o.readout_state.group

@@ -32,7 +32,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 project = "cx_bodysize"
 author = "the cx_bodysize authors"
 copyright = "2024, the cx_bodysize authors"  # noqa: A001 - Sphinx's name
-release = "0.1.0"
+release = "0.2.0"
 
 extensions = [
     "myst_parser",

@@ -27,7 +27,17 @@ from cx_bodysize.model import BodySizeModel
 from cx_bodysize.plasticity import Outcome, classify
 from cx_bodysize.validation import Validated, param
 
-__all__ = ["Action", "LoopParams", "CatchLoop", "Observation", "TRIAL_COLUMNS", "network_angles"]
+__all__ = [
+    "Action",
+    "LoopParams",
+    "CatchLoop",
+    "PlanLoop",
+    "Observation",
+    "TRIAL_COLUMNS",
+    "PLAN_BASE_COLUMNS",
+    "network_angles",
+    "plan_columns",
+]
 
 #: Columns of a trial row (trials.csv): the trial and ball (0-based), the true toe-to-ball
 #: distance (m, for the record only), the angles alpha and beta (rad) and the baseline E
@@ -333,5 +343,164 @@ class CatchLoop:
         row["v_th"] = self.model.v_th
         row["robot_x_m"] = float(self.scene.robot.toe_x())
         row["ball_x_m"] = float(self.scene.world.ball.position.x)
+        self.trial += 1
+        return row
+
+
+#: Columns of a trial row of the n-step plan (plan.csv), beside those of ``TRIAL_COLUMNS``:
+#: the neuron acted on (``neuron``, empty for an approach), the steps walked before the
+#: reach (``plan_steps``) and the distance they covered (``walked_m``, m, measured), and
+#: every neuron's decision and V_th after the trial (``fired_<name>``, ``v_th_<name>``, mV).
+PLAN_BASE_COLUMNS = (
+    "trial",
+    "ball",
+    "distance_m",
+    "alpha",
+    "beta",
+    "E_m",
+    "k",
+    "neuron",
+    "plan_steps",
+    "walked_m",
+    "explore",
+    "attempted",
+    "success",
+    "outcome",
+    "robot_x_m",
+    "t_start_s",
+    "t_stop_s",
+)
+
+
+def plan_columns(names) -> tuple[str, ...]:
+    """The columns of a plan trial row for output neurons ``names``."""
+    return (
+        *PLAN_BASE_COLUMNS,
+        *(f"fired_{n}" for n in names),
+        *(f"v_th_{n}" for n in names),
+    )
+
+
+class PlanLoop(CatchLoop):
+    """Reach within n steps: several output neurons, one per number of steps.
+
+    Output neuron ``names[n]`` stands for "reachable after ``steps[n]`` steps". After one
+    parallax decision the robot takes the smallest n whose neuron fires: it walks that
+    many steps without looking again and reaches. Each neuron learns by Eq. 3 from the
+    outcome of the reaches it led to: a miss raises its V_th (an incorrect attempt). An
+    incorrect give-up is found as in the one-neuron loop, by exploring: when neuron n fires
+    but neuron n-1 (fewer steps) is silent, the robot sometimes reaches after the steps of
+    n-1 instead; a catch then lowers n-1's V_th, a miss leaves it (a correct give-up).
+    When no neuron fires and the ball looks near, it sometimes explores with the last one.
+    With no neuron firing it approaches, as the one-neuron loop does after a give-up.
+
+    Parameters
+    ----------
+    scene : robot_bridge.CatchScene
+    model : cx_bodysize.MultiOutputModel
+        Its neurons, in order of their steps.
+    steps : sequence of int
+        The steps of each neuron (``steps[n]`` for ``model.names[n]``), increasing, >= 0.
+    params : LoopParams, optional
+    learn : bool
+        Apply Eq. 3 and explore (False: a frozen model).
+    """
+
+    def __init__(
+        self, scene, model, steps, params: LoopParams | None = None, *, learn: bool = True
+    ):
+        super().__init__(scene, model, params, learn=learn)
+        steps = tuple(steps)
+        if len(steps) != len(model.names):
+            raise ValueError(
+                f"steps must give one step count per output neuron ({len(model.names)}), got {steps!r}"
+            )
+        for s in steps:
+            if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+                raise ValueError(f"steps must be integers >= 0, got {steps!r}")
+        if list(steps) != sorted(set(steps)):
+            raise ValueError(f"steps must increase from neuron to neuron, got {steps!r}")
+        self.steps = dict(zip(model.names, steps, strict=True))
+        self.columns = plan_columns(model.names)
+        #: Steps walked on a plan and the distance they covered (m), for the step length.
+        self.plan_steps_walked = 0
+        self.plan_walked_m = 0.0
+
+    def _walk(self, steps: int) -> float:
+        if steps == 0:
+            return 0.0
+        walked = self.scene.approach(steps)
+        self.plan_steps_walked += steps
+        self.plan_walked_m += walked
+        return walked
+
+    def step(self) -> dict:
+        """Run one trial of the plan; return its row (see :func:`plan_columns`)."""
+        obs = self.observe()
+        names = self.model.names
+        row = {
+            "trial": self.trial,
+            "ball": self.ball,
+            "distance_m": obs.distance_m,  # ground truth, for the record only
+            "alpha": obs.alpha,
+            "beta": obs.beta,
+            "E_m": obs.E_m,
+            "t_start_s": obs.t_start_s,
+            "neuron": "",
+            "plan_steps": 0,
+            "walked_m": 0.0,
+            "explore": False,
+            "attempted": False,
+            "success": None,
+        }
+        fired = dict.fromkeys(names, False)
+        if obs.angles is None:
+            row.update(k=math.nan, outcome=Outcome.NO_PARALLAX.value)
+            self.scene.approach(self._give_up_steps())
+        else:
+            d = self.model.decide(*obs.angles)
+            self.decisions.append((self.scene.time_s, d))
+            self.last_decision = d
+            fired = d.fired
+            chosen = d.first_fired()
+            at = names.index(chosen) if chosen is not None else len(names)
+            explore = None
+            if self.learn and at > 0 and (chosen is not None or obs.near):
+                candidate = names[at - 1]
+                if self.model.draw_explore(candidate):
+                    explore = candidate
+            neuron = explore or chosen
+            if neuron is None:  # every neuron silent: approach, nothing learned
+                row.update(k=d.k, outcome=Outcome.UNTESTED_GIVE_UP.value)
+                self.scene.approach(self._give_up_steps())
+            else:
+                n = self.steps[neuron]
+                walked = self._walk(n)
+                success = self.scene.attempt_catch()
+                if success:
+                    self.ball += 1
+                elif explore is not None and n == 0:
+                    # A failed exploration where it stood: the give-up was right, walk on.
+                    self.scene.approach(self._give_up_steps())
+                outcome = (
+                    self.model.learn(neuron, d, attempted=True, success=success)
+                    if self.learn
+                    else classify(d.fired[neuron], True, success)
+                )
+                row.update(
+                    k=d.k,
+                    neuron=neuron,
+                    plan_steps=n,
+                    walked_m=walked,
+                    explore=explore is not None,
+                    attempted=True,
+                    success=success,
+                    outcome=outcome.value,
+                )
+        row["t_stop_s"] = self.scene.time_s
+        row["robot_x_m"] = float(self.scene.robot.toe_x())
+        for name in names:
+            row[f"fired_{name}"] = bool(fired[name])
+            row[f"v_th_{name}"] = self.model.v_th[name]
         self.trial += 1
         return row

@@ -160,15 +160,7 @@ class CatchScene:
         The pymunk space is rebuilt (only here), so that no contact or constraint cache
         survives and a reset scene repeats itself exactly.
         """
-        self.space = pymunk.Space()
-        self.space.gravity = (0.0, -GRAVITY_M_S2)
-        self.space.iterations = 20
-        # pymunk's default slop (0.1) assumes pixels; in metres it would allow 10 cm overlap.
-        self.space.collision_slop = 5e-4
-        self.robot = DarwinOP(self.space, self.params, STAND, 0.0)
-        self.world = World(
-            self.space, self.ball_params, self.robot.toe_x() + self.initial_ball_distance_m
-        )
+        self._build_space()
         ss = (
             self.seed
             if isinstance(self.seed, np.random.SeedSequence)
@@ -181,6 +173,22 @@ class CatchScene:
         self._steps_taken = 0
         self.last_acquisition = None
         self.step(int(round(0.2 / self.dt_s)))
+
+    def _build_space(self) -> None:
+        """A new pymunk space holding a new robot, standing at x = 0, and its world."""
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, -GRAVITY_M_S2)
+        self.space.iterations = 20
+        # pymunk's default slop (0.1) assumes pixels; in metres it would allow 10 cm overlap.
+        self.space.collision_slop = 5e-4
+        self._build_body_and_world()
+
+    def _build_body_and_world(self) -> None:
+        """The robot and the world in ``self.space`` (a subclass may build others)."""
+        self.robot = DarwinOP(self.space, self.params, STAND, 0.0)
+        self.world = World(
+            self.space, self.ball_params, self.robot.toe_x() + self.initial_ball_distance_m
+        )
 
     def place_ball(self, distance_m: float) -> None:
         """Put a new ball at rest ``distance_m`` (m) from the toes (a caught ball is replaced)."""
@@ -315,10 +323,10 @@ class CatchScene:
         visible in either view, alpha and beta are NaN (the trial should approach or
         search instead); nothing is raised. The robot ends crouched.
         """
-        behaviours.stand(self)
+        self.stand()
         d1 = self._averaged(behaviours.look(self))
         p1 = self.robot.camera_position()
-        behaviours.crouch(self)
+        self.crouch()
         d2 = self._averaged(behaviours.look(self))
         p2 = self.robot.camera_position()
         disp = p2 - p1

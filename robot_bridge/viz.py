@@ -19,7 +19,7 @@ from matplotlib.patches import Circle, Polygon
 if TYPE_CHECKING:  # pragma: no cover
     from robot_bridge.scene import CatchScene
 
-__all__ = ["draw"]
+__all__ = ["draw", "animate"]
 
 
 def draw(scene: CatchScene, ax: Axes | None = None, *, rays: bool = True) -> Axes:
@@ -45,8 +45,14 @@ def draw(scene: CatchScene, ax: Axes | None = None, *, rays: bool = True) -> Axe
     toe = robot.toe_x()
     ball = scene.world.ball_position()
     x_max = max(ball[0] + 0.1, toe + 0.5)
-    ax.axhspan(-0.05, 0.0, color="0.8", zorder=0)
-    ax.axhline(0.0, color="0.4", lw=1.0, zorder=1)
+    spans = getattr(scene.world, "floor_spans", None)
+    if spans is None:  # one flat ground
+        ax.axhspan(-0.05, 0.0, color="0.8", zorder=0)
+        ax.axhline(0.0, color="0.4", lw=1.0, zorder=1)
+    else:  # floor blocks with a gap between them (robot_bridge.stride.GapWorld)
+        for x0, x1 in spans():
+            ax.fill_between([x0, x1], -0.1, 0.0, color="0.8", zorder=0)
+            ax.plot([x0, x1], [0.0, 0.0], color="0.4", lw=1.0, zorder=1)
     for shape in robot.all_shapes():
         body = shape.body
         if isinstance(shape, pymunk.Segment):
@@ -106,20 +112,28 @@ def draw(scene: CatchScene, ax: Axes | None = None, *, rays: bool = True) -> Axe
                 lw=0.5,
                 alpha=0.6,
             )
+    gap = getattr(scene.world, "gap_m", None)
     ax.annotate(
-        f"ball {scene.ball_distance_m * 100:.1f} cm from the toes",
+        f"ball {scene.ball_distance_m * 100:.1f} cm from the toes"
+        if gap is None
+        else f"gap {gap * 100:.1f} cm",
         (ball[0], 2 * scene.world.radius_m),
         textcoords="offset points",
         xytext=(-40, 10),
         fontsize=7,
     )
     ax.set_xlim(toe - 0.25, x_max)
-    ax.set_ylim(-0.05, 0.5)
+    ax.set_ylim(-0.1 if spans is not None else -0.05, 0.5)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     tool = robot.params.tool_length_m
-    ax.set_title(f"Darwin-OP side view, tool {tool * 100:.0f} cm", fontsize=9)
+    ax.set_title(
+        f"Darwin-OP side view, tool {tool * 100:.0f} cm"
+        if gap is None
+        else "Darwin-OP side view at a gap",
+        fontsize=9,
+    )
     return ax
 
 
@@ -130,3 +144,53 @@ def _points_per_metre(ax: Axes) -> float:
     x0, x1 = ax.get_xlim()
     span = abs(x1 - x0) if x1 != x0 else 1.0
     return 0.0254 * width_in / max(span, 0.75)
+
+
+def animate(scene: CatchScene, action, path=None, *, frame_s: float = 0.05) -> bytes:
+    """A GIF of ``action(scene)`` in side view: a frame every ``frame_s`` of simulated time.
+
+    Frames are drawn by :func:`draw` from an observer of the scene's steps
+    (``CatchScene.observe``), so the motor programs run unchanged. Returns the GIF's bytes
+    and, with ``path``, writes them there atomically.
+    """
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from PIL import Image
+
+    if not frame_s > 0:
+        raise ValueError(f"frame_s must be > 0 (s), got frame_s={frame_s!r}")
+    frames: list = []
+
+    def capture(s) -> None:
+        fig = Figure(figsize=(4.5, 2.8), dpi=72)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        draw(s, ax, rays=False)
+        ax.set_title(f"t = {s.time_s:.2f} s", fontsize=8)
+        fig.canvas.draw()
+        frames.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("P"))
+
+    stop = scene.observe(capture, every_s=frame_s)
+    try:
+        action(scene)
+    finally:
+        stop()
+    if not frames:
+        raise ValueError("the action ran no simulated time: nothing to animate")
+    buf = io.BytesIO()
+    frames[0].save(
+        buf,
+        format="GIF",
+        save_all=True,
+        append_images=frames[1:],
+        duration=int(frame_s * 1000),
+        loop=0,
+    )
+    data = buf.getvalue()
+    if path is not None:
+        from cx_bodysize.io import atomic_write_bytes
+
+        atomic_write_bytes(path, data)
+    return data

@@ -238,3 +238,24 @@ def test_the_examples_of_docs_ecosystem_run(tmp_path, monkeypatch):
     for block in blocks:
         exec(compile(block, str(page), "exec"), namespace)
     assert (tmp_path / "out" / "catch" / "run.nwb").is_file()
+
+
+def test_a_gap_robot_run_writes_an_nwb_file_that_passes_and_reads_back(tmp_path):
+    from robot_bridge.experiments.gap_robot import GapRobotConfig
+
+    config = GapRobotConfig(gaps=4, test_max_m=0.1, test_step_m=0.1, test_repeats=1)
+    r = run_and_write("gap_robot", config, 2, tmp_path, figures=False, nwb=True)
+    bad, _ = _inspect(tmp_path / "run.nwb")
+    assert not bad, bad
+    io, nwb = _read(tmp_path / "run.nwb")
+    try:
+        trials = nwb.trials.to_dataframe()
+        assert len(trials) == len(r.trial_rows)
+        assert list(trials["gap_m"]) == pytest.approx([row["gap_m"] for row in r.trial_rows])
+        units = nwb.units.to_dataframe()
+        passable = units[units["layer"] == "passable"]
+        assert len(passable) == 1
+        fired = sum(bool(row["fired"]) for row in r.trial_rows)
+        assert (len(passable["spike_times"].iloc[0]) > 0) == (fired > 0)
+    finally:
+        io.close()

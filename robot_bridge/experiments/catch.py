@@ -28,7 +28,6 @@ import numpy as np
 
 from cx_bodysize.experiment import Experiment, Result, RunContext, register, run_and_write
 from cx_bodysize.geometry import parallax_ratio
-from cx_bodysize.io import atomic_write_bytes
 from cx_bodysize.model import BodySizeModel
 from cx_bodysize.validation import param
 from robot_bridge.experiments.common import PAPER, RobotConfig, new_model, paper_figures
@@ -760,47 +759,17 @@ def _figures(summary: dict, rows: list[dict], test: dict, loop: CatchLoop) -> di
 
 
 def _animate(config: CatchConfig, seed: int, path: Path, frame_s: float = 0.05) -> None:
-    """A GIF of one catch attempt in side view (a fresh scene, a ball inside the reach).
-
-    Frames are drawn by ``robot_bridge.viz.draw`` every ``frame_s`` of simulated time, by
-    an observer of the scene's steps.
-    """
-    import io
-
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from PIL import Image
-
+    """A GIF of one catch attempt in side view (a fresh scene, a ball inside the reach),
+    drawn by ``robot_bridge.viz.animate`` every ``frame_s`` of simulated time."""
     from robot_bridge import viz
 
     scene = CatchScene(
         config.tool_length_m, 0.6 * (0.22 + config.tool_length_m), seed=seed, step_noise=0.0
     )
-    frames: list = []
 
-    def capture(s: CatchScene) -> None:
-        fig = Figure(figsize=(4.5, 2.8), dpi=72)
-        FigureCanvasAgg(fig)
-        ax = fig.add_subplot()
-        viz.draw(s, ax, rays=False)
-        ax.set_title(f"t = {s.time_s:.2f} s", fontsize=8)
-        fig.canvas.draw()
-        frames.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("P"))
+    def attempt(s: CatchScene) -> None:
+        s.acquire_parallax()
+        s.attempt_catch()
+        s.stand()
 
-    stop = scene.observe(capture, every_s=frame_s)
-    try:
-        scene.acquire_parallax()
-        scene.attempt_catch()
-        scene.stand()
-    finally:
-        stop()
-    buf = io.BytesIO()
-    frames[0].save(
-        buf,
-        format="GIF",
-        save_all=True,
-        append_images=frames[1:],
-        duration=int(frame_s * 1000),
-        loop=0,
-    )
-    atomic_write_bytes(path, buf.getvalue())
+    viz.animate(scene, attempt, path, frame_s=frame_s)

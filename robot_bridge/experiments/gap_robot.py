@@ -1,0 +1,557 @@
+"""A gap the robot can step across: a "passable" output neuron tuned by its own strides.
+
+The paper's conclusion names a second aspect a separately tuned output neuron could
+represent, "the possibility to pass through a door depending on its own body occupancy";
+the fly experiment that motivates the whole model is gap crossing (Pick and Strauss 2005,
+:mod:`cx_bodysize.fly`). Here the humanoid meets it: the side-view Darwin-OP stands at the
+near edge of a gap of width W (:class:`~robot_bridge.stride.GapScene`), takes the parallax
+of a red mark on the far edge (stand, crouch), and its ``passable`` neuron decides. If it
+fires the robot strides (:func:`~robot_bridge.stride.stride`): the physics decides whether
+the foot lands on the far floor. A foot in the gap ends the trial and the robot is put back.
+Eq. 3 tunes the neuron from the outcomes: a foot in the gap after firing raises V_th; when
+the neuron is silent the robot sometimes strides anyway (exploration), and a landing then
+lowers V_th.
+
+Protocol. ``gaps`` gaps of widths drawn uniformly from [gap_min_m, gap_max_m], one decision
+each, the robot stopping 0 to ``edge_margin_max_m`` short of the edge (where its walk ends).
+Then the frozen neuron meets every width of a test grid ``test_repeats`` times: the fraction
+of approaches with an attempt and with a failed attempt, against the gap width, is the
+robot's version of the fly's attempt and failure curves. The learned largest passable gap
+is the neuron's decision boundary in k, turned into a distance through the body's own k(d)
+(a noise-free camera, the mark at each distance), minus the mark's radius; the true one is
+the widest gap the stride crosses from the edge, found by bisection on the physics
+(:func:`~robot_bridge.stride.true_stride_m`).
+
+The experiment ``gap-robot`` writes ``strides.csv`` (one row per decision, learning and
+test), ``model.json`` (the trained :class:`~cx_bodysize.model.MultiOutputModel` with its
+one neuron ``passable``), the figures ``threshold.png`` and ``curves.png``, and
+``summary.json``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cx_bodysize.experiment import Experiment, Result, RunContext, register, run_and_write
+from cx_bodysize.geometry import parallax_ratio
+from cx_bodysize.model import MultiOutputModel
+from cx_bodysize.plasticity import Outcome, PlasticityParams, classify
+from cx_bodysize.validation import Validated, param
+from robot_bridge.loop import network_angles
+from robot_bridge.stride import GapScene, MarkParams, StrideParams, true_stride_m
+
+__all__ = ["GapRobotConfig", "GapRobotExperiment", "EXPERIMENT", "STRIDE_COLUMNS", "run_gap_robot"]
+
+#: The neuron's name.
+PASSABLE = "passable"
+
+#: Columns of ``strides.csv``: one row per decision.
+STRIDE_COLUMNS = (
+    "phase",
+    "trial",
+    "gap_m",
+    "edge_margin_m",
+    "mark_distance_m",
+    "alpha",
+    "beta",
+    "E_m",
+    "k",
+    "fired",
+    "explore",
+    "attempted",
+    "success",
+    "outcome",
+    "v_th",
+    "t_start_s",
+    "t_stop_s",
+)
+
+
+@dataclass(frozen=True)
+class GapRobotConfig(Validated):
+    """The robot's gap crossing.
+
+    Attributes
+    ----------
+    gaps : int, >= 1
+        Gaps of the learning phase, one decision each.
+    gap_min_m, gap_max_m : float, m
+        The learning gaps' widths are uniform in this range; ``gap_max_m`` at most 0.5 m
+        (the mark must stay in the camera's view at the robot's feet and far away).
+    edge_margin_max_m : float, m, in [0, 0.05]
+        The robot stops uniformly 0 to this far short of the near edge.
+    delta_v_th : float, mV, > 0
+        Eq. 3's dV_th for the passable neuron (0.05 mV: at the boundary 0.1 mV moves it by
+        about 1.2 cm, the whole tolerance; docs/multiple_outputs.md).
+    v_th_init : float, mV
+        The passable neuron's innate V_th: the untrained neuron fires for every gap of the
+        default range (a test checks it), as the paper's V_th = 0 makes the untrained
+        robot reach for every ball.
+    explore_prob : float, in [0, 1]
+        Probability of a stride after a silent decision (exploration).
+    centroid_noise_px : float, px, >= 0
+        Camera noise on the mark's image centre.
+    frames_per_look : int, >= 1
+        Frames averaged for each elevation.
+    test_max_m, test_step_m : float, m
+        The frozen test's widths: 0 to ``test_max_m`` in steps of ``test_step_m``.
+    test_repeats : int, >= 1
+        Approaches of each test width.
+    stride_reach_fraction : float, in (0, 1)
+        The stride's length: the swing leg's hip-to-ankle distance at its farthest point,
+        as a fraction of the straight leg (:class:`~robot_bridge.stride.StrideParams`);
+        0.97 by default, less for a shorter stride (the same brain on another body).
+    adopt_tolerance : float, > 0
+        ``within_tolerance``: the learned largest gap within this fraction of the true one.
+    init_model : str
+        A ``model.json`` of a :class:`~cx_bodysize.model.MultiOutputModel` with a neuron
+        ``passable`` to go on training; empty for a fresh neuron with V_th = 0.
+    """
+
+    gaps: int = param(240, ge=1)
+    gap_min_m: float = param(0.0, ge=0)  # m
+    gap_max_m: float = param(0.25, gt=0, le=0.5)  # m
+    edge_margin_max_m: float = param(0.01, ge=0, le=0.05)  # m
+    delta_v_th: float = param(0.05, gt=0)  # mV
+    v_th_init: float = 1.0  # mV
+    explore_prob: float = param(0.3, ge=0, le=1)
+    centroid_noise_px: float = param(0.5, ge=0)  # px
+    frames_per_look: int = param(4, ge=1)
+    test_max_m: float = param(0.24, gt=0, le=0.5)  # m
+    test_step_m: float = param(0.01, gt=0)  # m
+    test_repeats: int = param(4, ge=1)
+    stride_reach_fraction: float = param(0.97, gt=0, lt=1)
+    adopt_tolerance: float = param(0.10, gt=0)
+    init_model: str = ""
+
+    def _check(self) -> None:
+        if self.gap_min_m >= self.gap_max_m:
+            raise self.fail(
+                "needs gap_min_m < gap_max_m, got "
+                f"gap_min_m={self.gap_min_m!r}, gap_max_m={self.gap_max_m!r}"
+            )
+        if self.test_step_m > self.test_max_m:
+            raise self.fail(
+                "needs test_step_m <= test_max_m, got "
+                f"test_step_m={self.test_step_m!r}, test_max_m={self.test_max_m!r}"
+            )
+
+    @property
+    def plasticity(self) -> PlasticityParams:
+        """Eq. 3's parameters of the passable neuron."""
+        return PlasticityParams(
+            delta_v_th=self.delta_v_th, v_th_init=self.v_th_init, explore_prob=self.explore_prob
+        )
+
+    @property
+    def test_widths(self) -> np.ndarray:
+        """The frozen test's gap widths, m."""
+        n = int(math.floor(self.test_max_m / self.test_step_m + 1e-9))
+        return np.round(np.arange(n + 1) * self.test_step_m, 6)
+
+
+def _streams(seed: int):
+    gaps_ss, scene_ss, model_ss, test_ss = np.random.SeedSequence([int(seed), 0x6A9]).spawn(4)
+    return gaps_ss, scene_ss, model_ss, test_ss
+
+
+@functools.lru_cache(maxsize=8)
+def _k_curve(mark: MarkParams, lo_m: float, hi_m: float, step_m: float) -> tuple:
+    """Mark distances from the toes (m), the network's angles and Eq. 1's k measured at each
+    through a noise-free camera, the robot at the very edge: the body's own view of gaps."""
+    grid = np.arange(lo_m, hi_m + 1e-9, step_m)
+    scene = GapScene(float(grid[0]) - mark.radius_m, 0, mark=mark)
+    k = np.full(grid.size, np.nan)
+    angles = []
+    for i, d in enumerate(grid):
+        scene.set_gap(float(d) - mark.radius_m, 0.0)
+        angles.append(network_angles(*scene.acquire_parallax()[:2]))
+        if angles[-1] is not None:
+            k[i] = parallax_ratio(*angles[-1])
+    return grid, tuple(angles), k
+
+
+def learned_gap(model: MultiOutputModel, mark: MarkParams, hi_m: float, step_m: float = 0.0025):
+    """The widest gap (m) the frozen neuron calls passable, seen from the very edge.
+
+    The neuron decides on the angles a noise-free camera measures with the mark at each
+    distance of a grid (one batched run); the learned largest gap is halfway between the
+    widest firing distance and the next one, minus the mark's radius (0 if it fires
+    nowhere, inf if at the grid's end). Its decision boundary in k alone would not do: the
+    PB decodes k = D/E with an error that depends on alpha, and near the feet alpha is far
+    from the 45 degrees of ``boundary_k``; and around a gap of 13 cm the mark lies on the
+    line of the camera's stand-to-crouch displacement, where alpha and beta vanish and no
+    neuron fires at any V_th (docs/multiple_outputs.md). Returns (gap, the grid, fired).
+    """
+    grid, angles, _ = _k_curve(mark, mark.radius_m, hi_m + mark.radius_m, step_m)
+    usable = np.array([a is not None for a in angles])
+    fired = np.zeros(grid.size, dtype=bool)
+    if usable.any():
+        ab = np.array([a for a in angles if a is not None])
+        fired[usable] = model.fires_batch(ab[:, 0], ab[:, 1])[:, model.names.index(PASSABLE)]
+    if not fired.any():
+        return 0.0, grid, fired
+    i = int(np.flatnonzero(fired)[-1])
+    if i == grid.size - 1:
+        return math.inf, grid, fired
+    return float(0.5 * (grid[i] + grid[i + 1]) - mark.radius_m), grid, fired
+
+
+def _trial(scene: GapScene, model: MultiOutputModel, learn: bool, decisions=None) -> dict:
+    """One approach: parallax, decision, maybe a stride, Eq. 3 (when learning); each
+    decision is appended to ``decisions`` with its scene time."""
+    row = {
+        "gap_m": scene.gap_m,
+        "edge_margin_m": scene.edge_margin_m,
+        "mark_distance_m": scene.mark_distance_m,  # ground truth, for the record only
+        "t_start_s": scene.time_s,
+    }
+    alpha, beta, E = scene.acquire_parallax()
+    row.update(alpha=alpha, beta=beta, E_m=E)
+    angles = network_angles(alpha, beta)
+    if angles is None:
+        row.update(
+            k=math.nan,
+            fired=False,
+            explore=False,
+            attempted=False,
+            success=None,
+            outcome=Outcome.NO_PARALLAX.value,
+        )
+    else:
+        d = model.decide(*angles)
+        if decisions is not None:
+            decisions.append((scene.time_s, d))
+        fired = bool(d.fired[PASSABLE])
+        explore = learn and not fired and model.draw_explore(PASSABLE)
+        attempted = fired or explore
+        success = scene.attempt_stride() if attempted else None
+        outcome = (
+            model.learn(PASSABLE, d, attempted=attempted, success=success)
+            if learn
+            else classify(fired, attempted, success)
+        )
+        row.update(
+            k=d.k,
+            fired=fired,
+            explore=bool(explore),
+            attempted=attempted,
+            success=success,
+            outcome=outcome.value,
+        )
+    row["v_th"] = model.v_th[PASSABLE]
+    row["t_stop_s"] = scene.time_s
+    return row
+
+
+class GapRobotExperiment(Experiment):
+    """The robot at a gap (``cx-bodysize gap-robot``): a passable neuron tuned by strides."""
+
+    name = "gap_robot"
+    config_type = GapRobotConfig
+    title = (
+        "beyond the paper: a gap the robot can step across, judged by parallax and learned "
+        "by Eq. 3 from its strides (the paper's conclusion; the fly's gap climbing)"
+    )
+    order = 27
+    tables = {"strides": STRIDE_COLUMNS}
+    nwb = True
+    #: The figures a sweep sums up.
+    key_figures = ("gap_error", "learned_gap_m", "true_stride_m", "failure_peak_gap_m")
+
+    def run(self, config: GapRobotConfig, seed: int, ctx: RunContext) -> Result:
+        """Learn the passable neuron on random gaps, then test it frozen on a grid."""
+        import time
+
+        t0 = time.perf_counter()
+        gaps_ss, scene_ss, model_ss, test_ss = _streams(seed)
+        if config.init_model:
+            model = MultiOutputModel.load(config.init_model, names=(PASSABLE,), engine=ctx.engine)
+        else:
+            model = MultiOutputModel(
+                (PASSABLE,),
+                plasticity=config.plasticity,
+                seed=np.random.default_rng(model_ss),
+                engine=ctx.engine,
+            )
+        v_th_start = model.v_th[PASSABLE]
+        rng = np.random.default_rng(gaps_ss)
+        widths = rng.uniform(config.gap_min_m, config.gap_max_m, config.gaps)
+        margins = rng.uniform(0.0, config.edge_margin_max_m, config.gaps)
+        scene = GapScene(
+            float(widths[0]),
+            scene_ss,
+            edge_margin_m=float(margins[0]),
+            centroid_noise_px=config.centroid_noise_px,
+            frames_per_look=config.frames_per_look,
+            stride_params=StrideParams(reach_fraction=config.stride_reach_fraction),
+        )
+        log = ctx.table("strides", STRIDE_COLUMNS)
+        rows, decisions = [], []
+        test_w = np.repeat(config.test_widths, config.test_repeats)
+        test_m = np.random.default_rng(test_ss).uniform(0.0, config.edge_margin_max_m, test_w.size)
+        bar = ctx.bar(config.gaps + test_w.size, "gap-robot", "gap")
+        try:
+            for phase, ws, ms, learn in (
+                ("learn", widths, margins, True),
+                ("test", test_w, test_m, False),
+            ):
+                for i, (w, m) in enumerate(zip(ws, ms, strict=True)):
+                    scene.set_gap(float(w), float(m))
+                    row = {"phase": phase, "trial": i, **_trial(scene, model, learn, decisions)}
+                    log.append(row)
+                    rows.append(row)
+                    bar.update(1)
+        finally:
+            bar.close()
+        learn_rows = [r for r in rows if r["phase"] == "learn"]
+        test_rows = [r for r in rows if r["phase"] == "test"]
+        r_mark = scene.mark.radius_m
+        true_gap = true_stride_m(scene)
+        boundary_k = model.boundary_k()[PASSABLE]
+        learned, _, _ = learned_gap(model, scene.mark, config.gap_max_m + 0.05)
+        error = (learned - true_gap) / true_gap
+        curves = _curves(test_rows, config.test_widths)
+        summary = {
+            "neuron": PASSABLE,
+            "gaps": config.gaps,
+            "trials": len(learn_rows),
+            "attempts": sum(bool(r["attempted"]) for r in learn_rows),
+            "failures": sum(r["success"] is False for r in learn_rows),
+            "outcomes": {
+                o.value: sum(r["outcome"] == o.value for r in learn_rows) for o in Outcome
+            },
+            "v_th_start": v_th_start,
+            "v_th_final": model.v_th[PASSABLE],
+            "v_th_trace": [r["v_th"] for r in learn_rows],
+            "boundary_k": boundary_k,
+            "mark_radius_m": r_mark,
+            "true_stride_m": true_gap,
+            "learned_gap_m": learned,
+            "gap_error": error,
+            "tolerance": config.adopt_tolerance,
+            "within_tolerance": bool(abs(error) <= config.adopt_tolerance),
+            "test_widths_m": [float(w) for w in config.test_widths],
+            **curves,
+            "learn_widths_m": widths.tolist(),
+            "engine": model.network.engine,
+            "wall_s": time.perf_counter() - t0,
+        }
+        n, dt_s = model.pb_params.n, model.pb_params.dt_ms / 1e3
+        data = {
+            "trial_rows": rows,
+            "model": model,
+            "decisions": decisions,
+            "nwb": lambda: nwb_content(rows, decisions, n, dt_s),
+        }
+        return Result(summary, _figures(summary), data, {"model.json": model.save})
+
+    def headline(self, result: Result) -> str:
+        """The learned largest gap against the true one."""
+        s = result.summary
+        return (
+            f"gap-robot: learned largest gap {100 * s['learned_gap_m']:.1f} cm, true stride "
+            f"{100 * s['true_stride_m']:.1f} cm ({100 * s['gap_error']:+.1f}%), V_th "
+            f"{s['v_th_final']:.2f} mV; failures peak at {_cm(s['failure_peak_gap_m'])}"
+        )
+
+    def add_arguments(self, parser) -> None:
+        """``--gaps``."""
+        parser.add_argument(
+            "--gaps", type=int, default=None, metavar="N", help="gaps of the learning phase"
+        )
+
+    def overrides(self, args) -> dict:
+        """The options of :meth:`add_arguments` as config changes."""
+        return {} if getattr(args, "gaps", None) is None else {"gaps": args.gaps}
+
+    def reproduce_runs(self) -> list[tuple[str, GapRobotConfig]]:
+        """One run with the default settings."""
+        return [("gap_robot", GapRobotConfig())]
+
+    def report(self, results: dict[str, Result], out: Path) -> list[str]:
+        """The gap-robot section of ``reproduce``'s report, derived from the numbers."""
+        s = results["gap_robot"].summary
+        peak, p50 = s["failure_peak_gap_m"], s["widest_crossed_p50_m"]
+        return [
+            "## Beyond the paper: a gap the robot can step across",
+            "",
+            f"The passable neuron, {s['gaps']} gaps: V_th {s['v_th_final']:.2f} mV, learned "
+            f"largest gap {100 * s['learned_gap_m']:.1f} cm against a true stride of "
+            f"{100 * s['true_stride_m']:.1f} cm ({100 * s['gap_error']:+.1f}%); "
+            f"{s['failures']} feet in the gap in {s['attempts']} strides.",
+            "",
+            f"Frozen: failed attempts peak at {_cm(peak)}; the widest gap crossed in at least "
+            f"half the approaches is {_cm(p50)}.",
+            "",
+            "![attempts and failures against gap width](gap_robot/curves.png)",
+            "",
+        ]
+
+
+#: The trials table's columns in an NWB file, with their meaning and unit.
+NWB_TRIAL_COLUMNS = {
+    "phase": "learn (Eq. 3 on) or test (frozen)",
+    "gap_m": "width of the gap, m",
+    "edge_margin_m": "how far short of the near edge the robot stood, m",
+    "mark_distance_m": "true distance of the mark from the toes, m (ground truth, not used)",
+    "alpha": "angle to the mark standing, from the camera's displacement, rad",
+    "beta": "angle to the mark crouched, from the camera's displacement, rad",
+    "k": "the PB network's decoded distance k = D/E (NaN out of range or without parallax)",
+    "fired": "whether the passable neuron fired",
+    "attempted": "whether the robot strode",
+    "success": "1 if the foot landed on the far floor, 0 if in the gap, NaN without a stride",
+    "outcome": "the Outcome of Eq. 3",
+    "v_th": "V_th after the approach, mV",
+}
+
+
+def nwb_content(rows: list[dict], decisions: list, n: int, dt_s: float):
+    """A gap-robot run for :func:`cx_bodysize.io.write_nwb`: one trial per approach, the
+    spikes of PB layers 1 and 2 and of the passable neuron (each decision's, in session time;
+    resolved to the network's time step ``dt_s``, s), and V_th after each approach."""
+    from cx_bodysize.io import NWBContent
+
+    trials = [
+        {
+            "start_time": r["t_start_s"],
+            "stop_time": max(r["t_stop_s"], r["t_start_s"] + 1e-3),
+            "phase": str(r["phase"]),
+            **{
+                c: float(r[c])
+                for c in ("gap_m", "edge_margin_m", "mark_distance_m", "alpha", "beta", "k")
+            },
+            "fired": bool(r["fired"]),
+            "attempted": bool(r["attempted"]),
+            "success": math.nan if r["success"] is None else float(bool(r["success"])),
+            "outcome": str(r["outcome"]),
+            "v_th": float(r["v_th"]),
+        }
+        for r in rows
+    ]
+    spikes: dict = {}
+    for t_s, d in decisions:
+        out = np.asarray(d.output_spikes[PASSABLE], dtype=float)
+        for layer, (i, t) in (
+            ("pb_layer1", d.estimate.layer1_spikes),
+            ("pb_layer2", d.estimate.layer2_spikes),
+            (PASSABLE, (np.zeros(out.size, dtype=int), out)),
+        ):
+            for k, tk in zip(np.asarray(i, dtype=int), np.asarray(t, dtype=float), strict=True):
+                spikes.setdefault((layer, int(k)), []).append(t_s + tk / 1e3)
+    units = [
+        {"layer": layer, "index": k, "spike_times": sorted(spikes.get((layer, k), []))}
+        for layer, size in (("pb_layer1", n), ("pb_layer2", n), (PASSABLE, 1))
+        for k in range(size)
+    ]
+    series = {
+        "V_th": {
+            "data": [r["v_th"] for r in rows],
+            "timestamps": [r["t_stop_s"] for r in rows],
+            "unit": "mV",
+            "description": "the passable neuron's threshold after each approach (Eq. 3)",
+        }
+    }
+    subject = {
+        "subject_id": "darwin-op-sim",
+        "sex": "O",  # NWB's "other": a robot has none (the inspector requires the field)
+        "description": "a simulated two-legged side-view Darwin-OP (robot_bridge.stride, "
+        "pymunk) controlled by the cx_bodysize body-size model",
+    }
+    return NWBContent(trials, NWB_TRIAL_COLUMNS, units, series, subject, spike_resolution_s=dt_s)
+
+
+def _cm(x: float) -> str:
+    return "no gap (no failures)" if not math.isfinite(x) else f"{100 * x:.0f} cm"
+
+
+def _curves(test_rows: list[dict], widths: np.ndarray) -> dict:
+    """Per test width: approaches, attempt, failure and crossing fractions, and the same as
+    counts keyed by the width in whole mm (scalars, so that a sweep's table keeps them)."""
+    n, att, fail, cross = [], [], [], []
+    for w in widths:
+        rs = [r for r in test_rows if abs(r["gap_m"] - w) < 1e-9]
+        n.append(len(rs))
+        att.append(sum(bool(r["attempted"]) for r in rs))
+        fail.append(sum(r["success"] is False for r in rs))
+        cross.append(sum(r["success"] is True for r in rs))
+
+    def frac(c):
+        return [x / m if m else math.nan for x, m in zip(c, n, strict=True)]
+
+    fail_f, cross_f = frac(fail), frac(cross)
+    peak = float(widths[int(np.argmax(fail))]) if max(fail, default=0) > 0 else math.nan
+    crossed = [float(w) for w, c in zip(widths, cross_f, strict=True) if c >= 0.5]
+
+    def by_mm(c):
+        return {f"{1000 * w:.0f}": int(x) for w, x in zip(widths, c, strict=True)}
+
+    return {
+        "test_approaches": n,
+        "attempt_fraction": frac(att),
+        "failure_fraction": fail_f,
+        "crossed_fraction": cross_f,
+        "failure_peak_gap_m": peak,
+        "widest_crossed_p50_m": max(crossed) if crossed else math.nan,
+        "approaches_by_mm": by_mm(n),
+        "attempts_by_mm": by_mm(att),
+        "failures_by_mm": by_mm(fail),
+    }
+
+
+def _figures(summary: dict) -> dict:
+    from cx_bodysize.plotting import new_figure, plot_threshold
+
+    def threshold():
+        fig, ax = new_figure(figsize=(6, 3.2))
+        plot_threshold(
+            summary["v_th_trace"],
+            ax=ax,
+            v_th_start=summary["v_th_start"],
+            label=f"passable: {summary['v_th_final']:.2f} mV",
+        )
+        ax.legend(fontsize=8)
+        ax.set_title("V_th of the passable neuron over the learning gaps")
+        return fig
+
+    def curves():
+        fig, ax = new_figure(figsize=(6, 3.4))
+        w = 100 * np.asarray(summary["test_widths_m"])
+        ax.plot(w, summary["attempt_fraction"], "o-", color="tab:blue", label="attempted")
+        ax.plot(w, summary["failure_fraction"], "s-", color="tab:red", label="failed (foot in gap)")
+        ax.axvline(100 * summary["true_stride_m"], color="k", ls="--", lw=1, label="true stride")
+        if math.isfinite(summary["learned_gap_m"]):
+            ax.axvline(
+                100 * summary["learned_gap_m"], color="tab:green", lw=1, label="learned largest gap"
+            )
+        ax.set(xlabel="gap width (cm)", ylabel="fraction of approaches", ylim=(-0.03, 1.03))
+        ax.legend(fontsize=8)
+        ax.set_title("The frozen robot at gaps of each width")
+        return fig
+
+    return {"threshold": threshold, "curves": curves}
+
+
+#: The registered experiment (entry point ``gap-robot`` of ``cx_bodysize.experiments``).
+EXPERIMENT = register(GapRobotExperiment())
+
+
+def run_gap_robot(
+    config: GapRobotConfig | None = None,
+    seed: int = 0,
+    out_dir: str | Path | None = None,
+    *,
+    engine: str | None = None,
+    progress: bool = False,
+    figures: bool = True,
+) -> Result:
+    """Run the robot's gap crossing (see the module's docstring); returns its Result
+    (``result.model`` the trained :class:`~cx_bodysize.model.MultiOutputModel`)."""
+    return run_and_write(
+        EXPERIMENT, config, seed, out_dir, engine=engine, progress=progress, figures=figures
+    )

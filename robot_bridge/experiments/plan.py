@@ -1,0 +1,452 @@
+"""Reach within n steps: several output neurons, each tuned apart (beyond the paper).
+
+The paper's conclusion proposes "multiple output neurons that can be separately tuned in
+order to represent different aspects", for instance "the reachability of an object within
+a given number of steps". Here one PB drives ``plan_steps + 1`` output neurons,
+``steps0`` ... ``stepsN``; neuron ``steps{n}`` stands for "reachable after n steps". After
+one parallax decision the robot walks the smallest n whose neuron fires and reaches
+(:class:`~robot_bridge.loop.PlanLoop`); each neuron learns by Eq. 3 from the reaches it led
+to, and from explorations that test its give-ups.
+
+Protocol. ``balls`` balls as in the catch experiment (the same sequence for a seed), learned
+with the plan; on the same balls a one-neuron model learns by the catch protocol, for
+comparison. Both, frozen, then meet ``test_balls`` new balls (the same for both), and the
+decisions each needs per ball are counted. A neuron's true boundary is the true reach plus
+n steps of the walk as measured on this run (the mean length of the plan's steps); its
+learned boundary is its decision boundary in k converted to metres through the body's own
+k(d), as for the catch experiment.
+
+The experiment ``plan`` (``cx-bodysize plan --plan-steps 3``) writes ``plan.csv`` (one row
+per decision of the learning phase), ``model.json`` (the trained
+:class:`~cx_bodysize.model.MultiOutputModel`), the figures ``thresholds.png``,
+``boundaries.png`` and ``decisions.png``, and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cx_bodysize.experiment import Experiment, Result, RunContext, register, run_and_write
+from cx_bodysize.model import MultiOutputModel
+from cx_bodysize.validation import param
+from robot_bridge.experiments.catch import (
+    CatchConfig,
+    _k_curve,
+    _streams,
+    ball_sequence,
+    reach_of_boundary,
+)
+from robot_bridge.experiments.common import new_model
+from robot_bridge.loop import PLAN_BASE_COLUMNS, CatchLoop, PlanLoop, plan_columns
+from robot_bridge.scene import CatchScene
+
+__all__ = ["PlanConfig", "PlanExperiment", "EXPERIMENT", "neuron_names", "run_plan"]
+
+
+def neuron_names(plan_steps: int) -> tuple[str, ...]:
+    """The output neurons of a plan of up to ``plan_steps`` steps: steps0 ... stepsN."""
+    if isinstance(plan_steps, bool) or not isinstance(plan_steps, int) or plan_steps < 0:
+        raise ValueError(f"plan_steps must be an integer >= 0, got plan_steps={plan_steps!r}")
+    return tuple(f"steps{n}" for n in range(plan_steps + 1))
+
+
+@dataclass(frozen=True)
+class PlanConfig(CatchConfig):
+    """The n-step plan: the fields of :class:`CatchConfig`, and these.
+
+    Attributes
+    ----------
+    tool_length_m, d_min_m, d_max_m, test_lo_m, test_hi_m, test_step_m, test_exclusion_m, switch_tool_length_m : float, m
+        As in :class:`CatchConfig`.
+    delta_v_th : float, mV
+        Eq. 3's dV_th, for every neuron.
+    centroid_noise_px : float, px
+        Camera noise on the ball's image centre.
+    step_noise, frames_per_look, loop
+        As in :class:`CatchConfig`.
+    max_trials : int
+        Decisions allowed in each phase (learning, and each test).
+    switch_tool_at_ball : int
+        Must be 0: the plan keeps one body.
+    init_model : str
+        A ``model.json`` of a :class:`~cx_bodysize.model.MultiOutputModel` with the plan's
+        neurons, to go on training; empty for fresh neurons with V_th = 0.
+    adopt_tolerance : float
+        The tolerance of ``fraction_within_tolerance``: a neuron's learned boundary within
+        this fraction of its true one.
+    plan_steps : int, >= 0
+        The largest n: output neurons for n = 0, 1, ..., plan_steps steps (0 is the
+        one-neuron protocol's question, with a plan that never walks).
+    balls : int
+        Balls of the learning phase (default 40: the neurons learn one after another, as
+        each becomes the smallest firing one for some balls; 20 and 30 balls left the
+        last neuron short of its boundary on the tuning seeds 0-4).
+    explore_prob : float
+        As in :class:`CatchConfig`, here 0.25 (default): an exploration replaces a plan
+        step, so the plan explores less than the one-neuron loop; 0.5 left the last
+        neurons learning slower on the tuning seeds 0-9, 0.1 and 0.25 both held.
+    test_balls : int
+        Balls of the frozen test of both protocols.
+    compare_single : bool
+        Also train a one-neuron model by the catch protocol on the same balls and test it
+        on the same test balls.
+    """
+
+    balls: int = param(40, ge=1)
+    explore_prob: float = param(0.25, ge=0, le=1)
+    plan_steps: int = param(3, ge=0)
+    test_balls: int = param(10, ge=1)
+    compare_single: bool = True
+
+    def _check(self) -> None:
+        super()._check()
+        if self.switch_tool_at_ball:
+            raise self.fail(
+                "does not change the tool mid-run: give switch_tool_at_ball=0, got "
+                f"switch_tool_at_ball={self.switch_tool_at_ball!r}"
+            )
+
+
+def _test_distances(seed: int, config: PlanConfig) -> np.ndarray:
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7E57]))
+    return rng.uniform(config.d_min_m, config.d_max_m, config.test_balls)
+
+
+def _scene(config: PlanConfig, distance: float, ss: np.random.SeedSequence) -> CatchScene:
+    """A scene of the config's body; a fresh copy of ``ss`` (the scene spawns from it), so
+    that two scenes of one seed sequence have the same noise."""
+    return CatchScene(
+        config.tool_length_m,
+        float(distance),
+        seed=np.random.SeedSequence(ss.entropy, spawn_key=ss.spawn_key),
+        centroid_noise_px=config.centroid_noise_px,
+        step_noise=config.step_noise,
+        frames_per_look=config.frames_per_look,
+    )
+
+
+def _run_balls(loop, distances, max_trials: int, log=None, bar=None) -> list[int]:
+    """Present the balls one after another; return the decisions each one took."""
+    per_ball = [0] * len(distances)
+    while loop.ball < len(distances) and loop.trial < max_trials:
+        ball = loop.ball
+        row = loop.step()
+        per_ball[ball] += 1
+        if log is not None:
+            row["tool_length_m"] = loop.scene.params.tool_length_m
+            log.append(row)
+        if loop.ball > ball:
+            if bar is not None:
+                bar.update(1)
+            if loop.ball < len(distances):
+                loop.scene.stand()
+                loop.scene.place_ball(float(distances[loop.ball]))
+    return per_ball
+
+
+def _test_summary(per_ball: list[int], loop) -> dict:
+    caught = int(loop.ball)
+    return {
+        "balls_caught": caught,
+        "decisions": int(loop.trial),
+        "decisions_per_ball": float(np.mean(per_ball[:caught])) if caught else math.nan,
+        "decisions_by_ball": per_ball,
+    }
+
+
+class PlanExperiment(Experiment):
+    """Reach within n steps (``cx-bodysize plan``): several output neurons tuned apart."""
+
+    name = "plan"
+    config_type = PlanConfig
+    title = (
+        "beyond the paper: output neurons for reach within n steps, each tuned apart by "
+        "Eq. 3 (the paper's conclusion)"
+    )
+    order = 25
+    tables = {"plan": PLAN_BASE_COLUMNS}
+    #: The figures a sweep sums up.
+    key_figures = (
+        "max_abs_boundary_error",
+        "fraction_within_tolerance",
+        "test_decisions_per_ball",
+        "single_test_decisions_per_ball",
+    )
+
+    def run(self, config: PlanConfig, seed: int, ctx: RunContext) -> Result:
+        """Learn the plan's neurons, learn one neuron on the same balls, test both frozen."""
+        import time
+
+        t0 = time.perf_counter()
+        names = neuron_names(config.plan_steps)
+        steps = tuple(range(config.plan_steps + 1))
+        scene_ss, model_ss = _streams(seed)
+        if config.init_model:
+            model = MultiOutputModel.load(config.init_model, names=names, engine=ctx.engine)
+        else:
+            model = MultiOutputModel(
+                names,
+                plasticity=config.plasticity,
+                seed=np.random.default_rng(model_ss),
+                engine=ctx.engine,
+            )
+        v_th_start = dict(model.v_th)
+        distances = ball_sequence(seed, config.balls, config.d_min_m, config.d_max_m)
+        scene = _scene(config, distances[0], scene_ss)
+        loop = PlanLoop(scene, model, steps, config.loop)
+        log = ctx.table("plan", plan_columns(names))
+        bar = ctx.bar(config.balls, f"plan ({config.label}, n <= {config.plan_steps})", "ball")
+        try:
+            learn_by_ball = _run_balls(loop, distances, config.max_trials, log, bar)
+        finally:
+            bar.close()
+        rows = log.rows
+        nominal = scene.behaviour.step_length_m
+        step_m = loop.plan_walked_m / loop.plan_steps_walked if loop.plan_steps_walked else nominal
+        true_reach = scene.true_reach_m()
+        grid, _, k_measured = _k_curve(
+            config.tool_length_m, config.test_lo_m, config.test_hi_m, config.test_step_m
+        )
+        boundary_k = model.boundary_k()
+        true_b = {n: true_reach + s * step_m for n, s in zip(names, steps, strict=True)}
+        learned_b = {n: reach_of_boundary(boundary_k[n], grid, k_measured) for n in names}
+        error = {n: (learned_b[n] - true_b[n]) / true_b[n] for n in names}
+        learn_wall = time.perf_counter() - t0
+
+        test_d = _test_distances(seed, config)
+        test_ss, single_ss = np.random.SeedSequence([int(seed), 0x7E57, 1]).spawn(2)
+        frozen = PlanLoop(
+            _scene(config, test_d[0], test_ss), model, steps, config.loop, learn=False
+        )
+        plan_test = _test_summary(_run_balls(frozen, test_d, config.max_trials), frozen)
+        single = None
+        if config.compare_single:
+            # The one-neuron protocol (catch) on the same balls and the same scene noise.
+            one = new_model(config, model_ss, ctx.engine)
+            learner = CatchLoop(_scene(config, distances[0], scene_ss), one, config.loop)
+            single_by_ball = _run_balls(learner, distances, config.max_trials)
+            tester = CatchLoop(_scene(config, test_d[0], test_ss), one, config.loop, learn=False)
+            single = {
+                "v_th_final": one.v_th,
+                "learn_balls_caught": int(learner.ball),
+                "learn_decisions": int(learner.trial),
+                "learn_decisions_by_ball": single_by_ball,
+                "test": _test_summary(_run_balls(tester, test_d, config.max_trials), tester),
+            }
+        tol = config.adopt_tolerance
+        summary = {
+            "tool_length_m": config.tool_length_m,
+            "plan_steps": config.plan_steps,
+            "neurons": list(names),
+            "steps": list(steps),
+            "balls": config.balls,
+            "balls_caught": loop.ball,
+            "trials": loop.trial,
+            "attempts": sum(bool(r["attempted"]) for r in rows),
+            "step_length_m": step_m,
+            "step_length_nominal_m": nominal,
+            "true_reach_m": true_reach,
+            "v_th_start": v_th_start,
+            "v_th_final": dict(model.v_th),
+            "v_th_trace": {n: [r[f"v_th_{n}"] for r in rows] for n in names},
+            "boundary_k": boundary_k,
+            "true_boundary_m": true_b,
+            "learned_boundary_m": learned_b,
+            "boundary_error": error,
+            "max_abs_boundary_error": max(abs(e) for e in error.values()),
+            "tolerance": tol,
+            "fraction_within_tolerance": float(np.mean([abs(e) <= tol for e in error.values()])),
+            "boundaries_ordered": bool(
+                all(
+                    learned_b[a] <= learned_b[b] for a, b in zip(names[:-1], names[1:], strict=True)
+                )
+            ),
+            "outcomes": {
+                n: {
+                    o: sum(r["neuron"] == n and r["outcome"] == o for r in rows)
+                    for o in sorted({str(r["outcome"]) for r in rows if r["neuron"] == n})
+                }
+                for n in names
+            },
+            "learn_decisions_by_ball": learn_by_ball,
+            "test": plan_test,
+            "test_decisions_per_ball": plan_test["decisions_per_ball"],
+            "single": single,
+            "single_test_decisions_per_ball": (
+                None if single is None else single["test"]["decisions_per_ball"]
+            ),
+            "ball_distances_m": distances.tolist(),
+            "test_distances_m": test_d.tolist(),
+            "engine": model.network.engine,
+            "learn_wall_s": learn_wall,
+        }
+        figures = _figures(summary)
+        return Result(
+            summary,
+            figures,
+            {"trial_rows": rows, "model": model, "decisions": loop.decisions},
+            {"model.json": model.save},
+        )
+
+    def headline(self, result: Result) -> str:
+        """The boundaries learned against the true ones, and the decisions per test ball."""
+        s = result.summary
+        parts = ", ".join(
+            f"n={k}: {s['learned_boundary_m'][n]:.3f}/{s['true_boundary_m'][n]:.3f} m"
+            for n, k in zip(s["neurons"], s["steps"], strict=True)
+        )
+        single = s["single_test_decisions_per_ball"]
+        return (
+            f"plan ({s['tool_length_m'] * 100:.0f} cm tool): learned/true boundary {parts}; "
+            f"test decisions per ball {s['test_decisions_per_ball']:.1f}"
+            + ("" if single is None else f" (one neuron: {single:.1f})")
+        )
+
+    def add_arguments(self, parser) -> None:
+        """``--plan-steps``, ``--tool-length``, ``--balls``."""
+        parser.add_argument(
+            "--plan-steps",
+            type=int,
+            default=None,
+            metavar="N",
+            help="output neurons for 0..N steps (default 3)",
+        )
+        parser.add_argument(
+            "--tool-length", type=float, default=None, metavar="M", help="tool length in m"
+        )
+        parser.add_argument("--balls", type=int, default=None, metavar="N", help="learning balls")
+
+    def overrides(self, args) -> dict:
+        """The options of :meth:`add_arguments` as config changes."""
+        out = {}
+        for option, key in (
+            ("plan_steps", "plan_steps"),
+            ("tool_length", "tool_length_m"),
+            ("balls", "balls"),
+        ):
+            if getattr(args, option, None) is not None:
+                out[key] = getattr(args, option)
+        return out
+
+    def reproduce_runs(self) -> list[tuple[str, PlanConfig]]:
+        """With the 12 cm tool, neurons for 0-3 steps."""
+        return [("plan", PlanConfig())]
+
+    def report(self, results: dict[str, Result], out: Path) -> list[str]:
+        """The plan section of ``reproduce``'s report, its sentences derived from the numbers."""
+        s = results["plan"].summary
+        lines = [
+            "## Beyond the paper: reach within n steps (several output neurons)",
+            "",
+            f"{s['plan_steps'] + 1} output neurons on one PB, neuron n for a reach after n steps "
+            f"(a step measured at {100 * s['step_length_m']:.2f} cm), with the "
+            f"{100 * s['tool_length_m']:.0f} cm tool, {s['balls']} balls.",
+            "",
+            "| neuron | V_th (mV) | learned boundary (m) | true boundary (m) | error |",
+            "| --- | --- | --- | --- | --- |",
+        ]
+        for n in s["neurons"]:
+            lines.append(
+                f"| {n} | {s['v_th_final'][n]:.2f} | {s['learned_boundary_m'][n]:.3f} | "
+                f"{s['true_boundary_m'][n]:.3f} | {100 * s['boundary_error'][n]:+.1f}% |"
+            )
+        single = s["single_test_decisions_per_ball"]
+        lines += [
+            "",
+            f"Frozen, on {len(s['test_distances_m'])} new balls: "
+            f"{s['test_decisions_per_ball']:.1f} decisions per ball with the plan"
+            + (
+                ""
+                if single is None
+                else f", {single:.1f} with one neuron on the same balls "
+                f"({'fewer' if s['test_decisions_per_ball'] < single else 'not fewer'} with the plan)"
+            )
+            + ".",
+            "",
+            "![the thresholds over trials](plan/thresholds.png)",
+            "",
+        ]
+        return lines
+
+
+def _figures(summary: dict) -> dict:
+    from cx_bodysize.plotting import new_figure, plot_threshold
+
+    def thresholds():
+        fig, ax = new_figure(figsize=(6, 3.4))
+        for j, (n, k) in enumerate(zip(summary["neurons"], summary["steps"], strict=True)):
+            plot_threshold(
+                summary["v_th_trace"][n],
+                ax=ax,
+                v_th_start=summary["v_th_start"][n],
+                color=f"C{j}",
+                label=f"n = {k} steps: {summary['v_th_final'][n]:.2f} mV",
+            )
+        ax.legend(fontsize=8)
+        ax.set_title("V_th of each output neuron over the plan's decisions")
+        return fig
+
+    def boundaries():
+        fig, ax = new_figure(figsize=(5, 3.2))
+        ks = summary["steps"]
+        ax.plot(
+            ks,
+            [summary["true_boundary_m"][n] for n in summary["neurons"]],
+            "k--o",
+            label="true: reach + n measured steps",
+        )
+        ax.plot(
+            ks,
+            [summary["learned_boundary_m"][n] for n in summary["neurons"]],
+            "o-",
+            color="tab:green",
+            label="learned",
+        )
+        ax.set(xlabel="steps n", ylabel="boundary from the toes (m)", xticks=ks)
+        ax.legend(fontsize=8)
+        ax.set_title("Each neuron's boundary")
+        return fig
+
+    def decisions():
+        fig, ax = new_figure(figsize=(6, 3.2))
+        test = summary["test"]["decisions_by_ball"]
+        x = np.arange(1, len(test) + 1)
+        ax.plot(x, test, "o-", color="tab:green", label="plan, frozen")
+        if summary["single"] is not None:
+            ax.plot(
+                x,
+                summary["single"]["test"]["decisions_by_ball"],
+                "s-",
+                color="tab:grey",
+                label="one neuron, frozen",
+            )
+        ax.set(xlabel="test ball", ylabel="decisions")
+        ax.legend(fontsize=8)
+        ax.set_title("Decisions per ball after learning")
+        return fig
+
+    return {"thresholds": thresholds, "boundaries": boundaries, "decisions": decisions}
+
+
+#: The registered experiment (entry point ``plan`` of ``cx_bodysize.experiments``).
+EXPERIMENT = register(PlanExperiment())
+
+
+def run_plan(
+    config: PlanConfig | None = None,
+    seed: int = 0,
+    out_dir: str | Path | None = None,
+    *,
+    engine: str | None = None,
+    progress: bool = False,
+    figures: bool = True,
+) -> Result:
+    """Run the n-step plan experiment (see the module's docstring); returns its Result
+    (``result.model`` the trained :class:`~cx_bodysize.model.MultiOutputModel`)."""
+    return run_and_write(
+        EXPERIMENT, config, seed, out_dir, engine=engine, progress=progress, figures=figures
+    )

@@ -1,0 +1,159 @@
+"""Several output neurons on one PB: the readout, the model, the n-step plan's inputs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cx_bodysize.accuracy import AccuracyConfig, accuracy_grid
+from cx_bodysize.engine import select
+from cx_bodysize.model import DEFAULT_PB_PARAMS, BodySizeModel, MultiOutputModel
+from cx_bodysize.output import DecisionNeuron, DecisionParams, OutputNeurons
+from cx_bodysize.pb import ParallaxNetwork
+from cx_bodysize.plasticity import Outcome
+
+NAMES = ("steps0", "steps1", "steps2", "steps3")
+V_TH = np.array([3.0, 2.2, 1.4, 0.6])
+ENGINES = ["cython", "numpy"] + (["standalone"] if select.compiler_available() else [])
+
+
+@pytest.fixture(scope="module")
+def grid():
+    a, b, _ = accuracy_grid(AccuracyConfig(n=60), seed=3)
+    return a, b
+
+
+@pytest.fixture(scope="module")
+def fired(grid):
+    """Per engine: the four outputs' decisions on the grid, and one neuron's at each V_th."""
+    a, b = grid
+    out = {}
+    for engine in ENGINES:
+        multi = ParallaxNetwork(DEFAULT_PB_PARAMS, engine=engine, readout=OutputNeurons(NAMES))
+        single = ParallaxNetwork(DEFAULT_PB_PARAMS, engine=engine, readout=DecisionNeuron())
+        out[engine] = (
+            multi.run_batch(a, b, v_th=V_TH).readout["fired"],
+            np.stack([single.run_batch(a, b, v_th=v).readout["fired"] for v in V_TH], axis=1),
+        )
+    return out
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_each_output_decides_as_a_single_decision_neuron_at_its_v_th(fired, engine):
+    multi, single = fired[engine]
+    assert multi.shape == single.shape == (60, 4)
+    np.testing.assert_array_equal(multi, single)
+    # The decisions come from the spikes: a lower V_th fires for more of the grid.
+    assert list(multi.sum(axis=0)) == sorted(multi.sum(axis=0))
+    assert multi[:, 0].sum() < multi[:, -1].sum()
+
+
+def test_the_engines_agree_on_several_outputs(fired):
+    ref = fired["cython"][0]
+    for engine, (multi, _) in fired.items():
+        assert np.mean(multi == ref) >= 0.99, engine
+
+
+def test_one_output_with_its_own_stronger_drive_fires_for_more(grid):
+    a, b = grid
+    readout = OutputNeurons(
+        ("plain", "strong"), [DecisionParams(), DecisionParams(drive_offset=2.0)]
+    )
+    net = ParallaxNetwork(DEFAULT_PB_PARAMS, engine="numpy", readout=readout)
+    f = net.run_batch(a, b, v_th=[2.0, 2.0]).readout["fired"]
+    assert f[:, 1].sum() > f[:, 0].sum()
+    assert np.all(f[:, 0] <= f[:, 1])
+
+
+def test_a_single_estimate_of_several_outputs_runs_the_whole_window():
+    net = ParallaxNetwork(DEFAULT_PB_PARAMS, engine="numpy", readout=OutputNeurons(NAMES))
+    est = net.estimate(0.7, 0.9, v_th=[2.0, 1.5, 1.0, 0.5], stop_early=True)
+    r = est.readout
+    assert r["fired"].shape == (1, 4) and r["spike_times_ms"].shape == (1, 4)
+    # Every neuron that fired was recorded to the end: no stop at the first output spike.
+    assert r["fired"][0].all()
+    first = r["first_spike_ms"][0]
+    assert first.max() > first.min() + 1.0  # the last to fire was reached after the first
+    assert r["n_spikes"][0][np.argmin(first)] > 1
+
+
+@pytest.mark.parametrize(
+    "names, match",
+    [
+        ((), "at least one"),
+        (("a", "a"), "unique"),
+        (("a", ""), "non-empty"),
+        (("a b",), "without spaces"),
+        ("abc", "sequence"),
+        ((1, 2), "non-empty string"),
+    ],
+)
+def test_bad_neuron_names_are_refused(names, match):
+    with pytest.raises(ValueError, match=match):
+        OutputNeurons(names)
+    with pytest.raises(ValueError, match=match):
+        MultiOutputModel(names)
+
+
+def test_bad_v_th_shapes_and_params_are_refused():
+    readout = OutputNeurons(NAMES)
+    with pytest.raises(ValueError, match="one value per output neuron"):
+        readout.inputs(batch=1, v_th=[1.0, 2.0])
+    with pytest.raises(ValueError, match="finite"):
+        readout.inputs(batch=1, v_th=[1.0, 2.0, math.nan, 0.0])
+    with pytest.raises(ValueError, match="one DecisionParams or one per neuron"):
+        OutputNeurons(NAMES, [DecisionParams()] * 3)
+    with pytest.raises(ValueError, match="exactly the output neurons"):
+        MultiOutputModel(NAMES, decision_params={"steps0": DecisionParams()})
+
+
+def test_each_neuron_learns_only_from_its_own_outcomes():
+    model = MultiOutputModel(NAMES, engine="numpy", seed=0)
+    d = model.decide(0.7, 0.9)  # V_th 0: every neuron fires
+    assert all(d.fired.values()) and d.first_fired() == "steps0"
+    assert model.learn("steps2", d, attempted=True, success=False) is Outcome.INCORRECT_ATTEMPT
+    assert model.v_th == {"steps0": 0.0, "steps1": 0.0, "steps2": 0.1, "steps3": 0.0}
+    assert model.trials["steps2"] == 1 and model.trials["steps0"] == 0
+    with pytest.raises(ValueError, match="no output neuron 'steps9'"):
+        model.learn("steps9", d, attempted=True, success=False)
+
+
+def test_boundaries_follow_each_v_th():
+    model = MultiOutputModel(NAMES, engine="numpy")
+    model.v_th = dict(zip(NAMES, V_TH, strict=True))
+    k = model.boundary_k()
+    assert [k[n] for n in NAMES] == sorted(k[n] for n in NAMES)
+    single = BodySizeModel(engine="numpy")
+    assert k["steps0"] == single.boundary_k(v_th=3.0)
+
+
+def test_a_model_of_several_outputs_saves_and_loads_and_one_neuron_files_still_load(tmp_path):
+    model = MultiOutputModel(NAMES, engine="numpy", seed=4)
+    model.v_th = dict(zip(NAMES, V_TH.tolist(), strict=True))
+    model.trials["steps1"] = 7
+    model.rng.random()
+    path = model.save(tmp_path / "multi.json")
+    back = MultiOutputModel.load(path, names=NAMES)
+    assert back.v_th == model.v_th and back.trials == model.trials
+    assert back.rng.random() == model.rng.random()
+    with pytest.raises(ValueError, match="holds the output neurons"):
+        MultiOutputModel.load(path, names=("steps0", "steps1"))
+    one = BodySizeModel(engine="numpy", seed=1)
+    one.v_th = 2.5
+    single = MultiOutputModel.load(one.save(tmp_path / "one.json"))
+    assert single.names == ("reach",) and single.v_th == {"reach": 2.5}
+    with pytest.raises(ValueError, match="one output neuron"):
+        MultiOutputModel.load(tmp_path / "one.json", names=NAMES)
+    assert BodySizeModel.load(tmp_path / "one.json").v_th == 2.5  # today's files, today's class
+    with pytest.raises(ValueError, match="not a 'body_size_model'"):
+        BodySizeModel.load(path)
+
+
+def test_a_model_with_a_nan_threshold_is_not_saved(tmp_path):
+    model = MultiOutputModel(NAMES, engine="numpy")
+    model.v_th["steps1"] = math.nan
+    with pytest.raises(ValueError, match="steps1"):
+        model.save(tmp_path / "bad.json")
+    assert not (tmp_path / "bad.json").exists()
