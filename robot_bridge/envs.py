@@ -1,4 +1,4 @@
-"""Gymnasium environments over the catch scene: the robot's senses in, motor programs out.
+"""Gymnasium environments over the robot's scenes: the robot's senses in, motor programs out.
 
 :class:`CatchEnv` (registered as ``cx_bodysize/Catch-v0``) runs the catch protocol of
 :mod:`robot_bridge.experiments.catch` (the same balls, the same scene and noise for a seed)
@@ -22,6 +22,13 @@ after ``max_trials`` decisions. ``reset(seed=...)`` seeds the balls, the scene a
 camera. :class:`CXAgent` is the body-size model as an agent: on the same seed it makes
 the same decisions as :func:`~robot_bridge.experiments.catch.run_catch`
 (``tests/test_ecosystem.py``).
+
+:class:`GapEnv` (``cx_bodysize/GapCross-v0``) is the robot at a gap
+(:mod:`robot_bridge.experiments.gap_robot`, its learning phase): one step per gap, the
+observation the far edge's parallax (alpha, beta, E, the mark's image size crouched,
+usable), the action ``0`` give up or ``1`` stride, the reward +1 when the foot lands on the
+far floor and -1 when it drops into the gap. :class:`GapCXAgent` is its passable neuron as
+an agent, with the same decisions as ``run_gap_robot`` on the same seed.
 """
 
 from __future__ import annotations
@@ -37,10 +44,12 @@ from robot_bridge.experiments.common import new_model
 from robot_bridge.loop import Action, CatchLoop
 from robot_bridge.scene import CatchScene
 
-__all__ = ["ENV_ID", "CatchEnv", "CXAgent", "register_envs"]
+__all__ = ["ENV_ID", "GAP_ENV_ID", "CatchEnv", "CXAgent", "GapCXAgent", "GapEnv", "register_envs"]
 
 #: The id of :class:`CatchEnv` in Gymnasium's registry.
 ENV_ID = "cx_bodysize/Catch-v0"
+#: The id of :class:`GapEnv` in Gymnasium's registry.
+GAP_ENV_ID = "cx_bodysize/GapCross-v0"
 
 
 def _gym():
@@ -118,10 +127,7 @@ class CatchEnv(_base()):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start the protocol: the first ball, the robot standing; returns (observation, info)."""
-        if seed is not None and (
-            isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0
-        ):
-            raise ValueError(f"seed must be an integer >= 0, got seed={seed!r}")
+        _check_seed(seed)
         super().reset(seed=None if seed is None else int(seed))
         # Gymnasium's convention: reset(seed=s) makes the episode reproducible; reset() with
         # no seed continues the environment's generator, so successive episodes differ.
@@ -235,11 +241,190 @@ class CXAgent:
         return self.model.learn(self._decision, info["success"])
 
 
+def _check_seed(seed) -> None:
+    if seed is not None and (
+        isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0
+    ):
+        raise ValueError(f"seed must be an integer >= 0, got seed={seed!r}")
+
+
+class GapEnv(_base()):
+    """The robot at a gap as a Gymnasium environment (see the module's docstring).
+
+    Parameters
+    ----------
+    config : GapRobotConfig, optional
+        The gaps (``gaps`` of them, widths and edge margins as ``run_gap_robot`` draws them
+        for the seed), the camera noise and the stride (default ``GapRobotConfig()``).
+    render_mode : {None, "rgb_array"}
+        ``"rgb_array"`` renders the side view (`robot_bridge.viz.draw`).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(self, config=None, render_mode: str | None = None) -> None:
+        from robot_bridge.experiments.gap_robot import GapRobotConfig
+
+        gym = _gym()
+        self.config = GapRobotConfig() if config is None else config
+        if not isinstance(self.config, GapRobotConfig):
+            raise TypeError(f"config must be a GapRobotConfig, got {config!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        high = np.array([math.pi, math.pi, 1.0, 240.0, 1.0])
+        self.observation_space = gym.spaces.Box(low=np.zeros(5), high=high, dtype=np.float64)
+        self.action_space = gym.spaces.Discrete(2)
+        self._scene = None
+        self._done = True
+
+    def _observe(self) -> np.ndarray:
+        from robot_bridge.loop import network_angles
+
+        alpha, beta, E = self._scene.acquire_parallax()
+        self._angles = network_angles(alpha, beta)
+        a, b = self._angles if self._angles is not None else (0.0, 0.0)
+        size = self._scene.ball_size_px
+        return np.array(
+            [
+                a,
+                b,
+                min(max(E, 0.0), 1.0),
+                0.0 if not math.isfinite(size) else min(max(size, 0.0), 240.0),
+                float(self._angles is not None),
+            ]
+        )
+
+    def _next_gap(self) -> np.ndarray:
+        i = self._gap
+        self._scene.set_gap(float(self._widths[i]), float(self._margins[i]))
+        return self._observe()
+
+    def _info(self) -> dict:
+        return {
+            "gap": self._gap,
+            "gap_m": self._scene.gap_m,  # ground truth, for the record only
+            "usable": self._angles is not None,
+        }
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """The first gap, the robot standing at its edge; returns (observation, info)."""
+        from robot_bridge.experiments.gap_robot import _streams
+        from robot_bridge.stride import GapScene, StrideParams
+
+        _check_seed(seed)
+        super().reset(seed=None if seed is None else int(seed))
+        s = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
+        self.seed_value = s
+        c = self.config
+        gaps_ss, scene_ss, self.model_seed_sequence, _ = _streams(s)
+        rng = np.random.default_rng(gaps_ss)
+        self._widths = rng.uniform(c.gap_min_m, c.gap_max_m, c.gaps)
+        self._margins = rng.uniform(0.0, c.edge_margin_max_m, c.gaps)
+        self._scene = GapScene(
+            float(self._widths[0]),
+            scene_ss,
+            edge_margin_m=float(self._margins[0]),
+            centroid_noise_px=c.centroid_noise_px,
+            frames_per_look=c.frames_per_look,
+            stride_params=StrideParams(reach_fraction=c.stride_reach_fraction),
+        )
+        self._gap = 0
+        self._done = False
+        return self._next_gap(), self._info()
+
+    def step(self, action):
+        """Give up (0) or stride (1) at this gap; returns (observation, reward, terminated,
+        truncated, info), ``info["success"]`` whether the foot landed (None without a stride)."""
+        if self._done:
+            raise RuntimeError("the episode has ended: call reset() before step()")
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be 0 (give up) or 1 (stride), got {action!r}")
+        success = self._scene.attempt_stride() if int(action) == 1 else None
+        reward = 0.0 if success is None else (1.0 if success else -1.0)
+        self._gap += 1
+        terminated = self._gap >= self.config.gaps
+        self._done = terminated
+        info = {"success": success}
+        if terminated:
+            return np.array(self.observation_space.low), reward, True, False, info
+        obs = self._next_gap()
+        return obs, reward, False, False, {**self._info(), **info}
+
+    def render(self):
+        """The side view as an RGB array (``render_mode="rgb_array"``), else None."""
+        if self.render_mode != "rgb_array" or self._scene is None:
+            return None
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        from robot_bridge import viz
+
+        fig = Figure(figsize=(4.5, 2.8), dpi=72)
+        FigureCanvasAgg(fig)
+        viz.draw(self._scene, fig.add_subplot(), rays=True)
+        fig.canvas.draw()
+        return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+
+
+class GapCXAgent:
+    """The passable neuron as an agent of :class:`GapEnv`: the PB and the neuron decide, a
+    silent decision is sometimes explored, Eq. 3 learns from the reward.
+
+    Parameters
+    ----------
+    model : MultiOutputModel, optional
+        A model with a neuron ``passable`` (default: a fresh one for the env's config,
+        seeded as ``run_gap_robot`` seeds it; made at the first :meth:`act` after a reset).
+    learn : bool
+        Apply Eq. 3 and explore (False: a frozen neuron).
+    """
+
+    def __init__(self, model=None, *, learn: bool = True) -> None:
+        self.model = model
+        self.learn = learn
+        self._decision = None
+
+    def act(self, observation, info: dict, env: GapEnv) -> int:
+        """Stride if the neuron fires or a silent decision is explored, else give up."""
+        from cx_bodysize.model import MultiOutputModel
+        from robot_bridge.experiments.gap_robot import PASSABLE
+
+        if self.model is None:
+            self.model = MultiOutputModel(
+                (PASSABLE,),
+                plasticity=env.config.plasticity,
+                seed=np.random.default_rng(env.model_seed_sequence),
+            )
+        if not observation[4]:
+            self._decision = None
+            return 0
+        d = self.model.decide(float(observation[0]), float(observation[1]))
+        self._fired = bool(d.fired[PASSABLE])
+        self._decision = d
+        explore = self.learn and not self._fired and self.model.draw_explore(PASSABLE)
+        return int(self._fired or explore)
+
+    def observe(self, reward: float, info: dict) -> Any:
+        """Learn from the outcome of the last action (Eq. 3); returns the Outcome or None."""
+        from robot_bridge.experiments.gap_robot import PASSABLE
+
+        if self._decision is None or not self.learn:
+            return None
+        success = info["success"]
+        return self.model.learn(
+            PASSABLE, self._decision, attempted=success is not None, success=success
+        )
+
+
 def register_envs() -> None:
-    """Register :class:`CatchEnv` as ``cx_bodysize/Catch-v0`` (idempotent)."""
+    """Register :class:`CatchEnv` as ``cx_bodysize/Catch-v0`` and :class:`GapEnv` as
+    ``cx_bodysize/GapCross-v0`` (idempotent)."""
     gym = _gym()
     if ENV_ID not in gym.registry:
         gym.register(id=ENV_ID, entry_point="robot_bridge.envs:CatchEnv")
+    if GAP_ENV_ID not in gym.registry:
+        gym.register(id=GAP_ENV_ID, entry_point="robot_bridge.envs:GapEnv")
 
 
 register_envs()

@@ -225,6 +225,66 @@ def test_the_env_follows_gymnasiums_conventions(small_config):
         CatchEnv(small_config, render_mode="human")
 
 
+@pytest.fixture(scope="module")
+def gap_config():
+    from robot_bridge.experiments.gap_robot import GapRobotConfig
+
+    return GapRobotConfig(gaps=12, test_max_m=0.1, test_step_m=0.1, test_repeats=1)
+
+
+def test_the_gap_env_is_registered_and_passes_the_checker(gap_config):
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import robot_bridge.envs  # noqa: F401 - registers
+
+    env = gym.make("cx_bodysize/GapCross-v0", config=gap_config)
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.unwrapped.render_mode is None
+
+
+def test_the_gap_agent_makes_the_decisions_of_run_gap_robot(gap_config):
+    from robot_bridge.envs import GapCXAgent, GapEnv
+    from robot_bridge.experiments.gap_robot import run_gap_robot
+
+    seed = 4
+    rows = run_gap_robot(gap_config, seed, figures=False).trial_rows
+    reference = [r for r in rows if r["phase"] == "learn"]
+    env, agent = GapEnv(gap_config), GapCXAgent()
+    obs, info = env.reset(seed=seed)
+    outcomes, v_th, rewards = [], [], []
+    done = False
+    while not done:
+        action = agent.act(obs, info, env)
+        obs, reward, terminated, truncated, step_info = env.step(action)
+        outcome = agent.observe(reward, step_info)
+        outcomes.append(outcome.value if outcome is not None else "no_parallax")
+        v_th.append(agent.model.v_th["passable"])
+        rewards.append(reward)
+        info = step_info
+        done = terminated or truncated
+    assert outcomes == [r["outcome"] for r in reference]
+    assert v_th == [r["v_th"] for r in reference]
+    assert rewards == [
+        0.0 if r["success"] is None else (1.0 if r["success"] else -1.0) for r in reference
+    ]
+
+
+def test_the_gap_env_refuses_bad_input(gap_config):
+    from robot_bridge.envs import GapEnv
+
+    env = GapEnv(gap_config)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(0)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be"):
+        env.step(2)
+    with pytest.raises(ValueError, match="seed"):
+        env.reset(seed=1.5)
+    with pytest.raises(TypeError, match="GapRobotConfig"):
+        GapEnv(config={"gaps": 2})
+
+
 # -- the page ------------------------------------------------------------------------------
 def test_the_examples_of_docs_ecosystem_run(tmp_path, monkeypatch):
     import pathlib
