@@ -55,7 +55,7 @@ autodoc_typehints = "description"
 autodoc_typehints_description_target = "documented"
 autodoc_default_options = {"members": True, "show-inheritance": False}
 
-html_theme = "alabaster"
+html_theme = "furo"  # a maintained theme; it wraps long code lines in a scroll box
 html_static_path: list[str] = []
 html_title = "cx_bodysize"
 
