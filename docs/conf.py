@@ -79,19 +79,42 @@ def _own_and_reexported(modname: str) -> tuple[list[str], list[str]]:
     return own, foreign
 
 
+#: The internals: modules a user of the package does not call (engines, caches, the command
+#: line's parser, helpers of the experiments). ``api.md`` leaves them out and
+#: ``api_internals.md`` documents only them.
+INTERNAL_MODULES = (
+    "cx_bodysize.engine",
+    "cx_bodysize.standalone",
+    "cx_bodysize.cli",
+    "cx_bodysize.validation",
+    "robot_bridge.experiments.common",
+)
+
+
+def _internal(modname: str) -> bool:
+    return any(modname == m or modname.startswith(m + ".") for m in INTERNAL_MODULES)
+
+
 class ApiModules(SphinxDirective):
     """``api-modules PACKAGE``: one section per module of PACKAGE, members from ``__all__``.
 
-    A name a module re-exports from another module is listed with a link, not documented
-    twice (Sphinx warns about duplicate descriptions, and the build treats warnings as
-    errors).
+    With ``:part: public`` the internal modules (`INTERNAL_MODULES`) are left out, with
+    ``:part: internals`` only they are documented. A name a module re-exports from another
+    module is listed with a link, not documented twice (Sphinx warns about duplicate
+    descriptions, and the build treats warnings as errors).
     """
 
     required_arguments = 1
+    option_spec = {"part": lambda arg: arg.strip()}
 
     def run(self) -> list[nodes.Node]:
         lines: list[str] = []
+        part = self.options.get("part", "all")
         for modname in _modules(self.arguments[0]):
+            if (part == "public" and _internal(modname)) or (
+                part == "internals" and not _internal(modname)
+            ):
+                continue
             own, foreign = _own_and_reexported(modname)
             title = f"``{modname}``"
             lines += [title, "-" * len(title), "", f".. automodule:: {modname}"]

@@ -244,13 +244,26 @@ def built_docs(tmp_path_factory):
 
 
 def test_docs_build_without_warnings(built_docs):
-    for page in ("index", "model", "robot", "fly", "reproduction", "contributing", "api"):
+    for page in (
+        "index",
+        "getting_started",
+        "model",
+        "robot",
+        "fly",
+        "reproduction",
+        "contributing",
+        "api",
+        "api_internals",
+    ):
         assert (built_docs / f"{page}.html").is_file(), f"{page}.md is not in the build"
 
 
 def test_api_reference_documents_every_public_name(built_docs):
-    html = (built_docs / "api.html").read_text(encoding="utf-8")
-    documented = set(re.findall(r'<dt class="sig sig-object py" id="([^"]+)"', html))
+    """Every public name is on the public page or, for the internals, on their own page."""
+    documented = set()
+    for page in ("api", "api_internals"):
+        html = (built_docs / f"{page}.html").read_text(encoding="utf-8")
+        documented |= set(re.findall(r'<dt class="sig sig-object py" id="([^"]+)"', html))
     _, objects = _public_objects()
     missing = sorted(
         key
@@ -258,6 +271,14 @@ def test_api_reference_documents_every_public_name(built_docs):
         if key not in documented and (inspect.getdoc(obj) if callable(obj) else attr_doc)
     )
     assert not missing, "public names missing from the API reference: " + ", ".join(missing)
+
+
+def test_the_public_api_page_leaves_the_internals_out(built_docs):
+    public = (built_docs / "api.html").read_text(encoding="utf-8")
+    internals = (built_docs / "api_internals.html").read_text(encoding="utf-8")
+    for name in ("cx_bodysize.engine.batching.plan_chunks", "cx_bodysize.cli.build_parser"):
+        assert f'id="{name}"' in internals and f'id="{name}"' not in public, name
+    assert 'id="cx_bodysize.model.BodySizeModel"' in public
 
 
 def test_index_example_runs():
