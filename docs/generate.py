@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -944,8 +945,28 @@ def outputs_page(results_dir: Path) -> str:
     return "\n".join(lines)
 
 
+_DOC_REF = re.compile(r"`?docs/([a-z_]+)\.md`?")
+
+
+def linkify(text: str) -> str:
+    """Turn the literal references ``docs/NAME.md`` of a page into links to that page (MyST
+    resolves them, and the build fails on a broken one); fenced code is left alone."""
+    parts = re.split(r"(```.*?```)", text, flags=re.S)
+
+    def link(m: re.Match) -> str:
+        name = m.group(1)
+        return f"[{name}.md]({name}.md)" if (DOCS / f"{name}.md").is_file() else m.group(0)
+
+    return "".join(p if p.startswith("```") else _DOC_REF.sub(link, p) for p in parts)
+
+
 def render(results_dir: Path, sweeps: Path | None = None) -> dict[str, str]:
     """Every generated page by file name."""
+    pages = _render(results_dir, sweeps)
+    return {name: linkify(text) for name, text in pages.items()}
+
+
+def _render(results_dir: Path, sweeps: Path | None = None) -> dict[str, str]:
     r = load_results(results_dir)
     d = load_data(sweeps)
     return {
