@@ -90,6 +90,57 @@ def accuracy_grid(config: AccuracyConfig = AccuracyConfig(), seed: int = 0):
     return alphas, betas, k
 
 
+def nwb_content(rows: list[dict], n: int, window_ms: float, dt_ms: float):
+    """The accuracy sweep for :func:`cx_bodysize.io.write_nwb`: one trial per case, laid end
+    to end in session time (case i from i * ``window_ms``), and the winning layer-2 spike of
+    each case as units (a batched run keeps only that spike; ms in, s in the file)."""
+    from cx_bodysize.io import NWBContent
+
+    w = window_ms / 1e3
+    trials, spikes = [], {}
+    for i, r in enumerate(rows):
+        trials.append(
+            {
+                "start_time": i * w,
+                "stop_time": (i + 1) * w,
+                **{c: float(r[c]) for c in ("alpha_deg", "beta_deg", "k_eq1", "k_est")},
+                "winner": int(r["winner"]),
+                "n_winners": int(r["n_winners"]),
+                "winner_time_ms": float(r["winner_time_ms"]),
+            }
+        )
+        if int(r["winner"]) >= 0 and math.isfinite(float(r["winner_time_ms"])):
+            spikes.setdefault(int(r["winner"]), []).append(i * w + r["winner_time_ms"] / 1e3)
+    columns = {
+        "alpha_deg": "angle to the target at t1, deg",
+        "beta_deg": "angle to the target at t2, deg",
+        "k_eq1": "k = D/E of Eq. 1 for the angles (the truth)",
+        "k_est": "k decoded from the PB's layer-2 winner (NaN without one)",
+        "winner": "0-based index of the first layer-2 neuron to fire (-1: none)",
+        "n_winners": "layer-2 neurons that fired in the winner's time step",
+        "winner_time_ms": "time of the winner's spike within the case's window, ms",
+    }
+    units = [
+        {"layer": "pb_layer2", "index": k, "spike_times": sorted(spikes.get(k, []))}
+        for k in range(n)
+    ]
+    subject = {
+        "subject_id": "cx_bodysize-pb",
+        "sex": "O",
+        "description": "a simulated protocerebral bridge parallax network (cx_bodysize.pb)",
+    }
+    return NWBContent(
+        trials,
+        columns,
+        units,
+        {},
+        subject,
+        notes="Each case is an independent network run; the cases are laid end to end, one "
+        f"{window_ms:g} ms window each. Units hold each case's winning layer-2 spike only.",
+        spike_resolution_s=dt_ms / 1e3,
+    )
+
+
 class AccuracyExperiment(Experiment):
     """The PB accuracy sweep as an experiment (``cx-bodysize parallax``)."""
 
@@ -98,6 +149,7 @@ class AccuracyExperiment(Experiment):
     title = "the PB parallax network's decoded k against Eq. 1 (Section III, Eq. 1 and 2)"
     order = 10
     tables = {"trials": TRIAL_COLUMNS}
+    nwb = True
     #: The figures a sweep sums up.
     key_figures = ("accuracy", "one_winner", "max_abs_error")
 
@@ -155,10 +207,15 @@ class AccuracyExperiment(Experiment):
             plot_parallax_raster(net.estimate(alphas[mid], betas[mid]), params=params, ax=ax)
             return fig
 
+        rows = table.rows
         return Result(
             summary,
             {"accuracy": accuracy_figure, "raster": raster_figure},
-            {"batch": batch, "k_true": k},
+            {
+                "batch": batch,
+                "k_true": k,
+                "nwb": lambda: nwb_content(rows, params.n, params.window_ms, params.dt_ms),
+            },
         )
 
     def headline(self, result: Result) -> str:

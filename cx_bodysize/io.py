@@ -35,6 +35,7 @@ __all__ = [
     "to_jsonable",
     "RowLog",
     "NWBContent",
+    "decision_units",
     "write_nwb",
     "inspect_nwb",
     "NWB_INSPECTOR_IGNORE",
@@ -345,6 +346,49 @@ class NWBContent:
     )
     notes: str = ""
     spike_resolution_s: float | None = None
+
+
+def decision_units(decisions, n: int, outputs: Sequence[str]) -> list[dict]:
+    """The spikes of every decision as NWB units: PB layers 1 and 2 and the output neurons.
+
+    Parameters
+    ----------
+    decisions : iterable of (float, decision)
+        Each decision with its session time (s): a ``Decision`` of
+        :class:`~cx_bodysize.model.BodySizeModel` (its output spikes an array, named by
+        ``outputs[0]``) or a ``MultiDecision`` (a dict by neuron name).
+    n : int
+        Neurons per PB layer.
+    outputs : sequence of str
+        The output neurons' names, the units' ``layer``.
+
+    Returns
+    -------
+    list of dict
+        One unit per neuron (``layer``, ``index``, ``spike_times`` in session s: the
+        decision's time plus the network's time within its window).
+    """
+    spikes: dict = {}
+    outputs = list(outputs)
+    for t_s, d in decisions:
+        out = d.output_spikes
+        by_name = out if isinstance(out, dict) else {outputs[0]: out}
+        layers = [
+            ("pb_layer1", d.estimate.layer1_spikes),
+            ("pb_layer2", d.estimate.layer2_spikes),
+        ]
+        for name in outputs:
+            times = np.asarray(by_name.get(name, ()), dtype=float)
+            layers.append((name, (np.zeros(times.size, dtype=int), times)))
+        for layer, (i, t) in layers:
+            for k, tk in zip(np.asarray(i, dtype=int), np.asarray(t, dtype=float), strict=True):
+                spikes.setdefault((layer, int(k)), []).append(t_s + tk / 1e3)
+    sizes = [("pb_layer1", n), ("pb_layer2", n), *((name, 1) for name in outputs)]
+    return [
+        {"layer": layer, "index": k, "spike_times": sorted(spikes.get((layer, k), []))}
+        for layer, size in sizes
+        for k in range(size)
+    ]
 
 
 def write_nwb(

@@ -319,3 +319,45 @@ def test_a_gap_robot_run_writes_an_nwb_file_that_passes_and_reads_back(tmp_path)
         assert (len(passable["spike_times"].iloc[0]) > 0) == (fired > 0)
     finally:
         io.close()
+
+
+def test_a_plan_run_writes_an_nwb_file_with_every_output_neuron(tmp_path):
+    from robot_bridge.experiments.plan import PlanConfig
+
+    config = PlanConfig(balls=2, test_balls=1, compare_single=False, plan_steps=1)
+    r = run_and_write("plan", config, 5, tmp_path, figures=False, nwb=True)
+    bad, _ = _inspect(tmp_path / "run.nwb")
+    assert not bad, bad
+    io, nwb = _read(tmp_path / "run.nwb")
+    try:
+        trials = nwb.trials.to_dataframe()
+        assert len(trials) == len(r.trial_rows)
+        assert list(trials["v_th_steps1"]) == pytest.approx(
+            [x["v_th_steps1"] for x in r.trial_rows]
+        )
+        units = nwb.units.to_dataframe()
+        assert set(units["layer"]) == {"pb_layer1", "pb_layer2", "steps0", "steps1"}
+        for name in ("steps0", "steps1"):
+            n_spikes = sum(d.output_spikes[name].size for _, d in r.decisions)
+            assert len(units[units["layer"] == name]["spike_times"].iloc[0]) == n_spikes
+        assert set(nwb.processing["learning"].data_interfaces) == {"V_th_steps0", "V_th_steps1"}
+    finally:
+        io.close()
+
+
+def test_a_parallax_run_writes_an_nwb_file_of_its_cases(tmp_path):
+    from cx_bodysize.accuracy import AccuracyConfig
+
+    r = run_and_write("parallax", AccuracyConfig(n=12), 0, tmp_path, figures=False, nwb=True)
+    bad, _ = _inspect(tmp_path / "run.nwb")
+    assert not bad, bad
+    io, nwb = _read(tmp_path / "run.nwb")
+    try:
+        trials = nwb.trials.to_dataframe()
+        assert len(trials) == 12
+        assert list(trials["k_est"]) == pytest.approx(list(r.batch.k), nan_ok=True)
+        units = nwb.units.to_dataframe()
+        n_winners = int(sum(w >= 0 for w in r.batch.winner))
+        assert sum(len(s) for s in units["spike_times"]) == n_winners
+    finally:
+        io.close()

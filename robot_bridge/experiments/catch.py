@@ -252,7 +252,7 @@ def nwb_content(rows: list[dict], decisions: list, n: int, dt_s: float):
     PB layers 1 and 2 and of the decision neuron (each decision's, in session time: the scene
     time of the decision plus the network's time; resolved to the network's time step
     ``dt_s``, s), and V_th after each trial."""
-    from cx_bodysize.io import NWBContent
+    from cx_bodysize.io import NWBContent, decision_units
 
     trials = []
     for r in rows:
@@ -273,20 +273,7 @@ def nwb_content(rows: list[dict], decisions: list, n: int, dt_s: float):
                 "v_th": float(r["v_th"]),
             }
         )
-    spikes: dict = {}
-    for t_s, d in decisions:
-        for layer, (i, t) in (
-            ("pb_layer1", d.estimate.layer1_spikes),
-            ("pb_layer2", d.estimate.layer2_spikes),
-            ("decision", (np.zeros(d.output_spikes.size, dtype=int), d.output_spikes)),
-        ):
-            for k, tk in zip(np.asarray(i, dtype=int), np.asarray(t, dtype=float), strict=True):
-                spikes.setdefault((layer, int(k)), []).append(t_s + tk / 1e3)
-    units = [
-        {"layer": layer, "index": k, "spike_times": sorted(spikes.get((layer, k), []))}
-        for layer, size in (("pb_layer1", n), ("pb_layer2", n), ("decision", 1))
-        for k in range(size)
-    ]
+    units = decision_units(decisions, n, ("decision",))
     series = {
         "V_th": {
             "data": [r["v_th"] for r in rows],

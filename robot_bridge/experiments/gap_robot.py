@@ -415,7 +415,7 @@ def nwb_content(rows: list[dict], decisions: list, n: int, dt_s: float):
     """A gap-robot run for :func:`cx_bodysize.io.write_nwb`: one trial per approach, the
     spikes of PB layers 1 and 2 and of the passable neuron (each decision's, in session time;
     resolved to the network's time step ``dt_s``, s), and V_th after each approach."""
-    from cx_bodysize.io import NWBContent
+    from cx_bodysize.io import NWBContent, decision_units
 
     trials = [
         {
@@ -434,21 +434,7 @@ def nwb_content(rows: list[dict], decisions: list, n: int, dt_s: float):
         }
         for r in rows
     ]
-    spikes: dict = {}
-    for t_s, d in decisions:
-        out = np.asarray(d.output_spikes[PASSABLE], dtype=float)
-        for layer, (i, t) in (
-            ("pb_layer1", d.estimate.layer1_spikes),
-            ("pb_layer2", d.estimate.layer2_spikes),
-            (PASSABLE, (np.zeros(out.size, dtype=int), out)),
-        ):
-            for k, tk in zip(np.asarray(i, dtype=int), np.asarray(t, dtype=float), strict=True):
-                spikes.setdefault((layer, int(k)), []).append(t_s + tk / 1e3)
-    units = [
-        {"layer": layer, "index": k, "spike_times": sorted(spikes.get((layer, k), []))}
-        for layer, size in (("pb_layer1", n), ("pb_layer2", n), (PASSABLE, 1))
-        for k in range(size)
-    ]
+    units = decision_units(decisions, n, (PASSABLE,))
     series = {
         "V_th": {
             "data": [r["v_th"] for r in rows],

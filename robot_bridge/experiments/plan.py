@@ -169,6 +169,7 @@ class PlanExperiment(Experiment):
     )
     order = 25
     tables = {"plan": PLAN_BASE_COLUMNS}
+    nwb = True
     #: The figures a sweep sums up.
     key_figures = (
         "max_abs_boundary_error",
@@ -285,12 +286,14 @@ class PlanExperiment(Experiment):
             "learn_wall_s": learn_wall,
         }
         figures = _figures(summary)
-        return Result(
-            summary,
-            figures,
-            {"trial_rows": rows, "model": model, "decisions": loop.decisions},
-            {"model.json": model.save},
-        )
+        n, dt_s = model.pb_params.n, model.pb_params.dt_ms / 1e3
+        data = {
+            "trial_rows": rows,
+            "model": model,
+            "decisions": loop.decisions,
+            "nwb": lambda: nwb_content(rows, loop.decisions, names, n, dt_s),
+        }
+        return Result(summary, figures, data, {"model.json": model.save})
 
     def headline(self, result: Result) -> str:
         """The boundaries learned against the true ones, and the decisions per test ball."""
@@ -371,6 +374,67 @@ class PlanExperiment(Experiment):
             "",
         ]
         return lines
+
+
+def nwb_content(rows: list[dict], decisions: list, names, n: int, dt_s: float):
+    """A plan run for :func:`cx_bodysize.io.write_nwb`: one trial per decision of the
+    learning phase, the spikes of PB layers 1 and 2 and of every output neuron (resolved to
+    the network's time step ``dt_s``, s), and each neuron's V_th after each trial."""
+    from cx_bodysize.io import NWBContent, decision_units
+    from robot_bridge.experiments.catch import NWB_TRIAL_COLUMNS
+
+    columns = {
+        c: NWB_TRIAL_COLUMNS[c]
+        for c in ("ball", "distance_m", "alpha", "beta", "k", "attempted", "success", "outcome")
+    }
+    columns.update(
+        neuron="the output neuron acted on (empty when none fired and none was explored)",
+        plan_steps="steps walked before the reach",
+        walked_m="distance walked before the reach, m",
+        explore="whether the reach tested a silent neuron (exploration)",
+        **{f"fired_{m}": f"whether output neuron {m} fired" for m in names},
+        **{f"v_th_{m}": f"V_th of {m} after the trial, mV" for m in names},
+    )
+    trials = [
+        {
+            "start_time": r["t_start_s"],
+            "stop_time": max(r["t_stop_s"], r["t_start_s"] + 1e-3),
+            "ball": int(r["ball"]),
+            **{c: float(r[c]) for c in ("distance_m", "alpha", "beta", "k", "walked_m")},
+            "attempted": bool(r["attempted"]),
+            "success": math.nan if r["success"] is None else float(bool(r["success"])),
+            "outcome": str(r["outcome"]),
+            "neuron": str(r["neuron"]),
+            "plan_steps": int(r["plan_steps"]),
+            "explore": bool(r["explore"]),
+            **{f"fired_{m}": bool(r[f"fired_{m}"]) for m in names},
+            **{f"v_th_{m}": float(r[f"v_th_{m}"]) for m in names},
+        }
+        for r in rows
+    ]
+    series = {
+        f"V_th_{m}": {
+            "data": [r[f"v_th_{m}"] for r in rows],
+            "timestamps": [r["t_stop_s"] for r in rows],
+            "unit": "mV",
+            "description": f"output neuron {m}'s threshold after each trial (Eq. 3)",
+        }
+        for m in names
+    }
+    subject = {
+        "subject_id": "darwin-op-sim",
+        "sex": "O",  # NWB's "other": a robot has none (the inspector requires the field)
+        "description": "a simulated Darwin-OP humanoid (robot_bridge, pymunk) controlled by "
+        "the cx_bodysize body-size model with several output neurons",
+    }
+    return NWBContent(
+        trials,
+        columns,
+        decision_units(decisions, n, names),
+        series,
+        subject,
+        spike_resolution_s=dt_s,
+    )
 
 
 def _figures(summary: dict) -> dict:
