@@ -189,16 +189,7 @@ class CatchEnv(_base()):
         """The side view as an RGB array (``render_mode="rgb_array"``), else None."""
         if self.render_mode != "rgb_array" or self._loop is None:
             return None
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
-        from robot_bridge import viz
-
-        fig = Figure(figsize=(4.5, 2.8), dpi=72)
-        FigureCanvasAgg(fig)
-        viz.draw(self._loop.scene, fig.add_subplot(), rays=True)
-        fig.canvas.draw()
-        return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        return _side_view(self._loop.scene)
 
 
 class CXAgent:
@@ -239,6 +230,20 @@ class CXAgent:
         if self._decision is None or not self.learn:
             return None
         return self.model.learn(self._decision, info["success"])
+
+
+def _side_view(scene) -> np.ndarray:
+    """The scene in side view (`robot_bridge.viz.draw`) as an RGB array."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from robot_bridge import viz
+
+    fig = Figure(figsize=(4.5, 2.8), dpi=72)
+    FigureCanvasAgg(fig)
+    viz.draw(scene, fig.add_subplot(), rays=True)
+    fig.canvas.draw()
+    return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
 
 
 def _check_seed(seed) -> None:
@@ -355,16 +360,7 @@ class GapEnv(_base()):
         """The side view as an RGB array (``render_mode="rgb_array"``), else None."""
         if self.render_mode != "rgb_array" or self._scene is None:
             return None
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
-        from robot_bridge import viz
-
-        fig = Figure(figsize=(4.5, 2.8), dpi=72)
-        FigureCanvasAgg(fig)
-        viz.draw(self._scene, fig.add_subplot(), rays=True)
-        fig.canvas.draw()
-        return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        return _side_view(self._scene)
 
 
 class GapCXAgent:

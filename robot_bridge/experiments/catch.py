@@ -30,7 +30,14 @@ from cx_bodysize.experiment import Experiment, Result, RunContext, register, run
 from cx_bodysize.geometry import parallax_ratio
 from cx_bodysize.model import BodySizeModel
 from cx_bodysize.validation import param
-from robot_bridge.experiments.common import PAPER, RobotConfig, new_model, paper_figures
+from robot_bridge.experiments.common import (
+    PAPER,
+    RobotConfig,
+    new_model,
+    paper_figures,
+    robot_subject,
+    v_th_series,
+)
 from robot_bridge.loop import TRIAL_COLUMNS, CatchLoop, network_angles
 from robot_bridge.scene import CatchScene
 
@@ -275,19 +282,14 @@ def nwb_content(rows: list[dict], decisions: list, n: int, dt_s: float):
         )
     units = decision_units(decisions, n, ("decision",))
     series = {
-        "V_th": {
-            "data": [r["v_th"] for r in rows],
-            "timestamps": [r["t_stop_s"] for r in rows],
-            "unit": "mV",
-            "description": "the decision neuron's threshold after each trial (Eq. 3)",
-        }
+        "V_th": v_th_series(
+            rows, "v_th", "the decision neuron's threshold after each trial (Eq. 3)"
+        )
     }
-    subject = {
-        "subject_id": "darwin-op-sim",
-        "sex": "O",  # NWB's "other": a robot has none (the inspector requires the field)
-        "description": "a simulated Darwin-OP humanoid (robot_bridge, "
-        "pymunk) controlled by the cx_bodysize body-size model",
-    }
+    subject = robot_subject(
+        "a simulated Darwin-OP humanoid (robot_bridge, pymunk) controlled by the cx_bodysize "
+        "body-size model"
+    )
     return NWBContent(trials, NWB_TRIAL_COLUMNS, units, series, subject, spike_resolution_s=dt_s)
 
 

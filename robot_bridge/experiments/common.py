@@ -16,7 +16,7 @@ from cx_bodysize.plasticity import PlasticityParams
 from cx_bodysize.validation import Validated, param
 from robot_bridge.loop import LoopParams
 
-__all__ = ["PAPER", "RobotConfig", "new_model", "paper_figures"]
+__all__ = ["PAPER", "RobotConfig", "new_model", "paper_figures", "robot_subject", "v_th_series"]
 
 #: The paper's figures for each body (Fig. 5b with the tool, Fig. 8b without; Section IV).
 PAPER = {
@@ -81,3 +81,23 @@ def new_model(
         engine=engine,
         network=network,
     )
+
+
+def robot_subject(description: str) -> dict:
+    """The NWB subject of a robot run (:class:`cx_bodysize.io.NWBContent`)."""
+    return {
+        "subject_id": "darwin-op-sim",
+        "sex": "O",  # NWB's "other": a robot has none (the inspector requires the field)
+        "description": description,
+    }
+
+
+def v_th_series(rows: list[dict], column: str, description: str) -> dict:
+    """An NWB time series of V_th (mV) from the trial rows' ``column``, stamped with each
+    row's ``t_stop_s`` (s)."""
+    return {
+        "data": [r[column] for r in rows],
+        "timestamps": [r["t_stop_s"] for r in rows],
+        "unit": "mV",
+        "description": description,
+    }

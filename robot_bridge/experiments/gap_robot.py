@@ -42,6 +42,7 @@ from cx_bodysize.geometry import parallax_ratio
 from cx_bodysize.model import MultiOutputModel
 from cx_bodysize.plasticity import Outcome, PlasticityParams, classify
 from cx_bodysize.validation import Validated, param
+from robot_bridge.experiments.common import robot_subject, v_th_series
 from robot_bridge.loop import network_angles
 from robot_bridge.stride import GapScene, MarkParams, StrideParams, true_stride_m
 
@@ -436,19 +437,14 @@ def nwb_content(rows: list[dict], decisions: list, n: int, dt_s: float):
     ]
     units = decision_units(decisions, n, (PASSABLE,))
     series = {
-        "V_th": {
-            "data": [r["v_th"] for r in rows],
-            "timestamps": [r["t_stop_s"] for r in rows],
-            "unit": "mV",
-            "description": "the passable neuron's threshold after each approach (Eq. 3)",
-        }
+        "V_th": v_th_series(
+            rows, "v_th", "the passable neuron's threshold after each approach (Eq. 3)"
+        )
     }
-    subject = {
-        "subject_id": "darwin-op-sim",
-        "sex": "O",  # NWB's "other": a robot has none (the inspector requires the field)
-        "description": "a simulated two-legged side-view Darwin-OP (robot_bridge.stride, "
-        "pymunk) controlled by the cx_bodysize body-size model",
-    }
+    subject = robot_subject(
+        "a simulated two-legged side-view Darwin-OP (robot_bridge.stride, pymunk) controlled "
+        "by the cx_bodysize body-size model"
+    )
     return NWBContent(trials, NWB_TRIAL_COLUMNS, units, series, subject, spike_resolution_s=dt_s)
 
 

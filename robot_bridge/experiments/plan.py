@@ -40,7 +40,7 @@ from robot_bridge.experiments.catch import (
     ball_sequence,
     reach_of_boundary,
 )
-from robot_bridge.experiments.common import new_model
+from robot_bridge.experiments.common import new_model, robot_subject, v_th_series
 from robot_bridge.loop import PLAN_BASE_COLUMNS, CatchLoop, PlanLoop, plan_columns
 from robot_bridge.scene import CatchScene
 
@@ -413,20 +413,15 @@ def nwb_content(rows: list[dict], decisions: list, names, n: int, dt_s: float):
         for r in rows
     ]
     series = {
-        f"V_th_{m}": {
-            "data": [r[f"v_th_{m}"] for r in rows],
-            "timestamps": [r["t_stop_s"] for r in rows],
-            "unit": "mV",
-            "description": f"output neuron {m}'s threshold after each trial (Eq. 3)",
-        }
+        f"V_th_{m}": v_th_series(
+            rows, f"v_th_{m}", f"output neuron {m}'s threshold after each trial (Eq. 3)"
+        )
         for m in names
     }
-    subject = {
-        "subject_id": "darwin-op-sim",
-        "sex": "O",  # NWB's "other": a robot has none (the inspector requires the field)
-        "description": "a simulated Darwin-OP humanoid (robot_bridge, pymunk) controlled by "
-        "the cx_bodysize body-size model with several output neurons",
-    }
+    subject = robot_subject(
+        "a simulated Darwin-OP humanoid (robot_bridge, pymunk) controlled by the cx_bodysize "
+        "body-size model with several output neurons"
+    )
     return NWBContent(
         trials,
         columns,
