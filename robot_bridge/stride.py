@@ -11,15 +11,19 @@ The body. The catch model lumps both legs into one (in the side view they coinci
 stride the legs must part, so `StridingDarwinOP` splits the lumped leg into a stance leg and
 a swing leg, each with one side's masses and one side's servos: the swing leg is a
 ``swing_thigh -> swing_shank -> swing_foot`` chain hanging from the torso at the hip. Both
-legs follow the same posture (`set_targets`), so standing and crouching are those of the
-catch robot; only `stride` moves the swing leg alone.
+legs follow the same posture (`set_targets`), so standing is the catch robot's; only
+`stride` moves the swing leg alone. The gap's crouch (`GAP_CROUCH`) keeps the torso
+upright, so that the camera moves down and a little back and no mark ahead lies on the
+line of its displacement (where parallax vanishes).
 
 The stride (`stride`) starts from the crouch and is a motor program of the swing leg by
 inverse kinematics of its two links, with the foot kept flat: lift the foot
 (`StrideParams.lift_m`), carry it forward to the farthest point the leg reaches at floor
-level from the crouch's hip height, and lower it to `StrideParams.press_m` below floor
-level. Over the far floor the foot meets the floor and stays there; over the gap nothing
-stops it. The physics alone decides which happens, and the robot tells it from
+level from the crouch's hip height, lower it to `StrideParams.press_m` below floor
+level, and test the load: the swing servos keep `StrideParams.load_torque_fraction` of
+their torque, so that the leg rests its weight on whatever is under the foot. Over the far
+floor the foot stays there; over the gap, or with too little of the sole on the edge, it
+drops. The physics alone decides which happens, and the robot tells it from
 proprioception: the swing foot's sole ended within `StrideParams.landed_m` of the floor's
 height, flat, and the stance robot stayed upright. A foot in the gap ends the trial (the
 robot is put back; nothing raises).
