@@ -895,8 +895,15 @@ def _kind(value) -> str:
 def outputs_page(results_dir: Path) -> str:
     """docs/outputs.md: what each experiment writes, from the code's table declarations
     (``Experiment.tables``) and the files and summary keys of the reproduce run."""
+    import importlib.metadata
+
     sys.path.insert(0, str(ROOT))
-    from cx_bodysize.experiment import experiments
+    from cx_bodysize.experiment import _BUILTIN, ENTRY_POINT_GROUP, experiments
+
+    # The installed experiments only: a test may have registered one of its own meanwhile.
+    installed = set(_BUILTIN) | {
+        ep.name for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
+    }
 
     lines = [
         HEADER,
@@ -913,9 +920,13 @@ def outputs_page(results_dir: Path) -> str:
         "and `summary.json`, written last and atomically.",
         "",
     ]
-    for exp in experiments():
+    for exp in (e for e in experiments() if e.name in installed):
         runs = exp.reproduce_runs()
         folder = Path(results_dir) / runs[0][0]
+        if not folder.is_dir():
+            raise MissingResults(
+                f"{folder} is missing: run `cx-bodysize reproduce --out {results_dir}` first"
+            )
         lines += [f"## `{exp.name}`", "", f"{exp.title[0].upper()}{exp.title[1:]}.", ""]
         names = ", ".join(f"`results/{name}/`" for name, _ in runs)
         files = sorted(p.name for p in folder.iterdir() if p.is_file())
