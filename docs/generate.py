@@ -897,7 +897,8 @@ def outputs_page(results_dir: Path) -> str:
     (``Experiment.tables``) and the files and summary keys of the reproduce run."""
     import importlib.metadata
 
-    sys.path.insert(0, str(ROOT))
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
     from cx_bodysize.experiment import _BUILTIN, ENTRY_POINT_GROUP, experiments
 
     # The installed experiments only: a test may have registered one of its own meanwhile.
@@ -934,20 +935,18 @@ def outputs_page(results_dir: Path) -> str:
             f"Reproduce runs: {names}. Files: " + ", ".join(f"`{f}`" for f in files) + ".",
             "",
         ]
-        for table, columns in exp.tables.items():
+        for csv_name, columns in exp.tables.items():
             lines += [
-                f"`{table}.csv`, one row per record:",
+                f"`{csv_name}.csv`, one row per record:",
                 "",
-                *globals()["table"](
-                    ["column", "unit"], [[f"`{c}`", unit_of(c) or "-"] for c in columns]
-                ),
+                *table(["column", "unit"], [[f"`{c}`", unit_of(c) or "-"] for c in columns]),
                 "",
             ]
         summary = json.loads((folder / "summary.json").read_text())
         lines += [
             "`summary.json`:",
             "",
-            *globals()["table"](
+            *table(
                 ["key", "kind", "unit"],
                 [[f"`{k}`", _kind(v), unit_of(k) or "-"] for k, v in summary.items()],
             ),

@@ -280,6 +280,18 @@ class CatchLoop:
             self.scene.approach(self._give_up_steps())
         return success
 
+    def _row_start(self, obs) -> dict:
+        """The columns every trial row starts with, from the trial's observation."""
+        return {
+            "trial": self.trial,
+            "ball": self.ball,
+            "distance_m": obs.distance_m,  # ground truth, for the record only
+            "alpha": obs.alpha,
+            "beta": obs.beta,
+            "E_m": obs.E_m,
+            "t_start_s": obs.t_start_s,
+        }
+
     def step(self) -> dict:
         """Run one trial; return its row (see ``TRIAL_COLUMNS``).
 
@@ -289,15 +301,7 @@ class CatchLoop:
             If the ball cannot be seen any more (it was lost), so no trial is possible.
         """
         obs = self.observe()
-        row = {
-            "trial": self.trial,
-            "ball": self.ball,
-            "distance_m": obs.distance_m,  # ground truth, for the record only
-            "alpha": obs.alpha,
-            "beta": obs.beta,
-            "E_m": obs.E_m,
-            "t_start_s": obs.t_start_s,
-        }
+        row = self._row_start(obs)
         if obs.angles is None:
             # No usable parallax (e.g. noise made beta <= alpha): treat as too far.
             row.update(
@@ -439,13 +443,7 @@ class PlanLoop(CatchLoop):
         obs = self.observe()
         names = self.model.names
         row = {
-            "trial": self.trial,
-            "ball": self.ball,
-            "distance_m": obs.distance_m,  # ground truth, for the record only
-            "alpha": obs.alpha,
-            "beta": obs.beta,
-            "E_m": obs.E_m,
-            "t_start_s": obs.t_start_s,
+            **self._row_start(obs),
             "neuron": "",
             "plan_steps": 0,
             "walked_m": 0.0,

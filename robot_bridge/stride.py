@@ -118,13 +118,10 @@ class MarkParams(Validated):
     height_m : float, m, >= 0
         Height of the disc's centre above the floor; 0 for the radius (a disc resting on
         the floor).
-    depth_m : float, m, > 0
-        Depth of the gap below the floor (a foot in the gap ends the trial long before).
     """
 
     radius_m: float = param(0.035, gt=0)  # m
     height_m: float = param(0.0, ge=0)  # m
-    depth_m: float = param(0.5, gt=0)  # m
 
 
 class GapWorld:
@@ -217,8 +214,6 @@ class StridingDarwinOP(DarwinOP):
     half. `set_targets` moves both legs alike, so a posture means what it means for
     `DarwinOP`; `set_swing_targets` moves the swing leg alone.
     """
-
-    SWING_BODIES = ("swing_thigh", "swing_shank", "swing_foot")
 
     def __init__(self, space, params=None, posture=STAND, ankle_x_m: float = 0.0) -> None:
         self._swing_free = False
@@ -313,12 +308,6 @@ class StridingDarwinOP(DarwinOP):
         return float(
             min(foot.local_to_world((x, -p.ankle_height_m)).y for x in (heel, p.ankle_to_toe_m))
         )
-
-    def swing_heel_x(self) -> float:
-        """Horizontal position of the swing foot's heel, m."""
-        p = self.params
-        foot = self.bodies["swing_foot"]
-        return float(foot.local_to_world((p.ankle_to_toe_m - p.foot_length_m, -p.ankle_height_m)).x)
 
     def swing_toe_x(self) -> float:
         """Horizontal position of the swing foot's toes, m."""
