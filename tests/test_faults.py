@@ -81,7 +81,8 @@ def test_a_damaged_build_is_rebuilt_and_gives_the_right_answers(cache, reference
     compiled.CompiledRunner._loaded.clear()
     assert np.array_equal(again.run_batch(ALPHAS, BETAS).winner, reference), damage
     assert compiled.builds_made() == before + 1
-    # The network built before the damage heals too (it checks its files on every run).
+    # The network built before the damage still gives the right answers: its loaded server
+    # read the files before the damage (a one-off run checks them and heals).
     assert np.array_equal(net.run_batch(ALPHAS, BETAS).winner, reference)
 
 

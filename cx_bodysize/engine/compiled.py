@@ -16,9 +16,12 @@ Build
     lock: two processes asking for the same build at once build it once, and a reader
     never sees half a build. The child dies with its parent.
 Run
-    One run is one call of the binary, with the run's inputs given as Brian2 ``run_args``:
+    One run is one run of the binary, with the run's inputs given as Brian2 ``run_args``:
     files in a private temporary folder (``/dev/shm`` when it has room), whose results (the
-    spike monitors) are read back and deleted.
+    spike monitors) are read back and deleted. Builds of up to
+    :data:`~cx_bodysize.engine.serve.SERVE_MAX_BATCH` estimates stay loaded: the binary
+    runs as a fork server (:mod:`cx_bodysize.engine.serve`), so a run no longer pays the
+    binary's start; where that is not possible, each run starts the binary.
 The cache heals
     A build is used only if its manifest, binary and static arrays are all there with the
     sizes recorded at build time. A run whose binary says anything (Brian2's binaries report
@@ -64,6 +67,13 @@ from typing import Any
 import numpy as np
 
 from cx_bodysize.engine.network import source_digest
+from cx_bodysize.engine.serve import (
+    OUTPUT_FILE,
+    SERVE_MAX_BATCH,
+    ServerPool,
+    patch_main,
+    serving_enabled,
+)
 
 __all__ = [
     "FLOAT",
@@ -393,6 +403,27 @@ class CompiledRunner:
         self.key, self.builder, self.spec = key, builder, spec
         self.path, self.manifest = Path(path), manifest
         self.batch = int(spec.get("batch", 1))
+        self._pool: ServerPool | None = None
+
+    def _server_pool(self) -> ServerPool | None:
+        """The fork servers of this build (:mod:`cx_bodysize.engine.serve`), if it serves."""
+        if not self.manifest.get("serves") or self.batch > SERVE_MAX_BATCH:
+            return None
+        binary = self.path / self.manifest["binary"]
+        if self._pool is None or self._pool.binary != binary:
+            if self._pool is not None:
+                self._pool.close()
+            # No parent-death signal: it fires when the *thread* that started the server
+            # ends (a batch's pool thread); a server ends at the end of its input instead,
+            # which closes when this process ends, however it ends.
+            self._pool = ServerPool(binary, self.path)
+        return self._pool
+
+    @property
+    def serving(self) -> bool:
+        """Whether runs go to a loaded server (False: one start of the binary a run)."""
+        pool = self._server_pool()
+        return pool is not None and pool.failed is None and serving_enabled()
 
     def __repr__(self) -> str:
         return f"CompiledRunner({self.builder!r}, batch={self.batch}, path={str(self.path)!r})"
@@ -462,9 +493,13 @@ class CompiledRunner:
         raise AssertionError("unreachable")  # pragma: no cover
 
     def _run_once(self, values: dict) -> dict:
-        problem = _problem(self.path, self.manifest)
-        if problem is not None:
-            raise _BrokenBuild(problem)
+        pool = self._server_pool()
+        # A loaded server read its files when it started; a new server or a one-off run
+        # reads them now, so check them first.
+        if pool is None or not pool.has_idle():
+            problem = _problem(self.path, self.manifest)
+            if problem is not None:
+                raise _BrokenBuild(problem)
         _clean_stale_run_folders()
         inputs = self.manifest["inputs"]
         arrays = {}
@@ -492,6 +527,14 @@ class CompiledRunner:
                         f"{v.nbytes} bytes written (is the folder full?)"
                     )
                 args.append(f"{spec['arg']}={fname}")
+            code = pool.run(tmp + os.sep, args) if pool is not None else None
+            if code is not None:
+                said = ""
+                with contextlib.suppress(OSError):
+                    said = Path(tmp, OUTPUT_FILE).read_text(errors="replace").strip()
+                if code != 0 or said:
+                    raise _BrokenBuild(f"exit code {code}: {said[-1500:]}")
+                return self._results(tmp)
             try:
                 proc = subprocess.run(
                     [
@@ -736,6 +779,7 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
         inputs[_STOP_INPUT] = {"arg": "engine_stopper.stop_enabled", "size": 1, "dtype": "float64"}
     built.network.run(built.duration, namespace={})  # names come from the groups' own namespaces
     b2.device.build(directory=directory, compile=False, run=False, with_output=False)
+    serves = patch_main(Path(directory) / "main.cpp")
     monitors = built.monitors
     keep = [
         b2.device.get_array_name(m.variables[v], access_data=False)
@@ -763,6 +807,7 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
         "inputs": inputs,
         "outputs": outputs,
         "writes_only_monitors": patched,
+        "serves": serves,
         "files": _files_of(Path(directory)),
         "built_at": time.time(),
     }

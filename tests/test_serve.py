@@ -1,0 +1,183 @@
+"""The compiled network kept loaded (cx_bodysize.engine.serve): the same spikes as a one-off
+run of the binary, and the one-off run whenever serving is not possible.
+
+A small PB network with its decision neuron (N = 8) is built into a private cache.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cx_bodysize.engine import compiled, select, serve
+from cx_bodysize.output import DecisionNeuron
+from cx_bodysize.pb import ParallaxNetwork, ParallaxParams
+
+pytestmark = pytest.mark.skipif(not select.compiler_available(), reason="no C++ compiler or make")
+
+SMALL = ParallaxParams(n=8, gain_step=0.5)
+GRID = [
+    (math.radians(a), math.radians(b)) for a in (25, 40, 60, 80) for b in (a + 2, a + 9, a + 30)
+]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    mp = pytest.MonkeyPatch()
+    mp.setenv("CX_BODYSIZE_CACHE_DIR", str(tmp_path_factory.mktemp("serve_cache")))
+    mp.setattr(compiled.CompiledRunner, "_loaded", {})
+    yield compiled.cache_dir()
+    for runner in compiled.CompiledRunner._loaded.values():
+        if runner._pool is not None:
+            runner._pool.close()
+    mp.undo()
+
+
+def _net(stop_early=True):
+    return ParallaxNetwork(
+        SMALL, engine="standalone", readout=DecisionNeuron(), stop_early=stop_early
+    )
+
+
+def _spikes(est):
+    return [
+        np.asarray(x)
+        for x in (
+            *est.layer1_spikes,
+            *est.layer2_spikes,
+            est.winner if est.winner is not None else -1,
+        )
+    ]
+
+
+def _same(a, b):
+    return len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+def _runs(net, monkeypatch, serving: bool, v_th=0.0):
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "1" if serving else "0")
+    out = []
+    for a, b in GRID:
+        est = net.estimate(a, b, v_th=v_th)
+        out.append(_spikes(est) + [est.readout])
+    return out
+
+
+@pytest.mark.parametrize("stop_early", [True, False])
+def test_served_runs_give_the_spikes_of_one_off_runs(cache, monkeypatch, stop_early):
+    net = _net(stop_early)
+    for v_th in (0.0, 2.0):
+        served = _runs(net, monkeypatch, True, v_th)
+        runner = net._network(1)
+        assert runner.manifest["serves"] is True
+        assert runner._pool is not None and runner._pool.started >= 1
+        assert runner._pool.failed is None
+        one_off = _runs(net, monkeypatch, False, v_th)
+        for s, o in zip(served, one_off, strict=True):
+            assert _same(s[:-1], o[:-1])
+            assert s[-1].keys() == o[-1].keys()
+            for key in s[-1]:
+                x, y = np.asarray(s[-1][key]), np.asarray(o[-1][key])
+                if x.dtype == object:
+                    assert all(np.array_equal(p, q) for p, q in zip(x, y, strict=True)), key
+                else:
+                    assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), key
+
+
+def test_served_batches_give_the_winners_of_one_off_batches(cache, monkeypatch):
+    net = _net()
+    a, b = np.array(GRID * 4).T  # 48 estimates: three chunks of 16, two at a time on threads
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "1")
+    served = net.run_batch(a, b, v_th=1.0)
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "0")
+    one_off = net.run_batch(a, b, v_th=1.0)
+    assert np.array_equal(served.winner, one_off.winner)
+    assert np.array_equal(served.readout["fired"], one_off.readout["fired"])
+    pool = net._network(16)._pool
+    assert pool.started >= 1
+    # The servers outlive the threads that started them: the next batch is served too.
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "1")
+    again = net.run_batch(a, b, v_th=1.0)
+    assert np.array_equal(again.winner, one_off.winner)
+    assert pool.failed is None
+
+
+def test_a_dead_server_falls_back_to_one_off_runs(cache, monkeypatch):
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "1")
+    net = _net()
+    a, b = GRID[5]
+    first = _spikes(net.estimate(a, b, v_th=0.0))
+    runner = net._network(1)
+    pool = runner._pool
+    assert runner.serving
+    for server in pool._idle:
+        server.proc.kill()
+        server.proc.wait()
+    again = _spikes(net.estimate(a, b, v_th=0.0))
+    assert _same(first, again)
+    assert pool.failed is not None and not runner.serving
+    assert _same(first, _spikes(net.estimate(a, b, v_th=0.0)))  # and it stays one-off
+    runner._pool = None  # a new pool for the other tests
+
+
+def test_serving_off_starts_no_server(cache, monkeypatch):
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "0")
+    net = _net()
+    runner = net._network(1)
+    runner._pool = None
+    net.estimate(*GRID[0])
+    assert runner._pool is None or runner._pool.started == 0
+    assert not runner.serving
+
+
+def test_a_build_without_the_serving_mode_runs_once_a_run(cache, monkeypatch):
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "1")
+    net = _net()
+    runner = net._network(1)
+    reference = _spikes(net.estimate(*GRID[3]))
+    monkeypatch.setitem(runner.manifest, "serves", False)
+    old, runner._pool = runner._pool, None
+    assert _same(reference, _spikes(net.estimate(*GRID[3])))
+    assert runner._pool is None
+    runner._pool = old
+
+
+def test_a_run_that_reports_an_error_is_a_failure_not_a_result(cache, monkeypatch, tmp_path):
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "1")
+    net = _net()
+    net.estimate(*GRID[0])
+    runner = net._network(1)
+    name = next(iter(runner.manifest["inputs"].values()))["arg"]
+    code = runner._pool.run(str(tmp_path) + "/", [f"{name}={tmp_path / 'missing.dat'}"])
+    said = (tmp_path / serve.OUTPUT_FILE).read_text()
+    assert code != 0 or said.strip(), "a missing input file went unreported"
+    assert runner._pool.failed is None  # the server itself is fine
+
+
+def test_an_interrupted_request_drops_its_server(cache, monkeypatch):
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "1")
+    net = _net()
+    net.estimate(*GRID[0])
+    pool = net._network(1)._pool
+    (server,) = pool._idle
+
+    def interrupted(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(server, "request", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        net.estimate(*GRID[1])
+    assert server not in pool._idle and server.proc.poll() is not None
+    monkeypatch.undo()
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "1")
+    net.estimate(*GRID[1])  # a new server
+    assert pool.started == 2 and pool.failed is None
+
+
+def test_patch_main_refuses_an_unexpected_main(tmp_path):
+    main = tmp_path / "main.cpp"
+    main.write_text("int main(int argc, char **argv) { return 0; }\n")
+    assert serve.patch_main(main) is False
+    assert main.read_text() == "int main(int argc, char **argv) { return 0; }\n"
