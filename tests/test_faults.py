@@ -48,6 +48,9 @@ def _build(cache_root):
     net = ParallaxNetwork(SMALL, engine="standalone")
     winners = net.run_batch(ALPHAS, BETAS).winner
     (build,) = compiled._builds(cache_root)
+    # The damage below is done to a build on disk that no process has loaded (a loaded
+    # server holds its binary open, and Linux refuses to write a running binary).
+    compiled.CompiledRunner.close_all()
     return net, winners, build
 
 
@@ -81,8 +84,8 @@ def test_a_damaged_build_is_rebuilt_and_gives_the_right_answers(cache, reference
     compiled.CompiledRunner._loaded.clear()
     assert np.array_equal(again.run_batch(ALPHAS, BETAS).winner, reference), damage
     assert compiled.builds_made() == before + 1
-    # The network built before the damage still gives the right answers: its loaded server
-    # read the files before the damage (a one-off run checks them and heals).
+    # The network built before the damage heals too (a run that starts a server or the
+    # binary checks the files first).
     assert np.array_equal(net.run_batch(ALPHAS, BETAS).winner, reference)
 
 

@@ -29,9 +29,7 @@ def cache(tmp_path_factory):
     mp.setenv("CX_BODYSIZE_CACHE_DIR", str(tmp_path_factory.mktemp("serve_cache")))
     mp.setattr(compiled.CompiledRunner, "_loaded", {})
     yield compiled.cache_dir()
-    for runner in compiled.CompiledRunner._loaded.values():
-        if runner._pool is not None:
-            runner._pool.close()
+    compiled.CompiledRunner.close_all()
     mp.undo()
 
 

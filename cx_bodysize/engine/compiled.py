@@ -419,6 +419,18 @@ class CompiledRunner:
             self._pool = ServerPool(binary, self.path)
         return self._pool
 
+    def close(self) -> None:
+        """End this build's idle servers (they hold its binary open); the next run restarts one."""
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None
+
+    @classmethod
+    def close_all(cls) -> None:
+        """:meth:`close` every loaded build."""
+        for runner in cls._loaded.values():
+            runner.close()
+
     @property
     def serving(self) -> bool:
         """Whether runs go to a loaded server (False: one start of the binary a run)."""
