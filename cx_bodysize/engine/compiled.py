@@ -66,6 +66,7 @@ from typing import Any
 
 import numpy as np
 
+from cx_bodysize.engine.buildtime import drop_precompiled_header, precompiled_header
 from cx_bodysize.engine.network import source_digest
 from cx_bodysize.engine.serve import (
     OUTPUT_FILE,
@@ -799,7 +800,9 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
         for v in ("i", "t")
     ]
     patched = _write_only(Path(directory) / "objects.cpp", keep)
+    pch = precompiled_header(Path(directory))
     b2.device.compile_source(directory, "gcc", debug=False, clean=False)
+    drop_precompiled_header(Path(directory))
     outputs = {
         key: {
             v: {
@@ -820,6 +823,7 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
         "outputs": outputs,
         "writes_only_monitors": patched,
         "serves": serves,
+        "precompiled_header": pch,
         "files": _files_of(Path(directory)),
         "built_at": time.time(),
     }
