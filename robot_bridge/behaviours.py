@@ -13,6 +13,7 @@ pushed by them, and one that is not is never touched.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 from typing import Protocol
@@ -24,6 +25,8 @@ from robot_bridge.camera import Detection
 from robot_bridge.darwin import DarwinOP, RobotFellError
 from robot_bridge.kinematics import (
     CROUCH,
+    JOINT_LIMITS_RAD,
+    JOINTS,
     REACH_READY,
     REACH_UP,
     STAND,
@@ -41,6 +44,7 @@ __all__ = [
     "approach",
     "crouch",
     "look",
+    "motor_program",
     "move_to",
     "reach",
     "stand",
@@ -154,6 +158,38 @@ def _check_upright(scene: Body, program: str) -> None:
         )
 
 
+@contextlib.contextmanager
+def motor_program(scene: Body):
+    """A motor program that sets the servo targets for each physics step in turn.
+
+    Yields ``step``: set the targets of the next step (``robot.set_targets`` or any other
+    setter), then call ``step()``. Where the scene can (`CatchScene.step_targets`), the
+    steps run together at the end, compiled: the same state as stepping after each
+    setting, because a program's targets never depend on what its steps do. Elsewhere each
+    ``step()`` is ``scene.step(1)``.
+    """
+    step_targets = getattr(scene, "step_targets", None)
+    if step_targets is None:
+        yield lambda: scene.step(1)
+        return
+    servos = list(scene.robot.servos.values())
+    rows: list[list[float]] = []
+    yield lambda: rows.append([servo.target for servo in servos])
+    if rows:
+        step_targets(rows)
+
+
+def _plain_targets(scene: Body) -> bool:
+    """Whether the scene steps targets compiled and its robot's servos are `DarwinOP`'s
+    own, set by `DarwinOP.set_targets` (in the order of `JOINTS`)."""
+    robot = scene.robot
+    return (
+        hasattr(scene, "step_targets")
+        and type(robot).set_targets is DarwinOP.set_targets
+        and tuple(robot.servos) == JOINTS
+    )
+
+
 def _steps(scene: Body, duration_s: float) -> int:
     return max(1, int(round(duration_s / scene.dt_s)))
 
@@ -166,10 +202,24 @@ def move_to(scene: Body, posture: Posture, duration_s: float, settle_s: float = 
     """
     start = scene.robot.targets
     n = _steps(scene, duration_s)
-    for i in range(1, n + 1):
-        s = i / n
-        scene.robot.set_targets(start.lerp(posture, s * s * (3.0 - 2.0 * s)))
-        scene.step(1)
+    if _plain_targets(scene):
+        # The same targets as the loop below, for all steps at once (the robot's own
+        # `set_targets`: ``min(hi, max(lo, value))`` of each joint's smoothstep lerp).
+        s = np.arange(1, n + 1) / n
+        s = (s * s * (3.0 - 2.0 * s))[:, None]
+        a, b = np.array(start, dtype=float), np.array(posture, dtype=float)
+        value = a + (b - a) * s
+        lo, hi = (np.array([JOINT_LIMITS_RAD[j][k] for j in JOINTS]) for k in (0, 1))
+        value = np.where(value > lo, value, lo)
+        scene.step_targets(np.where(value < hi, value, hi))
+        if settle_s > 0:
+            scene.step(_steps(scene, settle_s))
+        return
+    with motor_program(scene) as step:
+        for i in range(1, n + 1):
+            s = i / n
+            scene.robot.set_targets(start.lerp(posture, s * s * (3.0 - 2.0 * s)))
+            step()
     if settle_s > 0:
         scene.step(_steps(scene, settle_s))
 
@@ -348,12 +398,13 @@ def _tip_path(
     robot = scene.robot
     p = robot.params
     n = _steps(scene, duration_s)
-    for i in range(1, n + 1):
-        s = i / n
-        s = s * s * (3.0 - 2.0 * s)
-        body = body_from.lerp(body_to, s)
-        fk = forward_kinematics(p, body, ankle_x)
-        tx, ty = tip_from + (tip_to - tip_from) * s
-        shoulder, elbow = arm_ik(p, tuple(fk["upper_arm"][0]), fk["torso"][1], (tx, ty))
-        robot.set_targets(body._replace(shoulder=shoulder, elbow=elbow))
-        scene.step(1)
+    with motor_program(scene) as step:
+        for i in range(1, n + 1):
+            s = i / n
+            s = s * s * (3.0 - 2.0 * s)
+            body = body_from.lerp(body_to, s)
+            fk = forward_kinematics(p, body, ankle_x)
+            tx, ty = tip_from + (tip_to - tip_from) * s
+            shoulder, elbow = arm_ik(p, tuple(fk["upper_arm"][0]), fk["torso"][1], (tx, ty))
+            robot.set_targets(body._replace(shoulder=shoulder, elbow=elbow))
+            step()

@@ -22,6 +22,7 @@ from robot_bridge.behaviours import BehaviourParams
 from robot_bridge.camera import CameraParams, Detection, PinholeCamera
 from robot_bridge.darwin import DarwinOP, RobotFellError
 from robot_bridge.kinematics import STAND, DarwinOPParams
+from robot_bridge.stepper import Stepper
 from robot_bridge.world import BallParams, World
 
 __all__ = ["CatchScene", "ParallaxAcquisition", "RobotFellError", "bench_attempt_catch"]
@@ -140,6 +141,7 @@ class CatchScene:
         self.time_s = 0.0
         self.last_acquisition: ParallaxAcquisition | None = None
         self._observers: list[tuple[int, object]] = []
+        self._stepper: Stepper | None = None
         self._steps_taken = 0
         self.reset()
 
@@ -207,6 +209,8 @@ class CatchScene:
         Observers (:meth:`observe`) are called after the steps they asked for.
         """
         n = int(n)
+        if not self._observers and n > 0 and self._compiled_step(n, None):
+            return
         if not self._observers:
             for _ in range(n):
                 self.robot.update_servos()
@@ -224,6 +228,45 @@ class CatchScene:
             for every, fn in self._observers:
                 if self._steps_taken % every == 0:
                     fn(self)
+
+    def step_targets(self, targets) -> None:
+        """One physics step per row of ``targets`` (shape (steps, servos), rad, in the order
+        of ``robot.servos``): the servo targets of each step, as a motor program sets them
+        step by step, then kept. The same state as setting them and calling ``step(1)``."""
+        targets = np.asarray(targets, dtype=float)
+        if targets.ndim != 2 or targets.shape[1] != len(self.robot.servos):
+            raise ValueError(
+                f"targets must have shape (steps, {len(self.robot.servos)}), got {targets.shape}"
+            )
+        if not self._observers and len(targets) and self._compiled_step(len(targets), targets):
+            return
+        servos = list(self.robot.servos.values())
+        for row in targets:
+            for servo, value in zip(servos, row, strict=True):
+                servo.target = float(value)
+            self.step(1)
+
+    def _compiled_step(self, n: int, targets) -> bool:
+        """``n`` steps in C (`robot_bridge.stepper`); False if this scene cannot have them."""
+        stepper = self._stepper
+        servos = list(self.robot.servos.values())
+        if stepper is None or stepper.space is not self.space or stepper.servos != servos:
+            rolling = getattr(self.world, "rolling", None)
+            if rolling is None:
+                return False
+            ball = rolling(self.dt_s)
+            stepper = self._stepper = Stepper(
+                self.space, servos, *(ball if ball is not None else (None, 0.0, 1.0))
+            )
+        if not stepper.step(self.dt_s, n, targets):
+            return False
+        if targets is None:
+            self.time_s += n * self.dt_s  # as `step` adds it
+        else:
+            for _ in range(n):  # as `step(1)` n times adds it
+                self.time_s += self.dt_s
+        self._steps_taken += n
+        return True
 
     def observe(self, fn, every_s: float | None = None):
         """Call ``fn(scene)`` after every physics step, or every ``every_s`` (s) of simulated

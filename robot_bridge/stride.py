@@ -46,7 +46,7 @@ import pymunk
 
 from cx_bodysize.validation import Validated, check_number, param
 from robot_bridge import behaviours
-from robot_bridge.behaviours import _check_upright, _steps
+from robot_bridge.behaviours import _check_upright, _steps, motor_program
 from robot_bridge.darwin import DarwinOP, RobotFellError, _Servo, add_limb
 from robot_bridge.kinematics import JOINT_LIMITS_RAD, STAND, Posture, body_specs, forward_kinematics
 from robot_bridge.scene import CatchScene
@@ -204,6 +204,10 @@ class GapWorld:
     def damp_ball(self, dt_s: float) -> None:
         """The mark does not move: nothing to damp over the step ``dt_s`` (s)."""
 
+    def rolling(self, dt_s: float) -> None:
+        """Nothing rolls (for the compiled stepper, `robot_bridge.stepper`)."""
+        return None
+
 
 class StridingDarwinOP(DarwinOP):
     """The side-view Darwin-OP with its legs parted: a stance leg and a swing leg.
@@ -355,14 +359,15 @@ def _swing_to(scene, start, end, duration_s: float) -> None:
     p = robot.params
     torso = float(robot.bodies["torso"].angle)
     n = _steps(scene, duration_s)
-    for i in range(1, n + 1):
-        s = i / n
-        s = s * s * (3.0 - 2.0 * s)
-        dx = start[0] + (end[0] - start[0]) * s
-        dy = start[1] + (end[1] - start[1]) * s
-        th1, th2 = _leg_ik(p.thigh_length_m, p.shank_length_m, dx, dy)
-        robot.set_swing_targets(th1 - torso, th2 - th1, -th2)
-        scene.step(1)
+    with motor_program(scene) as step:
+        for i in range(1, n + 1):
+            s = i / n
+            s = s * s * (3.0 - 2.0 * s)
+            dx = start[0] + (end[0] - start[0]) * s
+            dy = start[1] + (end[1] - start[1]) * s
+            th1, th2 = _leg_ik(p.thigh_length_m, p.shank_length_m, dx, dy)
+            robot.set_swing_targets(th1 - torso, th2 - th1, -th2)
+            step()
 
 
 def stride(scene: GapScene) -> bool:

@@ -105,6 +105,16 @@ class World:
         """Ball centre, shape (2,), m."""
         return np.array(self.ball.position, dtype=float)
 
+    def rolling(self, dt_s: float) -> tuple[pymunk.Body, float, float]:
+        """What `damp_ball` does over a step of ``dt_s`` (s), for the compiled stepper
+        (`robot_bridge.stepper`): the ball, the height (m) below which it rests on the
+        ground, and the factor on its velocity and spin."""
+        return (
+            self.ball,
+            self.params.radius_m + 2e-3,
+            math.exp(-self.params.rolling_decay_per_s * dt_s),
+        )
+
     def damp_ball(self, dt_s: float) -> None:
         """Rolling resistance: decay the ball's speed while it rests on the ground."""
         ball = self.ball

@@ -1,0 +1,241 @@
+"""The robot's physics steps in C: the servo loop and the ball's rolling, between pymunk steps.
+
+A catch experiment takes some 250,000 physics steps of 2 ms. pymunk's step itself is a call
+into Chipmunk; what made the closed loop slow was the Python around it: six servos' position
+loops (`darwin._Servo.update`), pymunk's own bookkeeping and the ball's rolling resistance
+(`world.World.damp_ball`), about 25 us a step. :class:`Stepper` runs the same arithmetic in
+a small C function that calls Chipmunk's functions through the pointers pymunk holds:
+
+- each servo: ``speed = gain * (target - (angle_child - angle_parent))``, limited to
+  ``[-max_speed, max_speed]``, the motor's rate set to ``-speed`` (as `_Servo.update`);
+- ``cpSpaceStep(space, dt)`` (as ``pymunk.Space.step`` without callbacks, which nothing
+  here registers);
+- the ball, while it rests on the ground and moves: its velocity and spin times
+  ``exp(-rolling_decay * dt)`` (as `World.damp_ball`; the factor is computed in Python).
+
+The operations are those of the Python code, in the same order, in double precision with
+no fused multiply-adds, so a scene steps to the same state bit for bit
+(``tests/test_stepper.py`` compares whole catch trials). The C source is compiled once per
+machine into the cache (``$CX_BODYSIZE_CACHE_DIR``, next to the compiled networks). Where
+it cannot be (no C compiler), or a scene has observers, a world of its own or a space with
+pending callbacks, the scene steps in Python as before. ``CX_BODYSIZE_FAST_STEP=0`` turns
+the compiled steps off.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pymunk
+from pymunk._chipmunk import ffi, lib
+
+__all__ = ["Stepper", "fast_step_enabled", "library"]
+
+_log = logging.getLogger(__name__)
+
+_SOURCE = r"""
+typedef struct { double x, y; } cx_vect;
+typedef struct {
+    double (*body_angle)(const void *);
+    void (*motor_set_rate)(void *, double);
+    void (*space_step)(void *, double);
+    cx_vect (*body_position)(const void *);
+    cx_vect (*body_velocity)(const void *);
+    void (*body_set_velocity)(void *, cx_vect);
+    double (*body_angular_velocity)(const void *);
+    void (*body_set_angular_velocity)(void *, double);
+} cx_api;
+
+/* n_steps physics steps; targets has target_rows rows of n_servos (row i for step i, the
+   last row held after). ball may be 0 (nothing rolls). */
+void cx_step(const cx_api *api, void *space, double dt, long n_steps, int n_servos,
+             void **children, void **parents, void **motors, const double *gain,
+             const double *max_speed, const double *targets, long target_rows, void *ball,
+             double ball_ground_y, double ball_factor)
+{
+    for (long i = 0; i < n_steps; i++) {
+        const double *t = targets + (i < target_rows ? i : target_rows - 1) * n_servos;
+        for (int j = 0; j < n_servos; j++) {
+            double angle = api->body_angle(children[j]) - api->body_angle(parents[j]);
+            double speed = gain[j] * (t[j] - angle);
+            double m = max_speed[j];
+            speed = speed < m ? speed : m;     /* min(m, speed) */
+            speed = speed > -m ? speed : -m;   /* max(-m, speed) */
+            api->motor_set_rate(motors[j], -speed);
+        }
+        api->space_step(space, dt);
+        if (ball && api->body_position(ball).y < ball_ground_y) {
+            cx_vect v = api->body_velocity(ball);
+            double w = api->body_angular_velocity(ball);
+            if (!(v.x == 0.0 && w == 0.0)) {
+                cx_vect damped = {v.x * ball_factor, v.y};
+                api->body_set_velocity(ball, damped);
+                api->body_set_angular_velocity(ball, w * ball_factor);
+            }
+        }
+    }
+}
+"""
+
+_API_FUNCTIONS = (
+    "cpBodyGetAngle",
+    "cpSimpleMotorSetRate",
+    "cpSpaceStep",
+    "cpBodyGetPosition",
+    "cpBodyGetVelocity",
+    "cpBodySetVelocity",
+    "cpBodyGetAngularVelocity",
+    "cpBodySetAngularVelocity",
+)
+
+
+class _Api(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_void_p) for name in _API_FUNCTIONS]
+
+
+def fast_step_enabled() -> bool:
+    """False when ``$CX_BODYSIZE_FAST_STEP`` is ``0``."""
+    return os.environ.get("CX_BODYSIZE_FAST_STEP", "1").strip() != "0"
+
+
+def _address(cdata) -> int:
+    return int(ffi.cast("uintptr_t", cdata))
+
+
+def _cache_folder() -> Path:
+    from cx_bodysize.engine.compiled import cache_dir
+
+    return cache_dir().parent / "stepper"
+
+
+@functools.cache
+def _load(folder: str) -> tuple[ctypes.CDLL, _Api] | None:
+    compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if compiler is None:
+        _log.info("no C compiler: the robot steps in Python")
+        return None
+    flags = ["-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math"]
+    key = hashlib.sha256(
+        (_SOURCE + " ".join(flags) + compiler + pymunk.version).encode()
+    ).hexdigest()[:20]
+    path = Path(folder) / f"stepper-{key}.so"
+    if not path.is_file():
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            src = Path(tmp) / "stepper.c"
+            src.write_text(_SOURCE)
+            out = Path(tmp) / path.name
+            proc = subprocess.run(
+                [compiler, *flags, str(src), "-o", str(out)], capture_output=True, text=True
+            )
+            if proc.returncode != 0 or not out.is_file():
+                _log.warning(
+                    "cannot compile the robot's stepper (%s): it steps in Python",
+                    (proc.stdout + proc.stderr).strip()[-500:],
+                )
+                return None
+            os.replace(out, path)  # atomic: a reader sees the whole library or none
+    try:
+        dll = ctypes.CDLL(str(path))
+    except OSError as exc:  # damaged: rebuilt next time
+        _log.warning("cannot load %s (%s): removing it; the robot steps in Python", path, exc)
+        path.unlink(missing_ok=True)
+        return None
+    dll.cx_step.restype = None
+    p, d = ctypes.c_void_p, ctypes.c_double
+    dll.cx_step.argtypes = [
+        ctypes.POINTER(_Api), p, d, ctypes.c_long, ctypes.c_int,
+        p, p, p, p, p, p, ctypes.c_long, p, d, d,
+    ]  # fmt: skip
+    api = _Api(*(_address(ffi.addressof(lib, name)) for name in _API_FUNCTIONS))
+    return dll, api
+
+
+def library() -> tuple[ctypes.CDLL, _Api] | None:
+    """The compiled stepper (built on first use), or None where it cannot be had."""
+    return _load(str(_cache_folder()))
+
+
+class Stepper:
+    """Compiled steps of one scene: its space, its robot's servos, its rolling ball.
+
+    Built by the scene for the servos it has now; :meth:`step` returns False (having done
+    nothing) when it cannot step this scene exactly as the Python loop would.
+    """
+
+    def __init__(self, space: pymunk.Space, servos: list, ball: pymunk.Body | None, ball_ground_y: float, ball_factor: float) -> None:  # fmt: skip
+        self.space, self.servos, self.ball = space, list(servos), ball
+        self.ball_ground_y, self.ball_factor = float(ball_ground_y), float(ball_factor)
+        n = len(self.servos)
+        ptrs = ctypes.c_void_p * n
+        self._children = ptrs(*(_address(s.child._body) for s in self.servos))
+        self._parents = ptrs(*(_address(s.parent._body) for s in self.servos))
+        self._motors = ptrs(*(_address(s.motor._constraint) for s in self.servos))
+        # Read when the stepper is made; a servo whose gain or speed limit changed since
+        # makes `step` decline (the Python loop reads them every step).
+        self._gains = [s.gain for s in self.servos]
+        self._max_speeds = [s.max_speed for s in self.servos]
+        self._gain = np.array(self._gains, dtype=np.float64)
+        self._max_speed = np.array(self._max_speeds, dtype=np.float64)
+        self._space_ptr = _address(space._space)
+        self._library: tuple | bool | None = None  # loaded at the first step
+        self._ball_ptr = _address(ball._body) if ball is not None else None
+
+    def _can(self) -> bool:
+        s = self.space
+        return not (
+            s.threaded
+            or s._bodies_to_check
+            or s._add_later
+            or s._remove_later
+            or s._post_step_callbacks
+            or [v.gain for v in self.servos] != self._gains
+            or [v.max_speed for v in self.servos] != self._max_speeds
+        )
+
+    def step(self, dt: float, n: int, targets: np.ndarray | None = None) -> bool:
+        """``n`` steps of ``dt`` s. ``targets``, shape (rows, servos): the servo targets of
+        step ``i`` in row ``i`` (the last row held after); default: the servos' own."""
+        if not fast_step_enabled() or n < 1:
+            return False
+        if self._library is None:
+            self._library = library() or False
+        if not self._library or not self._can():
+            return False
+        dll, api = self._library
+        if targets is None:
+            targets = np.array([[s.target for s in self.servos]], dtype=np.float64)
+        targets = np.ascontiguousarray(targets, dtype=np.float64)
+        if targets.ndim != 2 or targets.shape[1] != len(self.servos) or not len(targets):
+            raise ValueError(
+                f"targets must have shape (rows, {len(self.servos)}), got {targets.shape}"
+            )
+        dll.cx_step(
+            ctypes.byref(api),
+            self._space_ptr,
+            float(dt),
+            int(n),
+            len(self.servos),
+            self._children,
+            self._parents,
+            self._motors,
+            self._gain.ctypes.data,
+            self._max_speed.ctypes.data,
+            targets.ctypes.data,
+            len(targets),
+            self._ball_ptr,
+            self.ball_ground_y,
+            self.ball_factor,
+        )
+        for servo, value in zip(self.servos, targets[min(n, len(targets)) - 1], strict=True):
+            servo.target = float(value)  # where the Python loop would have left them
+        return True

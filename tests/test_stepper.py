@@ -1,0 +1,101 @@
+"""The robot's compiled physics steps (robot_bridge.stepper): the same state as the Python
+loop, bit for bit, and the Python loop wherever they cannot be had."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robot_bridge import behaviours, stepper
+from robot_bridge.scene import CatchScene
+from robot_bridge.stride import GapScene, stride
+
+needs_stepper = pytest.mark.skipif(stepper.library() is None, reason="no C compiler")
+
+
+def _state(scene) -> list[tuple]:
+    bodies = list(scene.robot.bodies.values()) + [scene.world.ball]
+    return [(tuple(b.position), b.angle, tuple(b.velocity), b.angular_velocity) for b in bodies] + [
+        (scene.time_s,),
+        tuple(s.target for s in scene.robot.servos.values()),
+    ]
+
+
+def _reach_and_walk(scene) -> None:
+    behaviours.crouch(scene)
+    behaviours.reach(scene)
+    behaviours.approach(scene, 2)
+    scene.step(50)
+
+
+@needs_stepper
+def test_a_scene_steps_to_the_same_state_compiled_and_in_python(monkeypatch):
+    states = {}
+    for flag in ("1", "0"):
+        monkeypatch.setenv("CX_BODYSIZE_FAST_STEP", flag)
+        scene = CatchScene(ball_distance_m=0.3, seed=201, tool_length_m=0.12)
+        _reach_and_walk(scene)
+        states[flag] = _state(scene)
+        assert (scene._stepper is not None and scene._stepper._library) or flag == "0"
+    assert states["1"] == states["0"]
+
+
+@needs_stepper
+def test_a_stride_over_a_gap_is_the_same_compiled_and_in_python(monkeypatch):
+    out = {}
+    for flag in ("1", "0"):
+        monkeypatch.setenv("CX_BODYSIZE_FAST_STEP", flag)
+        scene = GapScene(gap_m=0.10, seed=202)
+        landed = stride(scene)
+        out[flag] = (landed, _state(scene))
+    assert out["1"] == out["0"]
+
+
+@needs_stepper
+def test_observers_see_every_step_and_the_same_state(monkeypatch):
+    monkeypatch.setenv("CX_BODYSIZE_FAST_STEP", "1")
+    seen = []
+    watched = CatchScene(ball_distance_m=0.3, seed=203)
+    watched.observe(lambda s: seen.append(s.time_s))
+    plain = CatchScene(ball_distance_m=0.3, seed=203)
+    before = watched._steps_taken
+    for scene in (watched, plain):
+        behaviours.crouch(scene)
+    assert len(seen) == watched._steps_taken - before > 100
+    assert np.allclose(np.diff(seen), watched.dt_s)
+    # Bodies and targets alike; the clock is summed step by step when observed and n steps
+    # at a time otherwise (the last bit of ``time_s`` may differ: it always could).
+    assert _state(watched)[:-2] == _state(plain)[:-2]
+    assert _state(watched)[-1] == _state(plain)[-1]
+
+
+@needs_stepper
+def test_a_servo_changed_after_the_stepper_was_made_is_stepped_in_python(monkeypatch):
+    states = {}
+    for flag in ("1", "0"):
+        monkeypatch.setenv("CX_BODYSIZE_FAST_STEP", flag)
+        scene = CatchScene(ball_distance_m=0.3, seed=204)  # its stepper made (flag 1)
+        scene.robot.servos["knee"].gain *= 0.5
+        behaviours.crouch(scene)
+        states[flag] = _state(scene)
+    assert states["1"] == states["0"]
+
+
+def test_without_a_compiler_the_scene_steps_in_python(monkeypatch, tmp_path):
+    monkeypatch.setenv("CX_BODYSIZE_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(stepper.shutil, "which", lambda name: None)
+    stepper._load.cache_clear()
+    try:
+        assert stepper.library() is None
+        scene = CatchScene(ball_distance_m=0.3, seed=205)
+        behaviours.crouch(scene)
+        assert scene._stepper is not None and scene._stepper._library is False
+        assert np.isfinite(scene.robot.bodies["torso"].angle)
+    finally:
+        stepper._load.cache_clear()
+
+
+def test_step_targets_checks_its_shape():
+    scene = CatchScene(ball_distance_m=0.3, seed=206)
+    with pytest.raises(ValueError, match=r"targets must have shape \(steps, 6\), got \(3, 5\)"):
+        scene.step_targets(np.zeros((3, 5)))
