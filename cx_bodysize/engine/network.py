@@ -178,8 +178,82 @@ def plain_brian2_runs():
         _shortcuts = before
 
 
+class _CodeReuse:
+    """Brian2's code objects of a network, kept from one run to the next.
+
+    ``Network.run`` makes every code object again at every run (Brian2 allows parameters
+    to change between runs): some 12 ms per code object here, most of it hashing the
+    variables for Brian2's code cache. A circuit stepped in short pieces from Python (the
+    EB and FB of the arena, some 800 runs) spent three quarters of its time there. A
+    network that ran before keeps them when nothing a code object captures can have
+    changed since: the same objects, each as active as before, the same sizes (neurons,
+    synapses) and the same namespace entries (the same objects, of the same value). Then each object's
+    ``create_code_objects`` is skipped for the run; anything else (unit checks, spike
+    queues, the run itself) is Brian2's as always. Otherwise the run is a plain run, after
+    which the new state is remembered.
+    """
+
+    def __init__(self) -> None:
+        import weakref
+
+        self._state: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+        self.kept = 0  # runs that kept their code objects (for tests and benchmarks)
+
+    @staticmethod
+    def _signature(net: b2.Network) -> tuple:
+        parts = []
+        for obj in net.sorted_objects:
+            namespace = getattr(obj, "namespace", None)
+            items = tuple((k, id(v), _plain(v)) for k, v in sorted((namespace or {}).items()))
+            parts.append((id(obj), obj.active, _size(obj), items))
+        return tuple(parts)
+
+    def run(self, net: b2.Network, duration: Any) -> None:
+        signature = self._signature(net)
+        if self._state.get(net) != signature:
+            net.run(duration, namespace={})
+            self._state[net] = self._signature(net)
+            return
+        self.kept += 1
+        runners = [o for o in net.sorted_objects if hasattr(o, "create_code_objects")]
+        for obj in runners:
+            obj.create_code_objects = _keep
+        try:
+            net.run(duration, namespace={})
+        finally:
+            for obj in runners:
+                del obj.create_code_objects
+
+
+def _keep(run_namespace) -> None:
+    """A ``create_code_objects`` that keeps the code objects of the last run."""
+
+
+def _size(obj) -> int | None:
+    """Neurons of a group, synapses of a synapse object (a monitor's length is its record)."""
+    if isinstance(obj, b2.Synapses | b2.NeuronGroup):
+        return len(obj)
+    return None
+
+
+def _plain(value) -> Any:
+    """A comparable stand-in of a namespace value: the value itself where it is hashable;
+    else its type (its identity is compared too: code objects hold a reference to it, so
+    an array changed in place is seen by the kept ones, and a new one is not)."""
+    try:
+        hash(value)
+    except TypeError:
+        return type(value).__name__
+    return value
+
+
+_CODE_REUSE = _CodeReuse()
+
+
 def run_network(net: b2.Network, duration: Any) -> None:
-    """Run a Brian2 network for ``duration``, without a full garbage collection per run.
+    """Run a Brian2 network for ``duration``: without a full garbage collection per run,
+    and with the code objects of its last run where nothing they capture changed
+    (:class:`_CodeReuse`); as plain Brian2 within :func:`plain_brian2_runs`.
 
     The run's namespace is empty: every name an equation uses comes from its group's own
     namespace (or Brian2's units and functions), never from a caller's local variables.
@@ -190,6 +264,6 @@ def run_network(net: b2.Network, duration: Any) -> None:
     original = _brian_network.gc
     _brian_network.gc = _YOUNG_GC
     try:
-        net.run(duration, namespace={})
+        _CODE_REUSE.run(net, duration)
     finally:
         _brian_network.gc = original
