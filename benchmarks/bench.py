@@ -15,6 +15,9 @@ Figures
 ``single_decision_ms``
     Median wall time of one warm ``BodySizeModel.decide`` (PB network + decision neuron),
     over cases of the accuracy grid, at a V_th where about half of them fire.
+``single_decision_oneoff_ms``
+    The same with the compiled network not kept loaded (``CX_BODYSIZE_SERVE=0``: one start
+    of the binary per decision, as before the fork server), measured in the same run.
 ``single_estimate_ms``
     The same for one ``ParallaxNetwork.estimate`` (PB alone, 50 ms window).
 ``batch_decisions_per_s``
@@ -23,16 +26,33 @@ Figures
     plain loop of single decisions.
 ``catch_experiment_s``
     ``run_catch`` with the tool, seed 0, 10 balls, no figures.
+``catch_experiment_python_steps_s``
+    The same with the robot's physics stepped in Python (``CX_BODYSIZE_FAST_STEP=0``, as
+    before the compiled stepper), in the same run.
+``arena_experiment_s``
+    ``run_arena`` with its defaults, seed 0, no figures; ``arena_experiment_new_code_s``
+    with Brian2's code objects made again at every run (``CX_BODYSIZE_CODE_REUSE=0``, as
+    before), in the same run (full mode only).
 ``gap_experiment_s``
     ``run_gap`` with its defaults, seed 0, no figures.
 ``reproduce_s``
-    ``cx-bodysize reproduce`` in a new process (full mode only: minutes).
+    ``cx-bodysize reproduce`` in a new process, warm caches (full mode only: minutes).
+``first_reproduce_s``
+    ``cx-bodysize reproduce`` as on a new machine: a new process whose home folder is new
+    and empty, so that both the compiled builds and Brian2's Cython extensions are made
+    (full mode only). ``first_reproduce_ratio`` is it over ``reproduce_s``.
+``batch_floor_decisions_per_s``
+    A minimal compiled loop of the same neurons and steps (``benchmarks/floor.c``, the
+    compiler flags of the builds), one process per core, on the batch of the best
+    ``batch_decisions_per_s``; ``batch_fraction_of_floor`` is ours over it.
 ``first_build_s``
     A new process with an empty build cache, up to its first decision.
 ``peak_memory_mb``
     Peak resident memory for the largest batch: a new Python process running it, plus two
     compiled chunks at once (``binary_peak_mb`` each, measured under GNU time); the Python
     process's peak per batch size is in ``peak_memory_python``.
+``bench_wall_s``
+    The wall time of the whole benchmark.
 ``attempt_catch_ms``
     One robot catch attempt (no baseline: no network involved).
 ``engine_agreement``
@@ -46,6 +66,7 @@ Figures
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -151,6 +172,74 @@ def bench_catch(engine: str | None) -> float:
     t0 = time.perf_counter()
     run_catch(CatchConfig(tool_length_m=0.12), 0, engine=engine, figures=False)
     return time.perf_counter() - t0
+
+
+def bench_arena(engine: str | None) -> float:
+    from robot_bridge.experiments.arena import ArenaConfig, run_arena
+
+    t0 = time.perf_counter()
+    run_arena(ArenaConfig(), 0, engine=engine, figures=False)
+    return time.perf_counter() - t0
+
+
+@contextlib.contextmanager
+def _env(**values):
+    """Environment variables set within the block (the engines read them at each call)."""
+    before = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in before.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def bench_first_reproduce() -> float:
+    """``cx-bodysize reproduce`` as a new user runs it: a new, empty home folder (no build
+    cache, no Brian2 Cython cache), warm Python and OS file caches."""
+    with tempfile.TemporaryDirectory() as home, tempfile.TemporaryDirectory() as out:
+        env = dict(os.environ, HOME=home)
+        env.pop("CX_BODYSIZE_CACHE_DIR", None)
+        t0 = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-m", "cx_bodysize.cli", "reproduce", "--out", out],
+            env=env,
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
+        return time.perf_counter() - t0
+
+
+def bench_floor(batch: int) -> float | None:
+    """Decisions a second of benchmarks/floor.c on ``batch`` estimates, a process per core."""
+    import shutil
+
+    from cx_bodysize.model import DEFAULT_PB_PARAMS
+
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        return None
+    p = DEFAULT_PB_PARAMS
+    steps = int(round(p.window_ms / p.dt_ms))
+    cores = os.cpu_count() or 1
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = Path(tmp) / "floor"
+        src = Path(__file__).with_name("floor.c")
+        flags = ["-O3", "-ffast-math", "-fno-finite-math-only", "-march=native"]
+        subprocess.run([cc, *flags, str(src), "-o", str(exe), "-lm"], check=True)
+        share = -(-batch // cores)
+        t0 = time.perf_counter()
+        procs = [
+            subprocess.Popen([str(exe), str(share), str(p.n), str(steps)], stdout=subprocess.PIPE)
+            for _ in range(cores)
+        ]
+        for proc in procs:
+            proc.communicate()
+        wall = time.perf_counter() - t0
+    return share * cores / wall
 
 
 def bench_gap(engine: str | None) -> float:
@@ -292,6 +381,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     t0 = time.perf_counter()
     single = bench_single(fast, repeats)
+    with _env(CX_BODYSIZE_SERVE="0"):
+        fig["single_decision_oneoff_ms"] = bench_single(fast, repeats)["decision_ms"]
     with _plain():
         base = bench_single("numpy", min(repeats, 10), plain=True)
     _pair(fig, "single_decision_ms", single["decision_ms"], base["decision_ms"])
@@ -309,12 +400,21 @@ def main(argv: list[str] | None = None) -> int:
         1e3 / base["decision_ms"],
         higher_is_better=True,
     )
+    best_batch = max(batch, key=lambda k: batch[k]["decisions_per_s"])
+    floor = bench_floor(int(best_batch))
+    fig["batch_floor_decisions_per_s"] = floor
+    fig["batch_fraction_of_floor"] = None if not floor else best["decisions_per_s"] / floor
     fig["batch_runtime_1000"] = bench_batch("runtime", [1000])["1000"]
     fig["engine_agreement"] = bench_agreement(fast)
 
     _pair(fig, "catch_experiment_s", bench_catch(fast), None)
+    with _env(CX_BODYSIZE_FAST_STEP="0"):
+        fig["catch_experiment_python_steps_s"] = bench_catch(fast)
     _pair(fig, "gap_experiment_s", bench_gap(fast), None)
     if not args.quick:
+        fig["arena_experiment_s"] = bench_arena(fast)
+        with _env(CX_BODYSIZE_CODE_REUSE="0"):
+            fig["arena_experiment_new_code_s"] = bench_arena(fast)
         with _plain():
             fig["baseline_catch_experiment_s"] = bench_catch("numpy")
             fig["baseline_gap_experiment_s"] = bench_gap("numpy")
@@ -326,6 +426,8 @@ def main(argv: list[str] | None = None) -> int:
             bench_reproduce(fast, plain=False),
             bench_reproduce("numpy", plain=True),
         )
+        fig["first_reproduce_s"] = bench_first_reproduce()
+        fig["first_reproduce_ratio"] = fig["first_reproduce_s"] / fig["reproduce_s"]
 
     with tempfile.TemporaryDirectory() as empty:
         fresh = fresh_process(fast, cache_dir=empty)

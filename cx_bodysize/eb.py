@@ -438,7 +438,10 @@ class EllipsoidBody:
         bank = self.rng.standard_normal((_NOISE_BANK_MS, n))
         jitter = self.rng.standard_normal(n)
         spec = {"params": self.params, "noise_bank": bank, "bias_jitter": jitter}
-        self._runner = RuntimeRunner(build_eb, spec, _engine.codeobj_class(self.engine))
+        # Stepped in short runs from Python: compiled quickly (see RuntimeRunner).
+        self._runner = RuntimeRunner(
+            build_eb, spec, _engine.codeobj_class(self.engine), quick_compile=True
+        )
         objs = self._runner.built.objects
         self.net = self._runner.built.network
         self.epg, self.pen, self.mon = objs["epg"], objs["pen"], self._runner.built.monitors["epg"]

@@ -308,7 +308,10 @@ class FanShapedBody:
         self.engine = _engine.runtime_engine(engine)
         self.weights = np.full(len(self.features), self.params.w_init, dtype=float)
         spec = {"params": self.params, "n_features": len(self.features)}
-        self._runner = RuntimeRunner(build_fb, spec, _engine.codeobj_class(self.engine))
+        # Stepped in short runs from Python: compiled quickly (see RuntimeRunner).
+        self._runner = RuntimeRunner(
+            build_fb, spec, _engine.codeobj_class(self.engine), quick_compile=True
+        )
         self.net = self._runner.built.network
         objs = self._runner.built.objects
         self.steer_group, self.feat_group, self.choice_group = (

@@ -205,7 +205,8 @@ class GapWorld:
         """The mark does not move: nothing to damp over the step ``dt_s`` (s)."""
 
     def rolling(self, dt_s: float) -> None:
-        """Nothing rolls (for the compiled stepper, `robot_bridge.stepper`)."""
+        """Nothing rolls over a step of ``dt_s`` (s), for the compiled stepper
+        (`robot_bridge.stepper`)."""
         return None
 
 

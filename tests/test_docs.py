@@ -401,3 +401,19 @@ def test_the_sweep_speed_figures_are_those_of_the_committed_benchmark():
     ]
     for text in expected:
         assert text in page, f"docs/performance.md does not say {text!r}"
+
+
+def test_the_performance_table_is_the_committed_benchmark():
+    """docs/performance.md's figures are benchmarks/results/bench.json, rendered by
+    benchmarks/report.py (regenerate with `python benchmarks/report.py`)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_report", ROOT / "benchmarks" / "report.py")
+    report = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(report)
+    figures = ROOT / "benchmarks" / "results" / "bench.json"
+    assert figures.is_file(), "benchmarks/results/bench.json is missing: run benchmarks/bench.py"
+    page = (ROOT / "docs" / "performance.md").read_text(encoding="utf-8")
+    assert page == report.write(figures), (
+        "docs/performance.md differs from `python benchmarks/report.py`: regenerate it"
+    )

@@ -190,7 +190,8 @@ class _CodeReuse:
     synapses) and the same namespace entries (the same objects, of the same value). Then each object's
     ``create_code_objects`` is skipped for the run; anything else (unit checks, spike
     queues, the run itself) is Brian2's as always. Otherwise the run is a plain run, after
-    which the new state is remembered.
+    which the new state is remembered. ``CX_BODYSIZE_CODE_REUSE=0`` makes every run make
+    them again.
     """
 
     def __init__(self) -> None:
@@ -264,6 +265,9 @@ def run_network(net: b2.Network, duration: Any) -> None:
     original = _brian_network.gc
     _brian_network.gc = _YOUNG_GC
     try:
-        _CODE_REUSE.run(net, duration)
+        if os.environ.get("CX_BODYSIZE_CODE_REUSE", "1").strip() == "0":
+            net.run(duration, namespace={})
+        else:
+            _CODE_REUSE.run(net, duration)
     finally:
         _brian_network.gc = original

@@ -8,6 +8,7 @@ state from one phase to the next (the EB's bump) runs with ``reset=False``.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Mapping
 from typing import Any
 
@@ -55,6 +56,13 @@ class RuntimeRunner:
         The builder's spec; ``spec["batch"]`` is the number of copies, if it has one.
     codeobj_class : type
         Brian2's runtime code-object class (:func:`cx_bodysize.engine.codeobj_class`).
+    quick_compile : bool
+        For a network stepped in many short runs from Python: its Cython code objects are
+        compiled without optimisation (``-O0`` in place of ``-O3``): a third of the compile
+        time, and as fast to run, since such runs are bound by Python's side, not by the
+        compiled loops; not for networks with long runs of many neurons, such as the PB
+        network's batches (``python benchmarks/quick_compile.py`` measures both). Brian2's
+        preferences are set only while this network's code is made, and restored after.
 
     Attributes
     ----------
@@ -62,12 +70,16 @@ class RuntimeRunner:
         What the builder returned: the network, its inputs, monitors and objects.
     """
 
-    def __init__(self, builder, spec: Mapping, codeobj_class: type) -> None:
+    def __init__(
+        self, builder, spec: Mapping, codeobj_class: type, *, quick_compile: bool = False
+    ) -> None:
         check_runtime_device()
         fn = load_builder(builder) if isinstance(builder, str) else builder
         self.spec = spec
         self.batch = int(spec.get("batch", 1))
-        self.built: Built = fn(spec, codeobj_class)
+        self.quick_compile = bool(quick_compile)
+        with self._compile_flags():
+            self.built: Built = fn(spec, codeobj_class)
         self._stop_early = False
         b = self.built
         if b.stop_on is not None:
@@ -144,5 +156,20 @@ class RuntimeRunner:
             b.network.restore("init")
         self._stop_early = bool(stop_early)
         self.set_inputs(inputs or {})
-        run_network(b.network, b.duration if duration is None else duration)
+        with self._compile_flags():
+            run_network(b.network, b.duration if duration is None else duration)
         return {key: spikes_of(m) for key, m in b.monitors.items()}
+
+    @contextlib.contextmanager
+    def _compile_flags(self):
+        """Brian2's C++ flags for the code this network makes now (see ``quick_compile``)."""
+        if not self.quick_compile:
+            yield
+            return
+        pref = b2.prefs.codegen.cpp
+        before = list(pref.extra_compile_args_gcc)
+        pref.extra_compile_args_gcc = [a for a in before if not a.startswith("-O")] + ["-O0"]
+        try:
+            yield
+        finally:
+            pref.extra_compile_args_gcc = before

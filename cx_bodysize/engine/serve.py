@@ -198,6 +198,8 @@ class ServerPool:
         return bool(self._idle) and self.failed is None
 
     def run(self, results_dir: str, args: list[str]) -> int | None:
+        """One run with results in ``results_dir`` and Brian2 ``name=value`` ``args``: the
+        child's exit status, or None if it could not be served (then run it once)."""
         if self.failed is not None or not serving_enabled():
             return None
         with self._lock:
