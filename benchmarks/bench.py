@@ -36,7 +36,8 @@ Figures
 ``gap_experiment_s``
     ``run_gap`` with its defaults, seed 0, no figures.
 ``reproduce_s``
-    ``cx-bodysize reproduce`` in a new process, warm caches (full mode only: minutes).
+    ``cx-bodysize reproduce`` in a new process, warm caches (after one run of it that makes
+    every build it needs; full mode only: minutes).
 ``first_reproduce_s``
     ``cx-bodysize reproduce`` as on a new machine: a new process whose home folder is new
     and empty, so that both the compiled builds and Brian2's Cython extensions are made
@@ -46,7 +47,9 @@ Figures
     compiler flags of the builds), one process per core, on the batch of the best
     ``batch_decisions_per_s``; ``batch_fraction_of_floor`` is ours over it.
 ``first_build_s``
-    A new process with an empty build cache, up to its first decision.
+    A new process with an empty build cache, up to its first decision;
+    ``first_build_no_pch_s`` the same without the precompiled header
+    (``CX_BODYSIZE_PCH=0``), in the same run.
 ``peak_memory_mb``
     Peak resident memory for the largest batch: a new Python process running it, plus two
     compiled chunks at once (``binary_peak_mb`` each, measured under GNU time); the Python
@@ -420,6 +423,7 @@ def main(argv: list[str] | None = None) -> int:
             fig["baseline_gap_experiment_s"] = bench_gap("numpy")
         for name in ("catch_experiment_s", "gap_experiment_s"):
             fig[f"speedup_{name}"] = fig[f"baseline_{name}"] / fig[name]
+        bench_reproduce(fast, plain=False)  # warm-up: every build of every experiment
         _pair(
             fig,
             "reproduce_s",
@@ -431,6 +435,8 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory() as empty:
         fresh = fresh_process(fast, cache_dir=empty)
+    with tempfile.TemporaryDirectory() as empty, _env(CX_BODYSIZE_PCH="0"):
+        fig["first_build_no_pch_s"] = fresh_process(fast, cache_dir=empty)["build_s"]
     fresh_numpy = fresh_process("numpy")
     _pair(fig, "first_build_s", fresh["build_s"], fresh_numpy["build_s"])
     # Peak memory: the Python process (a new one per batch size), plus, for the standalone

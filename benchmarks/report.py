@@ -128,8 +128,8 @@ def render(fig: dict) -> str:
     row(
         "`first_build_s`, empty build cache, first decision",
         "-",
-        f"{_n(fb)} s",
-        "-",
+        f"{_n(fb)} s (precompiled header)",
+        f"{_n(g('first_build_no_pch_s'))} s (without)",
         f"{_n(fb_base)} s",
         "-",
         None,

@@ -36,7 +36,7 @@ import brian2 as b2
 import numpy as np
 
 from cx_bodysize import engine as _engine
-from cx_bodysize.engine.batching import equal_chunks, parallel_map, plan_chunks
+from cx_bodysize.engine.batching import SIZES, equal_chunks, parallel_map, plan_chunks
 from cx_bodysize.engine.network import Built
 from cx_bodysize.geometry import parallax_ratio, validate_angles
 from cx_bodysize.neurons import IzhikevichParams, class_2, make_izhikevich_group
@@ -556,6 +556,10 @@ class ParallaxNetwork:
         if runner is None:
             runner = _engine.runner(BUILDER, self._spec(batch), self.engine)
             self._runners[batch] = runner
+            if batch == 1:
+                # A first single estimate: build the small batch sizes in the background
+                # (a new machine's builds then overlap with the first runs).
+                _engine.prefetch(BUILDER, [self._spec(s) for s in SIZES[1:-1]], self.engine)
             while len(self._runners) > self._CACHE_SIZE:
                 self._runners.popitem(last=False)
         else:

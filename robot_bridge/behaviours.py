@@ -35,6 +35,7 @@ from robot_bridge.kinematics import (
     forward_kinematics,
     reach_near_posture,
     reach_swing_angle,
+    shoulder_pose,
     tip_position,
 )
 
@@ -403,8 +404,8 @@ def _tip_path(
             s = i / n
             s = s * s * (3.0 - 2.0 * s)
             body = body_from.lerp(body_to, s)
-            fk = forward_kinematics(p, body, ankle_x)
+            shoulder_xy, torso = shoulder_pose(p, body, ankle_x)
             tx, ty = tip_from + (tip_to - tip_from) * s
-            shoulder, elbow = arm_ik(p, tuple(fk["upper_arm"][0]), fk["torso"][1], (tx, ty))
+            shoulder, elbow = arm_ik(p, shoulder_xy, torso, (tx, ty))
             robot.set_targets(body._replace(shoulder=shoulder, elbow=elbow))
             step()

@@ -40,6 +40,7 @@ __all__ = [
     "body_specs",
     "center_of_mass",
     "forward_kinematics",
+    "shoulder_pose",
     "reach_near_posture",
     "reach_swing_angle",
     "tip_position",
@@ -334,6 +335,29 @@ def forward_kinematics(
     elbow = shoulder + _rot((p.upper_arm_offset_m, -p.upper_arm_length_m), th_ua)
     out["forearm"] = (elbow, th_ua + posture.elbow)
     return out
+
+
+def shoulder_pose(
+    params: DarwinOPParams, posture: Posture, ankle_x_m: float = 0.0
+) -> tuple[tuple[float, float], float]:
+    """The shoulder's world position (m) and the torso's angle (rad) of `forward_kinematics`.
+
+    The same operations in the same order, on floats: the same values bit for bit, for the
+    motor programs that need only these at every physics step (`behaviours.reach`).
+    """
+    p = params
+    th_shank = 0.0 + posture.ankle
+    c, s = math.cos(th_shank), math.sin(th_shank)
+    kx = ankle_x_m + (c * 0.0 - s * p.shank_length_m)
+    ky = p.ankle_height_m + (s * 0.0 + c * p.shank_length_m)
+    th_thigh = th_shank + posture.knee
+    c, s = math.cos(th_thigh), math.sin(th_thigh)
+    hx = kx + (c * 0.0 - s * p.thigh_length_m)
+    hy = ky + (s * 0.0 + c * p.thigh_length_m)
+    th_torso = th_thigh + posture.hip
+    up = p.hip_to_torso_frame_m + p.shoulder_above_torso_frame_m
+    c, s = math.cos(th_torso), math.sin(th_torso)
+    return (hx + (c * 0.0 - s * up), hy + (s * 0.0 + c * up)), th_torso
 
 
 def body_specs(p: DarwinOPParams) -> dict[str, dict]:

@@ -1,7 +1,14 @@
-"""Shared test set-up: a non-interactive matplotlib backend and one shared PB network."""
+"""Shared test set-up: a non-interactive matplotlib backend, no background builds, and one
+shared PB network."""
+
+import os
 
 import matplotlib
 import pytest
+
+# No background builds in the tests (several count the builds they make); the one test of
+# them turns them on (tests/test_prefetch.py).
+os.environ.setdefault("CX_BODYSIZE_PREFETCH", "0")
 
 matplotlib.use("Agg")
 

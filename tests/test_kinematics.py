@@ -117,3 +117,17 @@ def test_the_elbow_and_camera_sit_where_the_op2_description_puts_them():
     assert (c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]) == pytest.approx(
         (0.016, -0.076), abs=1e-9
     )
+
+
+def test_shoulder_pose_is_forward_kinematics_bit_for_bit():
+    from robot_bridge.kinematics import DarwinOPParams, Posture, forward_kinematics, shoulder_pose
+
+    rng = np.random.default_rng(11)
+    for tool in (0.0, 0.12):
+        p = DarwinOPParams(tool_length_m=tool)
+        for _ in range(500):
+            posture = Posture(*rng.uniform(-2.0, 2.0, 6))
+            x = float(rng.uniform(-1, 1))
+            fk = forward_kinematics(p, posture, x)
+            (sx, sy), torso = shoulder_pose(p, posture, x)
+            assert (sx, sy) == tuple(fk["upper_arm"][0]) and torso == fk["torso"][1]

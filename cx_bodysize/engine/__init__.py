@@ -55,6 +55,7 @@ __all__ = [
     "resolve_engine",
     "run_network",
     "runner",
+    "prefetch",
     "runtime_engine",
     "source_digest",
 ]
@@ -91,6 +92,16 @@ def runner(builder: str, spec: Mapping, engine: str | None = None):
     from cx_bodysize.engine.runtime import RuntimeRunner
 
     return RuntimeRunner(builder, spec, codeobj_class(name))
+
+
+def prefetch(builder: str, specs, engine: str | None = None) -> int:
+    """Start building ``builder``'s networks for ``specs`` in the background, on the
+    compiled engine (elsewhere nothing to build); returns how many were started."""
+    if resolve_engine(engine) != "standalone":
+        return 0
+    from cx_bodysize.engine.compiled import CompiledRunner
+
+    return sum(CompiledRunner.prefetch(builder, dict(spec)) for spec in specs)
 
 
 def register_engine(name: str, make_runner) -> None:

@@ -8,12 +8,14 @@ code object includes, in Brian2's order) into ``cx_pch.h.gch`` first and gives e
 ``-include cx_pch.h``. Every header is include-guarded, so the code each file compiles is
 the same; GCC uses the precompiled form only when the flags match, and parses the header
 otherwise. The precompiled form (some 50 MB) is deleted once the build is compiled
-(:func:`drop_precompiled_header`). On this project's 2-core machine a build's compile went from 13.8 s to 9.8 s
-(``benchmarks/bench.py`` reports ``first_build_s``).
+(:func:`drop_precompiled_header`). ``benchmarks/bench.py`` measures a first build with
+and without it (``first_build_s``, ``first_build_no_pch_s``); ``CX_BODYSIZE_PCH=0``
+turns it off.
 """
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -27,6 +29,8 @@ def precompiled_header(directory: Path) -> bool:
     """Make the build in ``directory`` use one precompiled header; False (untouched) if the
     makefile or the code objects do not have the expected shape."""
     directory = Path(directory)
+    if os.environ.get("CX_BODYSIZE_PCH", "1").strip() == "0":
+        return False
     makefile = directory / "makefile"
     sources = sorted((directory / "code_objects").glob("*.cpp"))
     if not makefile.is_file() or not sources:

@@ -8,13 +8,20 @@ one compiled binary. Here, for any circuit that hands the engine a builder and a
 Build
     :meth:`CompiledRunner.get` generates and compiles the network in a child process
     (Brian2's device is global to a process; the caller's session keeps its own), into a
-    folder of the cache, :func:`cache_dir`. A build takes 10-20 s and happens once per
+    folder of the cache, :func:`cache_dir`. A build takes about 10 s and happens once per
     machine for each network shape: the key is a digest of the builder's name and spec, the
     versions of Python, Brian2 and NumPy, the compiler, and the source of the builder's
     module and of every package module it imports (:func:`~cx_bodysize.engine.network.source_digest`).
     Builds are made in a temporary folder and renamed into place, under an exclusive file
     lock: two processes asking for the same build at once build it once, and a reader
     never sees half a build. The child dies with its parent.
+Background builds
+    :meth:`CompiledRunner.prefetch` builds a spec in a background thread (its child at a
+    lower priority) while the caller goes on: a circuit asks for the sizes it will likely
+    need next, so that on a new machine their builds overlap with the first runs instead of
+    adding to them. A foreground request for a build in progress waits for it (the lock);
+    a failed background build is retried, or reported, by the foreground when needed.
+    ``CX_BODYSIZE_PREFETCH=0`` turns it off.
 Run
     One run is one run of the binary, with the run's inputs given as Brian2 ``run_args``:
     files in a private temporary folder (``/dev/shm`` when it has room), whose results (the
@@ -59,6 +66,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -87,6 +95,8 @@ __all__ = [
     "prune_cache",
     "is_plain",
     "builds_made",
+    "prefetch_enabled",
+    "wait_for_prefetch",
 ]
 
 _log = logging.getLogger(__name__)
@@ -460,6 +470,23 @@ class CompiledRunner:
             cls._loaded[key] = runner
         return runner
 
+    @classmethod
+    def prefetch(cls, builder: str, spec: dict) -> bool:
+        """Build ``spec`` in the background if it is not built yet (see :func:`prefetch`)."""
+        if not is_plain(spec) or not prefetch_enabled():
+            return False
+        key, env = _key(builder, spec)
+        if key in cls._loaded or key in _PREFETCHING:
+            return False
+        _PREFETCHING.add(key)
+        request = {"builder": builder, "spec": spec, "env": env}
+        thread = threading.Thread(
+            target=_prefetch_one, args=(key, request), name=f"cx-prefetch-{key}", daemon=True
+        )
+        thread.start()
+        _PREFETCH_THREADS.append(thread)
+        return True
+
     @property
     def input_names(self) -> tuple[str, ...]:
         """The names of the per-run inputs (the engine's own stop flag left out)."""
@@ -613,6 +640,13 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child
         pass
 
 
+def _background_child() -> None:  # pragma: no cover - runs in the child
+    """A background build's child: dies with its parent, yields the cores to the foreground."""
+    _die_with_parent()
+    with contextlib.suppress(OSError):
+        os.nice(10)
+
+
 def _notify(message: str) -> None:
     """Say on the terminal what the user waits for (nothing when not interactive or quiet)."""
     _log.info(message)
@@ -621,7 +655,11 @@ def _notify(message: str) -> None:
 
 
 def _ensure_built(
-    key: str, request: dict, broken_built_at: float | None = None, rebuild: bool = False
+    key: str,
+    request: dict,
+    broken_built_at: float | None = None,
+    rebuild: bool = False,
+    background: bool = False,
 ) -> tuple[Path, dict]:
     root = cache_dir()
     root.mkdir(parents=True, exist_ok=True)
@@ -656,10 +694,11 @@ def _ensure_built(
         work = Path(tempfile.mkdtemp(prefix=f"{key}.build-", dir=root))
         try:
             (work / "request.json").write_text(json.dumps(request))
-            _notify(
-                f"building the compiled network {request['builder']} (batch "
-                f"{request['spec'].get('batch', 1)}) once for this machine, 10-20 s ..."
-            )
+            if not background:
+                _notify(
+                    f"building the compiled network {request['builder']} (batch "
+                    f"{request['spec'].get('batch', 1)}) once for this machine, about 10 s ..."
+                )
             t0 = time.perf_counter()
             proc = subprocess.run(
                 [
@@ -672,7 +711,9 @@ def _ensure_built(
                 ],
                 capture_output=True,
                 text=True,
-                preexec_fn=_die_with_parent if os.name == "posix" else None,
+                preexec_fn=(_background_child if background else _die_with_parent)
+                if os.name == "posix"
+                else None,
             )
             if proc.returncode != 0 or not (work / _MANIFEST).is_file():
                 raise RuntimeError(
@@ -694,6 +735,32 @@ def _ensure_built(
     with contextlib.suppress(OSError):
         prune_cache()
     return final, _read_manifest(manifest)
+
+
+_PREFETCHING: set[str] = set()
+_PREFETCH_THREADS: list[threading.Thread] = []
+
+
+def prefetch_enabled() -> bool:
+    """False when ``$CX_BODYSIZE_PREFETCH`` is ``0``."""
+    return os.environ.get("CX_BODYSIZE_PREFETCH", "1").strip() != "0"
+
+
+def _prefetch_one(key: str, request: dict) -> None:
+    """A background build: at low priority, quietly; a failure is left to the foreground
+    (which builds again, or reports it, when the build is needed)."""
+    try:
+        _ensure_built(key, request, background=True)
+    except Exception as exc:  # noqa: BLE001 - the foreground's own build will say it
+        _log.info("background build of %s failed: %s", request["builder"], exc)
+    finally:
+        _PREFETCHING.discard(key)
+
+
+def wait_for_prefetch(timeout: float | None = None) -> None:
+    """Wait for this process's background builds (tests, benchmarks)."""
+    for thread in list(_PREFETCH_THREADS):
+        thread.join(timeout)
 
 
 _TOUCHED: set[Path] = set()
