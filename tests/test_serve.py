@@ -179,3 +179,16 @@ def test_patch_main_refuses_an_unexpected_main(tmp_path):
     main.write_text("int main(int argc, char **argv) { return 0; }\n")
     assert serve.patch_main(main) is False
     assert main.read_text() == "int main(int argc, char **argv) { return 0; }\n"
+
+
+def test_only_the_most_recently_used_builds_keep_servers(cache, monkeypatch):
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "1")
+    monkeypatch.setattr(compiled, "MAX_SERVED", 1)
+    first, second = _net(), ParallaxNetwork(ParallaxParams(n=8, gain_step=0.4), engine="standalone")
+    reference = _spikes(first.estimate(*GRID[2]))
+    assert first._network(1)._pool is not None
+    second.estimate(*GRID[2])
+    assert first._network(1)._pool is None  # stopped serving: the other build is newer
+    assert second._network(1)._pool is not None
+    assert _same(reference, _spikes(first.estimate(*GRID[2])))  # serves again, the same
+    assert second._network(1)._pool is None

@@ -53,6 +53,7 @@ What a build changes
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import functools
 import hashlib
@@ -88,6 +89,7 @@ __all__ = [
     "FLOAT",
     "MAX_AGE_DAYS",
     "MAX_CACHE_MB",
+    "MAX_SERVED",
     "CompiledRunner",
     "cache_dir",
     "cache_info",
@@ -108,6 +110,8 @@ MAX_AGE_DAYS = 30
 #: The cache is pruned to this size (MB), least recently used builds first
 #: (``$CX_BODYSIZE_CACHE_MAX_MB`` overrides).
 MAX_CACHE_MB = 2000
+#: At most this many builds keep servers loaded (the least recently used stops first).
+MAX_SERVED = 8
 _MANIFEST = "manifest.json"
 _KIND = "compiled_build"
 _STOP_INPUT = "_stop_enabled"
@@ -428,10 +432,16 @@ class CompiledRunner:
             # ends (a batch's pool thread); a server ends at the end of its input instead,
             # which closes when this process ends, however it ends.
             self._pool = ServerPool(binary, self.path)
+        _SERVED.pop(self.key, None)
+        _SERVED[self.key] = self  # most recently used last
+        while len(_SERVED) > MAX_SERVED:  # the least recently used build stops serving
+            _, oldest = _SERVED.popitem(last=False)
+            oldest.close()
         return self._pool
 
     def close(self) -> None:
         """End this build's idle servers (they hold its binary open); the next run restarts one."""
+        _SERVED.pop(self.key, None)
         if self._pool is not None:
             self._pool.close()
             self._pool = None
@@ -737,6 +747,7 @@ def _ensure_built(
     return final, _read_manifest(manifest)
 
 
+_SERVED: collections.OrderedDict[str, CompiledRunner] = collections.OrderedDict()
 _PREFETCHING: set[str] = set()
 _PREFETCH_THREADS: list[threading.Thread] = []
 
