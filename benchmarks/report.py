@@ -147,7 +147,7 @@ def render(fig: dict) -> str:
         'turned off by its environment variable, in the same run; "plain" is Brian2\'s '
         "plain runtime (numpy target, `Network.run` untouched).",
         "",
-        "| figure | target | ours | before | plain Brian2 | ratio | target |",
+        "| figure | target | ours | before | plain Brian2 | ratio | met |",
         "| --- | --- | --- | --- | --- | --- | --- |",
         *rows,
         "",
