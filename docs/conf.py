@@ -88,6 +88,7 @@ INTERNAL_MODULES = (
     "cx_bodysize.cli",
     "cx_bodysize.validation",
     "robot_bridge.experiments.common",
+    "robot_bridge.stepper",
 )
 
 
