@@ -28,7 +28,8 @@ __all__ = [
 SIZES = (1, 16, 256, 4096)
 
 #: Fixed cost of one run of a binary (start, load, write results), in estimates' worth of
-#: simulation: about 3.5 ms against about 0.1 ms an estimate (docs/performance.md).
+#: simulation, as measured for one-off runs when the planner was written (a served run
+#: costs less; the plans were kept).
 RUN_OVERHEAD_ESTIMATES = 32
 
 

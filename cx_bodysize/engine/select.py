@@ -4,9 +4,9 @@ Engines
 -------
 ``"standalone"``
     Brian2's ``cpp_standalone`` device: a network is generated and compiled once per shape
-    (10-20 s), kept in a cache folder shared by all processes
-    (:mod:`cx_bodysize.engine.compiled`), and every run is one call of the compiled binary
-    with the run's inputs. Networks whose builder spec is plain data use it; the others
+    (``first_build_s`` of ``benchmarks/bench.py``), kept in a cache folder shared by all
+    processes (:mod:`cx_bodysize.engine.compiled`), and every run is one run of the
+    compiled binary with the run's inputs (kept loaded for small batches). Networks whose builder spec is plain data use it; the others
     (EB, FB, readouts without a spec) run on the runtime.
 ``"runtime"``
     Brian2's runtime: the Cython target when it works here, else numpy.

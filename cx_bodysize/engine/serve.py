@@ -1,8 +1,9 @@
 """A compiled network kept loaded: the build's binary as a fork server.
 
-Of the 2.2-2.5 ms one compiled run took, the simulation was about 0.23 ms; the rest was
-starting the binary (loading it, its libraries and its static arrays, page faults) and
-Brian2's set-up before the run. Brian2 has no way to keep a standalone network loaded
+Most of a single compiled decision was not the simulation but starting the binary (loading
+it, its libraries and its static arrays, page faults) and Brian2's set-up before the run
+(``benchmarks/bench.py``: ``single_decision_oneoff_ms`` against ``single_decision_ms``).
+Brian2 has no way to keep a standalone network loaded
 between runs (brian-team/brian2#251), so a build made by this engine carries one more mode:
 
 ``main --results_dir DIR --cx-serve``
