@@ -203,17 +203,10 @@ def _env(**values):
 def bench_first_reproduce() -> float:
     """``cx-bodysize reproduce`` as a new user runs it: a new, empty home folder (no build
     cache, no Brian2 Cython cache), warm Python and OS file caches."""
-    with tempfile.TemporaryDirectory() as home, tempfile.TemporaryDirectory() as out:
+    with tempfile.TemporaryDirectory() as home:
         env = dict(os.environ, HOME=home)
         env.pop("CX_BODYSIZE_CACHE_DIR", None)
-        t0 = time.perf_counter()
-        subprocess.run(
-            [sys.executable, "-m", "cx_bodysize.cli", "reproduce", "--out", out],
-            env=env,
-            check=True,
-            stdout=subprocess.DEVNULL,
-        )
-        return time.perf_counter() - t0
+        return _time_reproduce(env)
 
 
 def bench_floor(batch: int) -> float | None:
@@ -258,6 +251,12 @@ def bench_reproduce(engine: str, plain: bool) -> float:
     env = dict(os.environ, CX_BODYSIZE_ENGINE=engine)
     if plain:
         env["CX_BODYSIZE_PLAIN_RUNS"] = "1"
+    return _time_reproduce(env)
+
+
+def _time_reproduce(env: dict) -> float:
+    """Wall time of ``cx-bodysize reproduce`` in a new process with ``env``, into a
+    temporary folder."""
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         subprocess.run(

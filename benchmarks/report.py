@@ -28,6 +28,11 @@ def _n(x, digits: int = 1) -> str:
     return f"{x:.{digits}f}"
 
 
+def _ratio(num, den):
+    """``num / den``, or None when either is missing or zero."""
+    return num / den if num and den else None
+
+
 def _yes(ok) -> str:
     return "-" if ok is None else ("**met**" if ok else "not met")
 
@@ -41,7 +46,7 @@ def render(fig: dict) -> str:
         rows.append(f"| {name} | {target} | {ours} | {before} | {plain} | {ratio} | {_yes(met)} |")
 
     sd, sd_base = g("single_decision_ms"), g("baseline_single_decision_ms")
-    ratio = sd_base / sd if sd and sd_base else None
+    ratio = _ratio(sd_base, sd)
     row(
         "`single_decision_ms`, median, warm",
         ">= 200x plain",
@@ -63,7 +68,7 @@ def render(fig: dict) -> str:
         None if fr is None else fr <= 2.0,
     )
     c, c_base = g("catch_experiment_s"), g("baseline_catch_experiment_s")
-    cr = c_base / c if c and c_base else None
+    cr = _ratio(c_base, c)
     row(
         "`catch_experiment_s` (10 balls, tool)",
         ">= 6x plain",
@@ -73,7 +78,7 @@ def render(fig: dict) -> str:
         f"{_n(cr)}x",
         None if cr is None else cr >= 6.0,
     )
-    b, floor, frac = g("batch_decisions_per_s"), g("batch_floor_decisions_per_s"), None
+    b, floor = g("batch_decisions_per_s"), g("batch_floor_decisions_per_s")
     frac = g("batch_fraction_of_floor")
     row(
         "`batch_decisions_per_s`, best batch",
@@ -101,7 +106,7 @@ def render(fig: dict) -> str:
         f"{_n(a)} s (code objects kept)",
         f"{_n(a_new)} s (made every run)",
         "-",
-        f"{_n(a_new / a if a and a_new else None)}x before",
+        f"{_n(_ratio(a_new, a))}x before",
         None,
     )
     r, r_base = g("reproduce_s"), g("baseline_reproduce_s")
@@ -111,7 +116,7 @@ def render(fig: dict) -> str:
         f"{_n(r, 0)} s",
         "-",
         f"{_n(r_base, 0)} s",
-        f"{_n(r_base / r if r and r_base else None)}x",
+        f"{_n(_ratio(r_base, r))}x",
         None,
     )
     gp, gp_base = g("gap_experiment_s"), g("baseline_gap_experiment_s")
@@ -121,7 +126,7 @@ def render(fig: dict) -> str:
         f"{_n(gp)} s",
         "-",
         f"{_n(gp_base)} s",
-        f"{_n(gp_base / gp if gp and gp_base else None)}x",
+        f"{_n(_ratio(gp_base, gp))}x",
         None,
     )
     fb, fb_base = g("first_build_s"), g("baseline_first_build_s")

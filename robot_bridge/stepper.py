@@ -1,9 +1,11 @@
 """The robot's physics steps in C: the servo loop and the ball's rolling, between pymunk steps.
 
-A catch experiment takes some 250,000 physics steps of 2 ms. pymunk's step itself is a call
-into Chipmunk; what made the closed loop slow was the Python around it: six servos' position
-loops (`darwin._Servo.update`), pymunk's own bookkeeping and the ball's rolling resistance
-(`world.World.damp_ball`), about 25 us a step. :class:`Stepper` runs the same arithmetic in
+A catch experiment takes hundreds of thousands of physics steps of 2 ms. pymunk's step
+itself is a call into Chipmunk; what made the closed loop slow was the Python around it:
+six servos' position loops (`darwin._Servo.update`), pymunk's own bookkeeping and the
+ball's rolling resistance (`world.World.damp_ball`) at every step (``benchmarks/bench.py``:
+``catch_experiment_s`` against ``catch_experiment_python_steps_s``). :class:`Stepper` runs
+the same arithmetic in
 a small C function that calls Chipmunk's functions through the pointers pymunk holds:
 
 - each servo: ``speed = gain * (target - (angle_child - angle_parent))``, limited to

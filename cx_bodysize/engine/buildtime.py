@@ -2,12 +2,12 @@
 
 A standalone build compiles some 35 C++ files, each of which parses the same headers
 (``objects.h`` with Brian2's containers and the standard library) before its own few
-lines: about 0.45 s of the 0.6 s a code object takes. :func:`precompiled_header` makes the
+lines, which took most of a code object's compile. :func:`precompiled_header` makes the
 build parse them once. The generated ``makefile`` compiles ``cx_pch.h`` (the headers every
 code object includes, in Brian2's order) into ``cx_pch.h.gch`` first and gives every file
 ``-include cx_pch.h``. Every header is include-guarded, so the code each file compiles is
 the same; GCC uses the precompiled form only when the flags match, and parses the header
-otherwise. The precompiled form (some 50 MB) is deleted once the build is compiled
+otherwise. The precompiled form (tens of MB) is deleted once the build is compiled
 (:func:`drop_precompiled_header`). ``benchmarks/bench.py`` measures a first build with
 and without it (``first_build_s``, ``first_build_no_pch_s``); ``CX_BODYSIZE_PCH=0``
 turns it off.

@@ -432,8 +432,8 @@ class CompiledRunner:
             # ends (a batch's pool thread); a server ends at the end of its input instead,
             # which closes when this process ends, however it ends.
             self._pool = ServerPool(binary, self.path)
-        _SERVED.pop(self.key, None)
-        _SERVED[self.key] = self  # most recently used last
+        _SERVED[self.key] = self
+        _SERVED.move_to_end(self.key)  # most recently used last
         while len(_SERVED) > MAX_SERVED:  # the least recently used build stops serving
             _, oldest = _SERVED.popitem(last=False)
             oldest.close()
@@ -454,8 +454,9 @@ class CompiledRunner:
 
     @property
     def serving(self) -> bool:
-        """Whether runs go to a loaded server (False: one start of the binary a run)."""
-        pool = self._server_pool()
+        """Whether runs go to a loaded server (False: one start of the binary a run, or no
+        run has started a server yet)."""
+        pool = self._pool
         return pool is not None and pool.failed is None and serving_enabled()
 
     def __repr__(self) -> str:

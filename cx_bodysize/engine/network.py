@@ -182,9 +182,10 @@ class _CodeReuse:
     """Brian2's code objects of a network, kept from one run to the next.
 
     ``Network.run`` makes every code object again at every run (Brian2 allows parameters
-    to change between runs): some 12 ms per code object here, most of it hashing the
-    variables for Brian2's code cache. A circuit stepped in short pieces from Python (the
-    EB and FB of the arena, some 800 runs) spent three quarters of its time there. A
+    to change between runs), most of it hashing the variables for Brian2's code cache. A
+    circuit stepped in many short pieces from Python (the EB and FB of the arena) spent
+    most of its time there (``benchmarks/bench.py``: ``arena_experiment_s`` against
+    ``arena_experiment_new_code_s``). A
     network that ran before keeps them when nothing a code object captures can have
     changed since: the same objects, each as active as before, the same sizes (neurons,
     synapses) and the same namespace entries (the same objects, of the same value). Then each object's
@@ -213,7 +214,7 @@ class _CodeReuse:
         signature = self._signature(net)
         if self._state.get(net) != signature:
             net.run(duration, namespace={})
-            self._state[net] = self._signature(net)
+            self._state[net] = signature  # a run changes none of what it holds
             return
         self.kept += 1
         runners = [o for o in net.sorted_objects if hasattr(o, "create_code_objects")]

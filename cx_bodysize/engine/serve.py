@@ -13,7 +13,7 @@ between runs (brian-team/brian2#251), so a build made by this engine carries one
     tabs. For each, it forks; the child sets the arguments, runs, writes its results and
     exits, exactly as a one-off run would after the same set-up; the parent waits and
     answers ``cx-done STATUS``. Every run starts from the parent's untouched state, so the
-    results are those of a one-off run, bit for bit (``tests/test_engines.py``).
+    results are those of a one-off run, bit for bit (``tests/test_serve.py``).
     The child's standard output and error go to ``cx_output.txt`` in its results folder:
     Brian2's binaries report problems there, and any output is a failure, as for a one-off
     run. End of input ends the server.
