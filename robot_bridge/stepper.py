@@ -5,8 +5,8 @@ itself is a call into Chipmunk; what made the closed loop slow was the Python ar
 six servos' position loops (`darwin._Servo.update`), pymunk's own bookkeeping and the
 ball's rolling resistance (`world.World.damp_ball`) at every step (``benchmarks/bench.py``:
 ``catch_experiment_s`` against ``catch_experiment_python_steps_s``). :class:`Stepper` runs
-the same arithmetic in
-a small C function that calls Chipmunk's functions through the pointers pymunk holds:
+the same arithmetic in a small C function that calls Chipmunk's functions through the
+pointers pymunk holds:
 
 - each servo: ``speed = gain * (target - (angle_child - angle_parent))``, limited to
   ``[-max_speed, max_speed]``, the motor's rate set to ``-speed`` (as `_Servo.update`);
