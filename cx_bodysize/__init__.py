@@ -30,6 +30,7 @@ _LAZY = {
     "Outcome": "cx_bodysize.plasticity",
     "BodySizeModel": "cx_bodysize.model",
     "Decision": "cx_bodysize.model",
+    "DecisionBatch": "cx_bodysize.model",
     "MultiOutputModel": "cx_bodysize.model",
     "MultiDecision": "cx_bodysize.model",
     "EllipsoidBody": "cx_bodysize.eb",

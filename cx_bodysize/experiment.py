@@ -183,7 +183,7 @@ class RunContext:
 class Experiment:
     """The base of every experiment: a name, a config type and :meth:`run`.
 
-    Subclasses set :attr:`name`, :attr:`config_type`, :attr:`title` and implement
+    Subclasses set ``name``, ``config_type``, ``title`` and implement
     :meth:`run`; the rest has defaults. Register an instance with :func:`register` (or an
     entry point of the group :data:`ENTRY_POINT_GROUP`).
 
@@ -506,7 +506,7 @@ def run_and_write(
     say : callable, optional
         Gets one line for each decision worth telling (a resumed run, a rerun and why).
     inputs : mapping, optional
-        In-memory inputs for the experiment (:attr:`RunContext.inputs`). A run given inputs
+        In-memory inputs for the experiment (``RunContext.inputs``). A run given inputs
         is never resumed (they are not in its config).
     nwb : bool
         Also write ``run.nwb`` (pynwb, the ``nwb`` extra) beside ``summary.json``. An output

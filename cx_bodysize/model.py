@@ -20,7 +20,14 @@ from cx_bodysize.pb import ParallaxEstimate, ParallaxNetwork, ParallaxParams
 from cx_bodysize.plasticity import Outcome, PlasticityParams, classify, update_threshold
 from cx_bodysize.validation import from_dict, to_dict
 
-__all__ = ["Decision", "BodySizeModel", "DEFAULT_PB_PARAMS", "MultiDecision", "MultiOutputModel"]
+__all__ = [
+    "Decision",
+    "DecisionBatch",
+    "BodySizeModel",
+    "DEFAULT_PB_PARAMS",
+    "MultiDecision",
+    "MultiOutputModel",
+]
 
 #: The decision network. The decision neuron fires up to ~30 ms after the layer-2 winner
 #: (itself by ~40 ms): on the accuracy grid at 25 thresholds no decision neuron fired after
@@ -40,8 +47,8 @@ class Decision:
         The parallax angles.
     k : float
         Decoded D/E (NaN when out of the network's range).
-    winner : int or None
-        The PB layer-2 winner.
+    winner : int
+        The PB layer-2 winner (0-based), -1 if none fired.
     fired : bool
         Whether the decision neuron fired ("reachable").
     explore : bool
@@ -57,7 +64,7 @@ class Decision:
     alpha: float
     beta: float
     k: float
-    winner: int | None
+    winner: int
     fired: bool
     explore: bool
     v_th: float
@@ -68,6 +75,48 @@ class Decision:
     def reach(self) -> bool:
         """Whether the robot should attempt the catch (fired, or exploring)."""
         return self.fired or self.explore
+
+
+@dataclass(frozen=True)
+class DecisionBatch:
+    """Many reach/no-reach decisions at one V_th, from one batched network run (no
+    exploration, no learning): each field an array of shape (n,) but ``v_th``.
+
+    Attributes
+    ----------
+    alpha, beta : ndarray of float, rad
+        The parallax angles.
+    k : ndarray of float
+        Decoded D/E (NaN when out of the network's range).
+    winner : ndarray of int
+        The PB layer-2 winner (0-based), -1 if none fired.
+    fired : ndarray of bool
+        Whether the decision neuron fired ("reachable").
+    first_spike_ms : ndarray of float, ms
+        The decision neuron's first spike, NaN where it was silent.
+    v_th : float, mV
+        The threshold of every decision.
+    """
+
+    alpha: np.ndarray
+    beta: np.ndarray
+    k: np.ndarray
+    winner: np.ndarray
+    fired: np.ndarray
+    first_spike_ms: np.ndarray
+    v_th: float
+
+    def __len__(self) -> int:
+        return int(self.fired.size)
+
+    def to_dict(self) -> dict:
+        """Plain lists and numbers (JSON-ready; NaN stays NaN)."""
+        out = {f: np.asarray(getattr(self, f)).tolist() for f in _BATCH_ARRAYS}
+        out["v_th"] = float(self.v_th)
+        return out
+
+
+_BATCH_ARRAYS = ("alpha", "beta", "k", "winner", "fired", "first_spike_ms")
 
 
 def _check_state(v_th, trials, context: str) -> None:
@@ -236,8 +285,37 @@ class BodySizeModel:
         self.trials += 1
         return outcome
 
+    def decide_batch(self, alphas, betas, v_th: float | None = None) -> DecisionBatch:
+        """Many decisions in one batched network run, as :meth:`decide` would make them
+        without exploration and without learning.
+
+        Parameters
+        ----------
+        alphas, betas : array_like of float, rad, shape (n,)
+            Parallax angle pairs.
+        v_th : float, mV, optional
+            The threshold to use (default: the model's V_th).
+
+        Returns
+        -------
+        DecisionBatch
+        """
+        v = self.v_th if v_th is None else float(v_th)
+        batch = self.network.run_batch(alphas, betas, v_th=v)
+        return DecisionBatch(
+            alpha=np.atleast_1d(np.asarray(alphas, dtype=float)),
+            beta=np.atleast_1d(np.asarray(betas, dtype=float)),
+            k=np.asarray(batch.k, dtype=float),
+            winner=np.asarray(batch.winner, dtype=int),
+            fired=np.asarray(batch.readout["fired"], dtype=bool),
+            first_spike_ms=np.asarray(batch.readout["first_spike_ms"], dtype=float),
+            v_th=v,
+        )
+
     def fires_batch(self, alphas, betas, v_th: float | None = None) -> np.ndarray:
         """Whether the decision neuron fires for many angle pairs (no exploration, no learning).
+
+        The ``fired`` of :meth:`decide_batch`.
 
         Parameters
         ----------
@@ -364,8 +442,8 @@ class MultiDecision:
         The parallax angles.
     k : float
         Decoded D/E (NaN when out of the network's range).
-    winner : int or None
-        The PB layer-2 winner.
+    winner : int
+        The PB layer-2 winner (0-based), -1 if none fired.
     names : tuple of str
         The output neurons, in order.
     fired : dict of str -> bool
@@ -381,7 +459,7 @@ class MultiDecision:
     alpha: float
     beta: float
     k: float
-    winner: int | None
+    winner: int
     names: tuple
     fired: dict
     v_th: dict

@@ -222,7 +222,7 @@ def make_izhikevich_group(
         The group's clock; default Brian2's default clock. Give a named clock shared by
         the whole network: Brian2's compiled code carries the clock's name, so a fixed
         name lets the compiled code be reused from Brian2's cache.
-    refractory : Quantity, optional
+    refractory : brian2.Quantity, optional
         Refractory period during which v is held (None: no refractoriness).
     codeobj_class : type, optional
         Brian2 code-object class, from :func:`cx_bodysize.engine.codeobj_class`.

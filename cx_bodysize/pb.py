@@ -17,8 +17,10 @@ Layer 2
     gives it W_inh = -3 from layer-1 neuron N - 1 (2 - 3 < 0). Adjacent layer-2 neurons
     also inhibit each other with -1, which makes the first to fire the only one.
 Decoding
-    The winner w (1-based) marks G_{w-1} < k < G_w, so k is decoded as G_w - step/2.
-    w = 1 means k < G_1 and no winner means k > G_N: both are out of range, k = NaN.
+    With 0-based indices (neuron w has the gain G[w] = 0.05 w + 1, the paper's G_i for
+    i = w + 1), the winner w marks G[w-1] < k < G[w], so k is decoded as G[w] - step/2.
+    w = 0 means k < G[0] and no winner (w = -1) means k > G[N-1]: both are out of range,
+    k = NaN.
 
 See ``docs/model.md`` for how the paper's relative weights map onto currents, and why.
 """
@@ -144,8 +146,8 @@ class ParallaxParams(Validated):
     def decode(self, winner: np.ndarray | int | None) -> np.ndarray | float:
         """k from a 0-based layer-2 winner index (-1 or None: no winner).
 
-        Winner index w (0-based) means G_{w-1} < k < G_w, decoded as the midpoint
-        G_w - step/2; w = 0 (k < G_1) and no winner (k > G_N) give NaN.
+        Winner index w (0-based) means G[w-1] < k < G[w], decoded as the midpoint
+        G[w] - step/2; w = 0 (k < G[0]) and no winner (k > G[N-1]) give NaN.
         """
         if winner is None:
             return math.nan
@@ -180,8 +182,9 @@ class ParallaxEstimate:
         Decoded D/E, NaN when out of range.
     k_eq1 : float
         Eq. 1's exact value, for comparison.
-    winner : int or None
-        0-based index of the winning layer-2 neuron (the first to fire), None if none fired.
+    winner : int
+        0-based index of the winning layer-2 neuron (the first to fire), -1 if none fired
+        (as in :class:`ParallaxBatch`).
     in_range : bool
         Whether k was resolved (G_1 < k < G_N).
     n_winners : int
@@ -196,7 +199,7 @@ class ParallaxEstimate:
     beta: float
     k: float
     k_eq1: float
-    winner: int | None
+    winner: int
     in_range: bool
     n_winners: int
     layer1_spikes: tuple[np.ndarray, np.ndarray]
@@ -498,7 +501,10 @@ class ParallaxNetwork:
         A readout with ``to_spec()`` (and the class method ``from_spec``) can be compiled;
         another runs on the runtime.
     stop_early : bool
-        The default of :meth:`estimate`'s ``stop_early``.
+        The default of :meth:`estimate`'s ``stop_early``: with a readout, end a run in the
+        time step in which the readout first fires (True, the default, as in
+        :class:`~cx_bodysize.model.BodySizeModel`) or record the whole window (False, for a
+        raster). Without a readout it changes nothing.
 
     Notes
     -----
@@ -523,7 +529,7 @@ class ParallaxNetwork:
         engine: str | None = None,
         max_chunk: int = 2000,
         readout=None,
-        stop_early: bool = False,
+        stop_early: bool = True,
     ) -> None:
         self.params = ParallaxParams() if params is None else params
         if not isinstance(self.params, ParallaxParams):
@@ -651,7 +657,7 @@ class ParallaxNetwork:
         n = self.params.n
         i2, t2 = spikes["pb_spikes2"]
         winner, _, n_win = _first_spikes(i2, t2, n, 1)
-        w = None if winner[0] < 0 else int(winner[0])
+        w = int(winner[0])  # -1: no winner
         k = self.params.decode(w)
         return ParallaxEstimate(
             alpha=a,

@@ -1,18 +1,23 @@
 """Sphinx configuration of the cx_bodysize documentation.
 
-Build (warnings are errors), from the repository root::
+Build (nitpicky, warnings are errors), from the repository root::
 
-    python -m sphinx -W --keep-going -b html docs /tmp/cx_bodysize_docs
+    python -m sphinx -n -W --keep-going -b html docs docs/_build/html
 
-Pages are Markdown (MyST); the API reference is generated from the numpydoc docstrings
-(autodoc + napoleon) by the ``api-modules`` directive below, which walks a package so that
-a new module is documented without editing ``api.md``.
+Pages are Markdown (MyST, through myst-nb); the tutorials are the notebooks of
+``notebooks/``, executed at build time (``CX_BODYSIZE_DOCS_EXECUTE``: ``cache``, the
+default, runs a notebook again only when it changed; ``force`` always; ``off`` shows them
+without outputs). The API reference is generated from the numpydoc docstrings (autodoc +
+napoleon) by the ``api-modules`` directive below, which walks a package so that a new
+module is documented without editing ``api.md``.
 """
 
 from __future__ import annotations
 
+import builtins
 import importlib
 import inspect
+import json
 import os
 import pkgutil
 import re
@@ -35,16 +40,59 @@ copyright = "2024, the cx_bodysize authors"  # noqa: A001 - Sphinx's name
 release = "0.2.0"
 
 extensions = [
-    "myst_parser",
+    "myst_nb",  # MyST Markdown pages and the executed notebooks
     "sphinx.ext.autodoc",
     "sphinx.ext.napoleon",
     "sphinx.ext.mathjax",
 ]
-source_suffix = {".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build", "**.ipynb_checkpoints"]
+exclude_patterns = ["_build", "**.ipynb_checkpoints", "jupyter_execute"]
 myst_enable_extensions = ["dollarmath"]
 myst_heading_anchors = 3
+
+# -- the tutorials: notebooks/ executed by myst-nb ------------------------------------------
+#: How the notebooks run at build time (myst-nb's ``nb_execution_mode``).
+nb_execution_mode = os.environ.get("CX_BODYSIZE_DOCS_EXECUTE", "cache")
+nb_execution_timeout = 300  # s, a cell
+nb_execution_raise_on_error = True  # a failing cell fails the build
+nb_execution_show_tb = True
+nb_execution_in_temp = True  # whatever a notebook writes stays out of the repository
+#: Every notebook runs on a kernel of the interpreter that builds the site (see
+#: `_docs_kernel`), whatever kernels the machine has installed.
+nb_kernel_rgx_aliases = {".*": "cx-bodysize-docs"}
+nb_merge_streams = True
+
+# -- cross-references: nitpicky (-n) builds resolve every one --------------------------------
+nitpicky = True
+#: Other projects' objects are named, not linked: the build has no intersphinx inventories
+#: (it must build offline). Names under these packages are not checked.
+EXTERNAL_PACKAGES = (
+    "numpy",
+    "scipy",
+    "pymunk",
+    "pandas",
+    "matplotlib",
+    "brian2",
+    "gymnasium",
+    "dask",
+    "distributed",
+    "pynwb",
+    "neo",
+    "quantities",
+    "pathlib",
+    "enum",
+    "dataclasses",
+    "collections",
+    "concurrent",
+    "threading",
+    "subprocess",
+    "ctypes",
+    "os",
+    "io",
+    "types",
+    "typing_extensions",
+)
+nitpick_ignore_regex = [(r"py:.*", rf"({'|'.join(EXTERNAL_PACKAGES)})(\..+)?")]
 
 napoleon_google_docstring = False
 napoleon_numpy_docstring = True
@@ -58,6 +106,50 @@ autodoc_default_options = {"members": True, "show-inheritance": False}
 html_theme = "furo"  # a maintained theme; it wraps long code lines in a scroll box
 html_static_path: list[str] = []
 html_title = "cx_bodysize"
+
+
+def _docs_kernel(app) -> None:
+    """A Jupyter kernelspec for this very interpreter, with matplotlib's inline backend.
+
+    The kernel named in the notebooks (``python3``) may be another Python or none at all on
+    a machine; the alias in ``nb_kernel_rgx_aliases`` sends every notebook to this one.
+    This process draws with Agg (above), the kernel inline, as in Jupyter.
+    """
+    root = Path(app.doctreedir) / "jupyter"
+    spec = root / "kernels" / "cx-bodysize-docs"
+    spec.mkdir(parents=True, exist_ok=True)
+    kernel = {
+        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+        "display_name": "cx_bodysize docs",
+        "language": "python",
+        "env": {"MPLBACKEND": "module://matplotlib_inline.backend_inline"},
+    }
+    (spec / "kernel.json").write_text(json.dumps(kernel))
+    os.environ["JUPYTER_PATH"] = os.pathsep.join(
+        [str(root)] + [p for p in os.environ.get("JUPYTER_PATH", "").split(os.pathsep) if p]
+    )
+
+
+def _write_execution_report(app, exception) -> None:
+    """``nb_execution.json`` in the output folder: each executed notebook's time and state.
+
+    myst-nb keeps the same figures for its ``nb-exec-table``; the test suite reads this
+    file to hold every tutorial to its time limit.
+    """
+    if exception is not None:
+        return
+    from myst_nb.sphinx_ import NbMetadataCollector
+
+    report = {}
+    for docname, data in NbMetadataCollector.get_doc_data(app.env).items():
+        exec_data = data.get("exec_data")
+        if exec_data:
+            report[docname] = {
+                key: exec_data.get(key) for key in ("method", "runtime", "succeeded", "error")
+            }
+    tmp = Path(app.outdir) / "nb_execution.json.tmp"
+    tmp.write_text(json.dumps(report, indent=1, sort_keys=True))
+    tmp.replace(Path(app.outdir) / "nb_execution.json")
 
 
 def _modules(package: str) -> list[str]:
@@ -141,23 +233,104 @@ def _home(modname: str, name: str) -> str:
 
 _LITERAL = re.compile(r"(``.*?``)")
 _ABS = re.compile(r"(?<!\\)\|([^|\n`]+?)(?<!\\)\|")
-_SECTION = {"Parameters", "Attributes", "Other Parameters", "Returns", "Yields", "Raises"}
+_SECTION = {"Parameters", "Attributes", "Other Parameters", "Returns", "Yields"}
+_TYPED_SECTIONS = {"Parameters", "Attributes", "Other Parameters", "Returns", "Yields"}
+_IDENT = re.compile(r"[A-Za-z_][\w.]*\Z")
+_TYPE_DELIMS = re.compile(r"(\s+or\s+|\s+of\s+|\s*->\s*|\s*\|\s*)")
+
+
+def _top_level_split(spec: str) -> list[str]:
+    """``spec`` split at the commas outside brackets, braces and quotes."""
+    parts, depth, quote, start = [], 0, None, 0
+    for i, ch in enumerate(spec):
+        if quote:
+            quote = None if ch == quote else quote
+        elif ch in "\"'":
+            quote = ch
+        elif ch in "([{":
+            depth += 1
+        elif ch in ")]}":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            parts.append(spec[start:i].strip())
+            start = i + 1
+    parts.append(spec[start:].strip())
+    return [p for p in parts if p]
+
+
+def _is_type_name(word: str) -> bool:
+    """A word of a numpydoc type that names a class: a builtin, ``None``, or a class of
+    ours or another project's (capitalised or dotted). Units (``m``, ``ms``), numpydoc's
+    own words (``optional``, ``array_like``, ``sequence``) and shapes are not."""
+    if word == "None" or inspect.isclass(getattr(builtins, word, None)):
+        return True
+    return "." in word.strip(".") or word[:1].isupper()
+
+
+def _emphasis(text: str) -> str:
+    """``text`` in italics (as Sphinx sets a type), its markup characters escaped."""
+    text = text.strip().replace("\\", "\\\\").replace("*", "\\*").replace("`", "\\`")
+    return f"*{text}*" if text else ""
+
+
+def _type_markup(spec: str) -> str:
+    """A numpydoc type (``float, m, > 0``; ``int or numpy.random.Generator, optional``) as
+    RST in which only the class names are cross-references.
+
+    Sphinx makes every comma-separated word of a plain type field a class reference, so a
+    nitpicky build would look for classes named ``m``, ``optional`` or ``> 0``. A field
+    with markup is rendered as written: the class names get ``:py:class:`` and the rest
+    (units, ranges, shapes, sets of values) is set in italics, as Sphinx sets types.
+    """
+    out = []
+    for part in _top_level_split(spec):
+        words = _TYPE_DELIMS.split(part)
+        idents = words[::2]
+        if all(_IDENT.match(w) or (w.startswith("{") and w.endswith("}")) for w in idents):
+            rendered = []
+            for i, w in enumerate(words):
+                if i % 2:
+                    rendered.append(w)
+                elif _is_type_name(w):
+                    rendered.append(f":py:class:`{w}`")
+                else:
+                    rendered.append(_emphasis(w))
+            out.append("".join(rendered))
+        else:
+            out.append(_emphasis(part))
+    return ", ".join(out)
 
 
 def _numpydoc_tolerance(app, what, name, obj, options, lines: list[str]) -> None:
-    """Two habits of this project's docstrings that numpydoc text allows but RST does not.
+    """Habits of this project's docstrings that numpydoc text allows but RST does not.
 
     * ``|x|`` for an absolute value (``|k_est - k|``) reads as an RST substitution: the
       bars are escaped outside literals.
     * A parameter line that names many fields and wraps (``a_kg, b_kg,`` then
       ``c_kg : float, kg``) is joined into one line, as numpydoc's own parser would need.
+    * The types of the typed sections are given markup (`_type_markup`), so that units
+      and ranges in them are not taken for class names.
+    * A parameter line that names several parameters (``alpha, beta : float, rad``) becomes
+      one entry per name with the same description: Sphinx would take the first name for
+      a type.
+    * An attribute's docstring is prose: napoleon would read the text before a first
+      colon (``Silent, and an attempt failed: ...``) as its type, so it is kept from
+      napoleon (`_restore_attribute_prose`); its type comes from the annotation.
     """
+    if what in ("attribute", "data", "property"):
+        _ATTRIBUTE_PROSE[name] = list(lines)
     out: list[str] = []
     section = None
+    entry_indent = None
     for i, line in enumerate(lines):
         stripped = line.strip()
         if i + 1 < len(lines) and set(lines[i + 1].strip()) == {"-"} and stripped:
             section = stripped
+            entry_indent = None
+        elif section and stripped and set(stripped) == {"-"}:
+            pass
+        elif section in _TYPED_SECTIONS and stripped and entry_indent is None:
+            entry_indent = len(line) - len(line.lstrip())
         parts = _LITERAL.split(line)
         line = "".join(p if p.startswith("``") else _ABS.sub(r"\\|\1\\|", p) for p in parts)
         prev = out[-1] if out else ""
@@ -171,7 +344,127 @@ def _numpydoc_tolerance(app, what, name, obj, options, lines: list[str]) -> None
             out[-1] = prev.rstrip() + " " + stripped
             continue
         out.append(line)
-    lines[:] = out
+    typed = []
+    section = None
+    entry_indent = None
+    for i, line in enumerate(out):
+        stripped = line.strip()
+        indent = len(line) - len(line.lstrip())
+        if i + 1 < len(out) and set(out[i + 1].strip()) == {"-"} and stripped:
+            section, entry_indent = stripped, None
+        elif stripped and set(stripped) == {"-"}:
+            pass
+        elif section in _TYPED_SECTIONS and stripped:
+            if entry_indent is None:
+                entry_indent = indent
+            if indent == entry_indent:
+                head, sep, spec = line.partition(" : ")
+                if sep:
+                    line = f"{head} : {_type_markup(spec.strip())}"
+                elif section in ("Returns", "Yields"):
+                    line = " " * indent + _type_markup(stripped)
+        elif not stripped and section is not None and i + 1 < len(out):
+            nxt = out[i + 1]
+            if nxt.strip() and len(nxt) - len(nxt.lstrip()) < (entry_indent or 0):
+                section = None
+        typed.append(line)
+    lines[:] = _one_entry_per_name(typed)
+
+
+def _one_entry_per_name(lines: list[str]) -> list[str]:
+    """``a, b : spec`` and its description as ``a : spec`` and ``b : spec``, each with it."""
+    out: list[str] = []
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        head, sep, spec = line.partition(" : ")
+        names = [n.strip() for n in head.split(",")]
+        indent = line[: len(line) - len(line.lstrip())]
+        entry = sep or (
+            i + 1 < len(lines) and len(lines[i + 1]) - len(lines[i + 1].lstrip()) > len(indent)
+        )
+        if entry and len(names) > 1 and all(_IDENT.match(n) for n in names):
+            j = i + 1
+            while j < len(lines) and (
+                not lines[j].strip() or len(lines[j]) - len(lines[j].lstrip()) > len(indent)
+            ):
+                j += 1
+            body = lines[i + 1 : j]
+            while body and not body[-1].strip():
+                body.pop()
+            for n in names:
+                out += [f"{indent}{n} : {spec}" if sep else f"{indent}{n}", *body]
+            out += lines[len(body) + i + 1 : j]
+            i = j
+            continue
+        out.append(line)
+        i += 1
+    return out
+
+
+#: An attribute's docstring as it was before napoleon, by the attribute's full name.
+_ATTRIBUTE_PROSE: dict[str, list[str]] = {}
+
+
+def _restore_attribute_prose(app, what, name, obj, options, lines: list[str]) -> None:
+    """After napoleon: an attribute's docstring as written (see `_numpydoc_tolerance`)."""
+    if name in _ATTRIBUTE_PROSE:
+        lines[:] = _ATTRIBUTE_PROSE.pop(name)
+
+
+def _resolve_by_import(app, env, node, contnode):
+    """Resolve a Python reference that names an object by where it is imported.
+
+    ``CatchConfig`` in a module that imports it, or ``robot_bridge.CatchScene`` (a
+    re-export), point at the object's home (``robot_bridge.experiments.catch.CatchConfig``),
+    where the API reference documents it once.
+    """
+    if node.get("refdomain") != "py":
+        return None
+    target = node.get("reftarget", "").lstrip("~.")
+    bases = [node.get("py:module"), None]
+    if node.get("py:class") and node.get("py:module"):
+        bases.insert(0, f"{node['py:module']}.{node['py:class']}")
+    for base in bases:
+        obj = _lookup(f"{base}.{target}" if base else target)
+        if obj is None:
+            continue
+        home_mod = getattr(obj, "__module__", None)
+        qual = getattr(obj, "__qualname__", None)
+        if not home_mod or not qual:
+            continue
+        home = f"{home_mod}.{qual}"
+        if home.split(".")[0] in EXTERNAL_PACKAGES:
+            return contnode  # another project's object: named, not linked (see above)
+        if home == target:
+            break
+        domain = env.get_domain("py")
+        return domain.resolve_xref(env, node["refdoc"], app.builder, "obj", home, node, contnode)
+    # A name that is not imported where it is written: the one documented object so named.
+    domain = env.get_domain("py")
+    matches = [full for full in domain.objects if full.endswith("." + target)]
+    if len(matches) == 1:
+        return domain.resolve_xref(
+            env, node["refdoc"], app.builder, "obj", matches[0], node, contnode
+        )
+    return None
+
+
+def _lookup(dotted: str):
+    """The object that ``dotted`` names, importing its longest module prefix; or None."""
+    parts = dotted.split(".")
+    for cut in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:cut]))
+        except Exception:  # noqa: BLE001 - not a module: try a shorter prefix
+            continue
+        try:
+            for attr in parts[cut:]:
+                obj = getattr(obj, attr)
+        except AttributeError:
+            return None
+        return obj
+    return None
 
 
 def _skip_namedtuple_fields(app, what, name, obj, skip, options):
@@ -189,4 +482,8 @@ def setup(app):
     app.connect("autodoc-skip-member", _skip_namedtuple_fields)
     # Before napoleon (priority 500) turns the numpydoc sections into RST.
     app.connect("autodoc-process-docstring", _numpydoc_tolerance, priority=100)
+    app.connect("autodoc-process-docstring", _restore_attribute_prose, priority=600)
+    app.connect("missing-reference", _resolve_by_import)
+    app.connect("builder-inited", _docs_kernel)
+    app.connect("build-finished", _write_execution_report)
     return {"parallel_read_safe": True}

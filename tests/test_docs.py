@@ -1,6 +1,7 @@
 """The documentation: it builds without warnings, covers the API, and stays true to the code.
 
-* ``python -m sphinx -W --keep-going -b html docs OUT`` succeeds (warnings are errors) and
+* ``python -m sphinx -n -W --keep-going -b html docs OUT`` succeeds (nitpicky: every
+  cross-reference resolves; warnings are errors) and
   its API reference holds every public name of ``cx_bodysize`` and ``robot_bridge``;
 * every public name has a docstring, and every physical argument or field a unit in it;
 * the parameter table of ``docs/model.md`` covers the paper's numbers and each row names a
@@ -16,6 +17,7 @@ import importlib
 import inspect
 import json
 import math
+import os
 import pkgutil
 import re
 import subprocess
@@ -228,6 +230,7 @@ def built_docs(tmp_path_factory):
         sys.executable,
         "-m",
         "sphinx",
+        "-n",
         "-W",
         "--keep-going",
         "-q",
@@ -238,7 +241,10 @@ def built_docs(tmp_path_factory):
         str(DOCS),
         str(out),
     ]
-    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=False)
+    # The tutorials without their outputs: tests/test_notebooks.py builds the site with
+    # them executed.
+    env = {**os.environ, "CX_BODYSIZE_DOCS_EXECUTE": "off"}
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env, check=False)
     assert r.returncode == 0, f"docs build failed or warned:\n{r.stdout}\n{r.stderr}"
     return out
 
@@ -254,6 +260,7 @@ def test_docs_build_without_warnings(built_docs):
         "contributing",
         "api",
         "api_internals",
+        "tutorials/index",
     ):
         assert (built_docs / f"{page}.html").is_file(), f"{page}.md is not in the build"
 

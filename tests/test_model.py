@@ -108,3 +108,27 @@ def test_sharing_a_network_checks_its_parameters(shared_model):
 
     with pytest.raises(ValueError, match="network must be"):
         BodySizeModel(network=ParallaxNetwork())
+
+
+def test_decide_batch_makes_the_decisions_decide_makes(shared_model):
+    """One batched run gives, pair by pair, what decide() gives without exploration; a
+    target out of range has the missing winner of every result, -1."""
+    import numpy as np
+
+    m = BodySizeModel(seed=0, network=shared_model.network)
+    ks = [1.3, 2.2, 3.1, 4.4, 5.1, 9.0]
+    pairs = [angles_for(k) for k in ks]
+    alphas, betas = zip(*pairs, strict=True)
+    for v_th in (0.0, 2.0):
+        batch = m.decide_batch(alphas, betas, v_th=v_th)
+        assert len(batch) == len(ks) and batch.v_th == v_th
+        m.v_th = v_th
+        singles = [m.decide(a, b, explore=False) for a, b in pairs]
+        assert batch.fired.tolist() == [d.fired for d in singles]
+        assert batch.winner.tolist() == [d.winner for d in singles]
+        np.testing.assert_allclose(batch.k, [d.k for d in singles], equal_nan=True)
+        assert np.array_equal(batch.fired, m.fires_batch(alphas, betas, v_th=v_th))
+        assert np.isnan(batch.first_spike_ms[~batch.fired]).all()
+        assert (batch.first_spike_ms[batch.fired] > 0).all()
+    assert batch.winner[-1] == -1 and singles[-1].winner == -1 and math.isnan(batch.k[-1])
+    assert json.loads(json.dumps(batch.to_dict()))["winner"] == batch.winner.tolist()

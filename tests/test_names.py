@@ -69,3 +69,34 @@ def test_every_dotted_name_of_a_page_resolves(page):
     names = sorted({m.rstrip(".") for m in DOTTED.findall(text)})
     bad = [n for n in names if n not in NOT_OBJECTS and not _resolve(n)]
     assert not bad, f"{page.name} names what does not exist: {bad}"
+
+
+# -- printed values stated in a page ---------------------------------------------------------
+PRINT_WITH_OUTPUT = re.compile(r"^print\(.*\)\s+#\s*(?P<out>.+)$")
+
+
+def _blocks_with_stated_output():
+    for page in PAGES:
+        text = page.read_text(encoding="utf-8")
+        for block in re.findall(r"```python\n(.*?)```", text, flags=re.S):
+            stated = [
+                m.group("out").strip()
+                for line in block.splitlines()
+                if (m := PRINT_WITH_OUTPUT.match(line.strip()))
+            ]
+            if stated:
+                yield pytest.param(block, stated, id=page.name)
+
+
+@pytest.mark.parametrize(("code", "stated"), list(_blocks_with_stated_output()))
+def test_a_page_states_what_its_example_prints(code, stated, tmp_path):
+    """An example whose ``print(...)  # output`` comment gives its output prints exactly
+    that (a page's number comes from the code beside it)."""
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=False
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split("\n")[: len(stated)] == stated

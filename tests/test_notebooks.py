@@ -1,6 +1,7 @@
 """The notebooks: saved clean and thin, and every one executes from a fresh clone in time.
 
-Each notebook runs in its own temporary working folder on a kernel of this interpreter
+They execute as the site's tutorials: one nitpicky Sphinx build (``docs/conf.py``, myst-nb)
+runs each in a temporary working folder on a kernel of this interpreter
 (``sys.executable``, so a fresh ``.venv`` tests itself, whatever kernels the machine has
 installed), with matplotlib's inline backend, as in Jupyter.
 """
@@ -9,6 +10,8 @@ from __future__ import annotations
 
 import ast
 import json
+import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -111,18 +114,68 @@ def test_kernel_is_this_interpreter_with_the_inline_backend(kernel_name, tmp_pat
     assert "inline" in lines[1]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=_ids(NOTEBOOKS))
-def test_notebook_executes_within_the_time_limit(path, kernel_name, tmp_path):
-    nb = nbformat.read(path, as_version=4)
+def test_every_notebook_is_a_tutorial_of_the_site():
+    """``docs/tutorials/`` links each notebook (the site's build executes it there)."""
+    tutorials = ROOT / "docs" / "tutorials"
+    linked = {p.name: p for p in tutorials.glob("*.ipynb")}
+    assert sorted(linked) == [p.name for p in NOTEBOOKS], "docs/tutorials/ and notebooks/ differ"
+    for name, link in linked.items():
+        assert link.is_symlink() and link.resolve() == (ROOT / "notebooks" / name).resolve(), (
+            f"docs/tutorials/{name} is not a link to notebooks/{name}"
+        )
+    index = (tutorials / "index.md").read_text(encoding="utf-8")
+    for path in NOTEBOOKS:
+        assert f"<{path.stem}>" in index, f"docs/tutorials/index.md does not list {path.stem}"
+
+
+@pytest.fixture(scope="module")
+def executed_site(tmp_path_factory):
+    """The site built as a user builds it (nitpicky, warnings are errors), every notebook
+    executed by myst-nb: one build runs each notebook once, for all the checks below."""
+    out = tmp_path_factory.mktemp("site")
     before = set((ROOT / "notebooks").iterdir())
-    t0 = time.perf_counter()
-    _execute(nb, kernel_name, tmp_path)
-    wall = time.perf_counter() - t0
-    print(f"{path.name}: {wall:.1f} s")
-    assert wall <= TIME_LIMIT_S, f"{path.name} took {wall:.0f} s (limit {TIME_LIMIT_S:.0f} s)"
-    errors = [
-        o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"
+    cmd = [
+        sys.executable,
+        *("-m", "sphinx", "-n", "-W", "--keep-going", "-q", "-b", "html"),
+        *("-d", str(out / "doctrees"), str(ROOT / "docs"), str(out / "html")),
     ]
-    assert not errors
+    env = {**os.environ, "CX_BODYSIZE_DOCS_EXECUTE": "force"}
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env, check=False)
+    wall = time.perf_counter() - t0
+    assert r.returncode == 0, f"the executed site failed or warned:\n{r.stdout}\n{r.stderr}"
     assert set((ROOT / "notebooks").iterdir()) == before, "a notebook wrote into the repository"
+    print(f"site with executed tutorials: {wall:.0f} s")
+    return out
+
+
+@pytest.mark.slow
+def test_tutorials_execute_in_the_site_within_the_time_limit(executed_site):
+    """Each notebook ran without an error in the site's build, within the time limit, on a
+    kernel of this interpreter; its page shows what it printed and drew."""
+    report = json.loads((executed_site / "html" / "nb_execution.json").read_text())
+    kernel = json.loads(
+        (
+            executed_site / "doctrees" / "jupyter" / "kernels" / "cx-bodysize-docs" / "kernel.json"
+        ).read_text()
+    )
+    assert Path(kernel["argv"][0]).resolve() == Path(sys.executable).resolve()
+    problems = []
+    for path in NOTEBOOKS:
+        entry = report.get(f"tutorials/{path.stem}")
+        if entry is None:
+            problems.append(f"{path.name}: not executed")
+            continue
+        print(f"{path.name}: {entry['runtime']:.1f} s")
+        if not entry["succeeded"]:
+            problems.append(f"{path.name}: failed: {entry['error']}")
+        elif entry["runtime"] > TIME_LIMIT_S:
+            problems.append(f"{path.name} took {entry['runtime']:.0f} s (limit {TIME_LIMIT_S:.0f})")
+        page = (executed_site / "html" / "tutorials" / f"{path.stem}.html").read_text("utf-8")
+        if 'class="cell_output' not in page:
+            problems.append(f"{path.name}: its page shows no outputs")
+        if "<img" not in page:
+            problems.append(f"{path.name}: its page shows no figure")
+        if "Traceback" in page or 'class="output traceback' in page:
+            problems.append(f"{path.name}: its page shows a traceback")
+    assert not problems, "\n".join(problems)

@@ -43,7 +43,7 @@ Early stop
     (``Network::_globally_stopped``).
 What a build changes
     State variables are float32 (:data:`FLOAT`; spike times stay float64); the binary writes
-    only the spike monitors at its end (:func:`_write_only`); thresholds use the blocked
+    only the spike monitors at its end (``_write_only``); thresholds use the blocked
     template in ``templates/threshold.cpp``. The last two leave every spike as it was; with
     float32 too, the winners and decisions on the accuracy grid were those of the float64
     runtime in every case (``tests/test_engines.py`` compares the engines).

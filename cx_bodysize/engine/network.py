@@ -255,7 +255,7 @@ _CODE_REUSE = _CodeReuse()
 def run_network(net: b2.Network, duration: Any) -> None:
     """Run a Brian2 network for ``duration``: without a full garbage collection per run,
     and with the code objects of its last run where nothing they capture changed
-    (:class:`_CodeReuse`); as plain Brian2 within :func:`plain_brian2_runs`.
+    (``_CodeReuse``); as plain Brian2 within :func:`plain_brian2_runs`.
 
     The run's namespace is empty: every name an equation uses comes from its group's own
     namespace (or Brian2's units and functions), never from a caller's local variables.

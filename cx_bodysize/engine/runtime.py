@@ -44,6 +44,10 @@ def spikes_of(monitor) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(monitor.i[:], dtype=int), np.asarray(monitor.t_[:], dtype=float) * 1e3
 
 
+#: Entries of a Brian2 stored state that are not objects.
+_STATE_KEYS = frozenset({"0_t", "_random_generator_state"})
+
+
 class RuntimeRunner:
     """One network on Brian2's runtime, built once, run many times.
 
@@ -122,8 +126,35 @@ class RuntimeRunner:
             group.variables[var].set_value(np.asarray(values))
 
     def reset(self) -> None:
-        """Back to the stored initial state (clock, state variables, monitors)."""
-        self.built.network.restore("init")
+        """Back to the stored initial state (clock, state variables, monitors).
+
+        The network may have changed since its state was stored: objects a user added (a
+        ``StateMonitor``) join the stored state as they are (the others are restored, then
+        the state is stored again with the new objects in it, so that each run starts them
+        afresh too), and objects removed leave it.
+        """
+        from brian2.core.network import _get_all_objects
+
+        net = self.built.network
+        stored = net._stored_state["init"]
+        present = _get_all_objects(net.objects)
+        names = {obj.name for obj in present} | {obj.clock.name for obj in present}
+        kept = {k: v for k, v in stored.items() if k in names or k in _STATE_KEYS}
+        if len(kept) != len(stored):
+            net._stored_state["init"] = stored = kept
+        # Objects without a state of their own (a NetworkOperation) are never stored.
+        extra = [
+            obj
+            for obj in net.objects
+            if obj.name not in stored and hasattr(obj, "_restore_from_full_state")
+        ]
+        if extra:
+            net.remove(*extra)
+            net.restore("init")
+            net.add(*extra)
+            net.store("init")
+        else:
+            net.restore("init")
 
     def run(
         self,
@@ -153,7 +184,7 @@ class RuntimeRunner:
         """
         b = self.built
         if reset:
-            b.network.restore("init")
+            self.reset()
         self._stop_early = bool(stop_early)
         self.set_inputs(inputs or {})
         with self._compile_flags():
