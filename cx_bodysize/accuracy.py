@@ -14,11 +14,25 @@ from pathlib import Path
 
 import numpy as np
 
-from cx_bodysize.experiment import Experiment, Result, RunContext, register, run_and_write
+from cx_bodysize.experiment import (
+    Experiment,
+    Result,
+    RunContext,
+    Summary,
+    register,
+    run_and_write,
+)
 from cx_bodysize.pb import ParallaxNetwork, ParallaxParams
 from cx_bodysize.validation import Validated, param
 
-__all__ = ["AccuracyConfig", "TRIAL_COLUMNS", "accuracy_grid", "run_parallax_sweep", "EXPERIMENT"]
+__all__ = [
+    "AccuracyConfig",
+    "ParallaxSummary",
+    "TRIAL_COLUMNS",
+    "accuracy_grid",
+    "run_parallax_sweep",
+    "EXPERIMENT",
+]
 
 #: Columns of ``trials.csv``: angles (deg), Eq. 1's k, the decoded k, the 0-based layer-2
 #: winner (-1: none), how many layer-2 neurons fired and the winner's time (ms).
@@ -141,6 +155,47 @@ def nwb_content(rows: list[dict], n: int, window_ms: float, dt_ms: float):
     )
 
 
+@dataclass(frozen=True, kw_only=True)
+class ParallaxSummary(Summary):
+    """The summary of a ``parallax`` run (``summary.json``), besides the run's fields.
+
+    Attributes
+    ----------
+    N : int
+        Neurons per PB layer.
+    k_range : list of float
+        The network's range of k = D/E, [G_1, G_N].
+    engine : str
+        The engine that ran it.
+    n_cases : int
+        Angle pairs decoded.
+    accuracy : float, in [0, 1]
+        Fraction decoded within the config's tolerance of Eq. 1.
+    one_winner : float, in [0, 1]
+        Fraction with exactly one layer-2 neuron firing.
+    in_range : float, in [0, 1]
+        Fraction with a winner (k resolved).
+    max_abs_error, mean_error : float
+        Largest absolute and mean error of the decoded k (NaN if nothing was in range).
+    winner_time_ms_max : float, ms
+        The latest first spike of a winner.
+    network_s : float, s
+        Wall time of the batched network run.
+    """
+
+    N: int
+    k_range: list
+    engine: str
+    n_cases: int
+    accuracy: float
+    one_winner: float
+    in_range: float
+    max_abs_error: float
+    mean_error: float
+    winner_time_ms_max: float
+    network_s: float
+
+
 class AccuracyExperiment(Experiment):
     """The PB accuracy sweep as an experiment (``cx-bodysize parallax``)."""
 
@@ -149,6 +204,7 @@ class AccuracyExperiment(Experiment):
     title = "the PB parallax network's decoded k against Eq. 1 (Section III, Eq. 1 and 2)"
     order = 10
     tables = {"trials": TRIAL_COLUMNS}
+    summary_type = ParallaxSummary
     nwb = True
     #: The figures a sweep sums up.
     key_figures = ("accuracy", "one_winner", "max_abs_error")
@@ -164,19 +220,19 @@ class AccuracyExperiment(Experiment):
         run_s = time.perf_counter() - t0
         err = batch.k - k
         ok = batch.in_range.any()
-        summary = {
-            "N": net.params.n,
-            "k_range": [net.params.k_min, net.params.k_max],
-            "engine": net.engine,
-            "n_cases": int(k.size),
-            "accuracy": float(np.mean(np.abs(err) <= config.tolerance)),
-            "one_winner": float(np.mean(batch.n_winners == 1)),
-            "in_range": float(np.mean(batch.in_range)),
-            "max_abs_error": float(np.nanmax(np.abs(err))) if ok else math.nan,
-            "mean_error": float(np.nanmean(err)) if ok else math.nan,
-            "winner_time_ms_max": float(np.nanmax(batch.winner_time_ms)) if ok else math.nan,
-            "network_s": run_s,
-        }
+        summary = ParallaxSummary(
+            N=net.params.n,
+            k_range=[net.params.k_min, net.params.k_max],
+            engine=net.engine,
+            n_cases=int(k.size),
+            accuracy=float(np.mean(np.abs(err) <= config.tolerance)),
+            one_winner=float(np.mean(batch.n_winners == 1)),
+            in_range=float(np.mean(batch.in_range)),
+            max_abs_error=float(np.nanmax(np.abs(err))) if ok else math.nan,
+            mean_error=float(np.nanmean(err)) if ok else math.nan,
+            winner_time_ms_max=float(np.nanmax(batch.winner_time_ms)) if ok else math.nan,
+            network_s=run_s,
+        )
         table = ctx.table("trials", TRIAL_COLUMNS)
         for row in zip(
             np.degrees(alphas),

@@ -32,7 +32,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -44,6 +44,7 @@ __all__ = [
     "Experiment",
     "Result",
     "RunContext",
+    "Summary",
     "check_seed",
     "config_document",
     "experiments",
@@ -73,15 +74,113 @@ def check_seed(seed: Any) -> int:
     return int(seed)
 
 
+@dataclass(frozen=True, kw_only=True)
+class Summary(Mapping):
+    """Base of an experiment's typed summary: the fields of its ``summary.json``.
+
+    Each built-in experiment has its own subclass (``CatchSummary``, ``GapSummary``, ...):
+    a frozen dataclass whose fields, with their units, are the keys of ``summary.json``.
+    Read it by attribute (``s.v_th_final``) or as a read-only mapping (``s["v_th_final"]``,
+    ``s.get``, ``dict(s)``, as the summaries were read before they had types);
+    :meth:`to_dict` gives the plain values ``summary.json`` holds and :meth:`from_dict`
+    reads them back. The fields below, those of the run, are filled in by
+    :func:`run_and_write`; an experiment sets its own.
+
+    Attributes
+    ----------
+    experiment : str
+        The experiment's registered name.
+    seed : int or None
+        The run's seed.
+    config : dict
+        The run's config, as plain values (as in ``config.toml``).
+    version : str
+        The cx_bodysize version that made it.
+    rows : dict of str -> int
+        Rows written to each table (``NAME.csv``).
+    wall_s : float or None, s
+        Wall time of the whole run.
+    """
+
+    experiment: str = ""
+    seed: int | None = None
+    config: dict = field(default_factory=dict)
+    version: str = ""
+    rows: dict = field(default_factory=dict)
+    wall_s: float | None = None
+
+    #: The run's fields that ``summary.json`` puts first and last, around the experiment's.
+    _HEAD: ClassVar[tuple[str, ...]] = ("experiment", "seed", "config", "version")
+    _TAIL: ClassVar[tuple[str, ...]] = ("rows", "wall_s")
+    #: Keys that :func:`~cx_bodysize.io.write_json` adds, not fields.
+    _FILE_KEYS: ClassVar[frozenset[str]] = frozenset({"schema", "kind"})
+
+    @classmethod
+    def keys_in_order(cls) -> tuple[str, ...]:
+        """The keys of ``summary.json``: the run's head, the experiment's fields, the tail."""
+        own = [f.name for f in dataclasses.fields(cls) if f.name not in cls._HEAD + cls._TAIL]
+        return (*cls._HEAD, *own, *cls._TAIL)
+
+    def __getitem__(self, key: str) -> Any:
+        if key not in self._field_names():
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __iter__(self):
+        return iter(self.keys_in_order())
+
+    def __len__(self) -> int:
+        return len(self.keys_in_order())
+
+    @classmethod
+    def _field_names(cls) -> frozenset[str]:
+        return frozenset(f.name for f in dataclasses.fields(cls))
+
+    def to_dict(self) -> dict:
+        """The plain values of ``summary.json``, in its order."""
+        return {key: getattr(self, key) for key in self.keys_in_order()}
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> Summary:
+        """A summary from the values of a ``summary.json`` (its ``schema`` and ``kind`` are
+        left out).
+
+        Raises
+        ------
+        ValueError
+            Naming the keys that are not fields of this summary, or the fields it lacks.
+        """
+        if not isinstance(data, Mapping):
+            raise ValueError(f"a {cls.__name__} needs a mapping, got {data!r}")
+        names = cls._field_names()
+        values = {k: v for k, v in data.items() if k not in cls._FILE_KEYS}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise ValueError(f"{cls.__name__} has no field(s) {', '.join(unknown)}")
+        required = {
+            f.name
+            for f in dataclasses.fields(cls)
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        }
+        missing = sorted(required - set(values))
+        if missing:
+            raise ValueError(f"the {cls.__name__} lacks field(s) {', '.join(missing)}")
+        return cls(**values)
+
+
+def _plain_summary(summary: Mapping) -> dict:
+    return summary.to_dict() if isinstance(summary, Summary) else dict(summary)
+
+
 @dataclass
 class Result:
     """What one run of an experiment gives.
 
     Attributes
     ----------
-    summary : dict
-        Plain values (numbers, strings, lists, dicts), written as ``summary.json``;
-        ``result[key]`` reads it.
+    summary : Summary or dict
+        What ``summary.json`` holds: the experiment's :class:`Summary` (a plain dict from an
+        experiment that declares none); ``result[key]`` reads it.
     figures : dict of str -> callable
         Figure name -> a function of no arguments returning a ``matplotlib.figure.Figure``,
         drawn into ``NAME.png`` by :func:`run_and_write` (the functions call
@@ -96,7 +195,7 @@ class Result:
         True if :func:`run_and_write` kept a finished run instead of running it.
     """
 
-    summary: dict
+    summary: Summary | dict
     figures: dict[str, Callable[[], Any]] = field(default_factory=dict)
     data: dict[str, Any] = field(default_factory=dict)
     files: dict[str, Callable[[Path], Any]] = field(default_factory=dict)
@@ -199,6 +298,8 @@ class Experiment:
         Where :func:`experiments` (and ``reproduce``) puts it.
     tables : dict of str -> tuple of str
         The tables it writes (``NAME.csv``) and their columns.
+    summary_type : type or None
+        Its :class:`Summary` subclass, the type of ``Result.summary`` (None: a plain dict).
     key_figures : tuple of str
         Summary figures (dotted for nested ones) that a sweep's ``summary.md`` sums up.
     nwb : bool
@@ -211,6 +312,7 @@ class Experiment:
     title: str = ""
     order: int = 100
     tables: dict[str, tuple[str, ...]] = {}
+    summary_type: type[Summary] | None = None
     key_figures: tuple[str, ...] = ()
     nwb: bool = False
 
@@ -545,6 +647,11 @@ def run_and_write(
         _check_out(out, exp, force)
         if resume and not inputs and not (nwb and not (out / "run.nwb").exists()):
             summary, why = _same_run(out, exp, seed, config)
+            if summary is not None and exp.summary_type is not None:
+                try:
+                    summary = exp.summary_type.from_dict(summary)
+                except (TypeError, ValueError) as exc:
+                    summary, why = None, f"its summary.json does not fit: {exc}"
             if summary is not None:
                 if say:
                     say(f"{exp.name} in {out}: finished before with this config and seed, kept")
@@ -566,15 +673,13 @@ def run_and_write(
     wall = time.perf_counter() - t0
     from cx_bodysize import __version__
 
-    result.summary = {
-        "experiment": exp.name,
-        "seed": seed,
-        "config": to_dict(config),
-        "version": __version__,
-        **result.summary,
-        "rows": ctx.row_counts,
-        "wall_s": wall,
-    }
+    run = {"experiment": exp.name, "seed": seed, "config": to_dict(config), "version": __version__}
+    if isinstance(result.summary, Summary):
+        result.summary = dataclasses.replace(
+            result.summary, **run, rows=ctx.row_counts, wall_s=wall
+        )
+    else:  # an experiment without a Summary type
+        result.summary = {**run, **result.summary, "rows": ctx.row_counts, "wall_s": wall}
     if out is not None:
         if figures:
             from cx_bodysize.plotting import save_figure
@@ -595,7 +700,7 @@ def run_and_write(
                 config_text=toml_text,
                 description=f"cx_bodysize {exp.name}: {exp.title}",
             )
-        write_json(out / "summary.json", result.summary, kind=exp.name)
+        write_json(out / "summary.json", _plain_summary(result.summary), kind=exp.name)
     return result
 
 

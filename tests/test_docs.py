@@ -126,10 +126,15 @@ def _missing_docstrings() -> set[str]:
             if inspect.isclass(target):
                 missing |= {f"{key}.{n}" for n, f in _members(target) if not inspect.getdoc(f)}
                 if dataclasses.is_dataclass(target):
+                    # A field may be documented by the dataclass that declares it (a base,
+                    # as Summary documents the run's fields of every summary).
+                    docs = " ".join(
+                        k.__doc__ or "" for k in target.__mro__ if dataclasses.is_dataclass(k)
+                    )
                     missing |= {
                         f"{key}: field {f.name}"
                         for f in dataclasses.fields(target)
-                        if not re.search(rf"\b{re.escape(f.name)}\b", doc)
+                        if not re.search(rf"\b{re.escape(f.name)}\b", docs)
                     }
         elif not attr_doc:
             missing.add(key)

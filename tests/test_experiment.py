@@ -253,3 +253,74 @@ def test_timings_are_the_only_difference_between_two_runs(tiny, tmp_path):
     run_and_write(tiny, TinyConfig(n=3), 7, tmp_path / "b")
     _same_summary(tmp_path / "a", tmp_path / "b")
     assert math.isfinite(json.loads((tmp_path / "a" / "summary.json").read_text())["wall_s"])
+
+
+# -- typed summaries ---------------------------------------------------------------------------
+def test_every_builtin_experiment_declares_a_typed_summary():
+    from cx_bodysize.experiment import Summary, experiments
+
+    for exp in experiments():
+        if exp.name in {"parallax", "gap", "catch", "plan", "gap_robot", "arena"}:
+            assert exp.summary_type is not None and issubclass(exp.summary_type, Summary), exp
+
+
+def test_each_reproduce_summary_has_exactly_its_declared_fields():
+    """The ``summary.json`` of every run of ``cx-bodysize reproduce --out results`` (CI makes
+    them before the tests; without them this fails) holds the keys its experiment's Summary
+    declares, in its order, and reads back into it."""
+    from cx_bodysize.experiment import experiments
+
+    results = ROOT / "results"
+    assert (results / "catch_tool" / "summary.json").is_file(), (
+        "no results/: run `cx-bodysize reproduce --out results` (the README's first command) first"
+    )
+    checked = 0
+    for exp in experiments():
+        if exp.summary_type is None:
+            continue
+        for name, _ in exp.reproduce_runs():
+            data = json.loads((results / name / "summary.json").read_text())
+            keys = [k for k in data if k not in ("schema", "kind")]
+            assert keys == list(exp.summary_type.keys_in_order()), name
+            typed = exp.summary_type.from_dict(data)
+            assert typed.to_dict() == {k: data[k] for k in keys}
+            checked += 1
+    assert checked >= 8
+
+
+def test_a_summary_reads_as_a_mapping_and_refuses_what_it_does_not_declare(tmp_path):
+    from cx_bodysize.accuracy import ParallaxSummary
+
+    r = run_and_write("parallax", AccuracyConfig(n=30), seed=2, out_dir=tmp_path / "p")
+    s = r.summary
+    assert isinstance(s, ParallaxSummary)
+    assert s["accuracy"] == s.accuracy == r["accuracy"] and "accuracy" in r
+    assert dict(s) == s.to_dict() and list(s) == list(ParallaxSummary.keys_in_order())
+    assert s.get("nothing", 7) == 7
+    with pytest.raises(KeyError):
+        s["nothing"]
+    with pytest.raises(AttributeError):
+        s.accuracy = 0.0  # frozen
+    data = json.loads((tmp_path / "p" / "summary.json").read_text())
+    with pytest.raises(ValueError, match="no field.*bogus"):
+        ParallaxSummary.from_dict({**data, "bogus": 1})
+    del data["accuracy"]
+    with pytest.raises(ValueError, match="lacks field.*accuracy"):
+        ParallaxSummary.from_dict(data)
+
+
+def test_resume_reruns_a_summary_that_does_not_fit_its_type(tmp_path):
+    out = tmp_path / "p"
+    first = run_and_write("parallax", AccuracyConfig(n=30), seed=2, out_dir=out)
+    path = out / "summary.json"
+    data = json.loads(path.read_text())
+    del data["one_winner"]
+    path.write_text(json.dumps(data))
+    said = []
+    again = run_and_write(
+        "parallax", AccuracyConfig(n=30), seed=2, out_dir=out, resume=True, say=said.append
+    )
+    assert not again.resumed and again["accuracy"] == first["accuracy"]
+    assert any("does not fit" in m and "one_winner" in m for m in said), said
+    kept = run_and_write("parallax", AccuracyConfig(n=30), seed=2, out_dir=out, resume=True)
+    assert kept.resumed and kept.summary.one_winner == first.summary.one_winner

@@ -19,7 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
-from cx_bodysize.experiment import Experiment, Result, RunContext, register, run_and_write
+from cx_bodysize.experiment import (
+    Experiment,
+    Result,
+    RunContext,
+    Summary,
+    register,
+    run_and_write,
+)
 from cx_bodysize.fly.arena import GapArena
 from cx_bodysize.fly.brain import FlyBrain
 from cx_bodysize.fly.fly import FlyParams, crossing_probability
@@ -29,6 +36,7 @@ from cx_bodysize.validation import Validated, param
 
 __all__ = [
     "GapConfig",
+    "GapSummary",
     "CONDITIONS",
     "ATTEMPT_COLUMNS",
     "DEVELOPMENT_COLUMNS",
@@ -199,6 +207,44 @@ def _population(config: GapConfig, seed: int):
     return flies, rearings, rngs, names
 
 
+@dataclass(frozen=True, kw_only=True)
+class GapSummary(Summary):
+    """The summary of a ``gap`` run (``summary.json``), besides the run's fields.
+
+    Attributes
+    ----------
+    engine : str
+        The engine that ran the flies' brains.
+    baseline_mm : float, mm
+        The mean parallax baseline E.
+    k_tested : list of float
+        The k = D/E of the narrowest and the widest gap tested, at the mean baseline.
+    innate_v_th_mV : float, mV
+        V_th before development.
+    n_flies : int
+        Flies per condition.
+    n_decisions : int
+        Decisions made in all (development and test).
+    development_s : float, s
+        Wall time of the development phase.
+    conditions : dict
+        By condition (``light_small``, ...): its rearing, body length and limit (mm), the
+        gaps (mm), attempt and success rates, failures and approaches per gap, the failure
+        peak, the attempt rate beyond the limit, the crossing probability, the widest
+        crossable gap and the decision boundary (mm), and V_th's mean and SD (mV) after
+        development (``docs/outputs.md``).
+    """
+
+    engine: str
+    baseline_mm: float
+    k_tested: list
+    innate_v_th_mV: float
+    n_flies: int
+    n_decisions: int
+    development_s: float
+    conditions: dict
+
+
 class GapExperiment(Experiment):
     """Drosophila gap climbing under five rearing conditions (``cx-bodysize gap``)."""
 
@@ -209,6 +255,7 @@ class GapExperiment(Experiment):
     )
     order = 40
     tables = {"attempts": tuple(ATTEMPT_COLUMNS), "development": tuple(DEVELOPMENT_COLUMNS)}
+    summary_type = GapSummary
     #: The figures a sweep sums up: each condition's 50% boundary (mm).
     key_figures = tuple(f"conditions.{name}.boundary_mm" for name in CONDITIONS)
     nwb = True
@@ -276,16 +323,16 @@ class GapExperiment(Experiment):
             }
         mean_e = config.fly.baseline_mm
         k_lo, k_hi = config.arena.k(gaps[[0, -1]], mean_e)
-        summary = {
-            "engine": brain.engine,
-            "baseline_mm": mean_e,
-            "k_tested": [float(k_lo), float(k_hi)],
-            "innate_v_th_mV": config.development.innate_v_th_mV,
-            "n_flies": n,
-            "n_decisions": int(attempt.size + np.isfinite(dev.gap_mm).sum()),
-            "development_s": t_dev,
-            "conditions": to_jsonable(conditions),
-        }
+        summary = GapSummary(
+            engine=brain.engine,
+            baseline_mm=mean_e,
+            k_tested=[float(k_lo), float(k_hi)],
+            innate_v_th_mV=config.development.innate_v_th_mV,
+            n_flies=n,
+            n_decisions=int(attempt.size + np.isfinite(dev.gap_mm).sum()),
+            development_s=t_dev,
+            conditions=to_jsonable(conditions),
+        )
         _write_rows(
             ctx, names, flies, rearings, dev, gaps, baseline, config, k_est, attempt, success
         )

@@ -35,7 +35,14 @@ import numpy as np
 
 from cx_bodysize.cx import CentralComplex
 from cx_bodysize.eb import EllipsoidBody
-from cx_bodysize.experiment import Experiment, Result, RunContext, register, run_and_write
+from cx_bodysize.experiment import (
+    Experiment,
+    Result,
+    RunContext,
+    Summary,
+    register,
+    run_and_write,
+)
 from cx_bodysize.fb import FEATURES, FanShapedBody
 from cx_bodysize.io import RowLog
 from cx_bodysize.model import BodySizeModel
@@ -49,6 +56,7 @@ from robot_bridge.scene import CatchScene
 __all__ = [
     "ArenaConfig",
     "ArenaExperiment",
+    "ArenaSummary",
     "EVENT_COLUMNS",
     "EXPERIMENT",
     "run_arena",
@@ -216,6 +224,55 @@ class _Runner:
         return target, False, choice
 
 
+@dataclass(frozen=True, kw_only=True)
+class ArenaSummary(Summary):
+    """The summary of an ``arena`` run (``summary.json``), besides the run's fields.
+
+    Attributes
+    ----------
+    tool_length_m : float, m
+        The robot's tool.
+    balls : int
+        Red balls to catch.
+    balls_caught, distractors_caught : int
+        Red balls and blue distractors taken.
+    trials : int
+        Reach decisions made while learning.
+    v_th_final : float, mV
+        V_th after learning.
+    outcomes : dict of str -> int
+        Learning decisions by Eq. 3 outcome.
+    ball_positions : list of dict
+        Every ball shown: its number, position (``x_m``, ``y_m``, m) and colour.
+    fig7 : dict or None
+        The Fig. 7 runs (``fig7_learning`` with a fresh model, ``fig7_after`` with the
+        learned one), each with its starts, balls caught, attempts that fired and missed
+        (``fired_not_taken``), and V_th at the end (``v_th_end``, mV); None without them.
+    choices_red_fraction : float or None
+        Fraction of the balls taken after a colour choice that were red (None: no choice).
+    fb_weights : dict of str -> float
+        The FB's learned weight of each visual feature.
+    engine : str
+        The engine that ran the brain.
+    learn_wall_s : float, s
+        Wall time of the learning phase.
+    """
+
+    tool_length_m: float
+    balls: int
+    balls_caught: int
+    distractors_caught: int
+    trials: int
+    v_th_final: float
+    outcomes: dict
+    ball_positions: list
+    fig7: dict | None
+    choices_red_fraction: float | None
+    fb_weights: dict
+    engine: str
+    learn_wall_s: float
+
+
 class ArenaExperiment(Experiment):
     """The top-view arena with the whole central complex (``cx-bodysize arena``)."""
 
@@ -224,6 +281,7 @@ class ArenaExperiment(Experiment):
     title = "the top-view arena with EB memory and FB steering (Fig. 5a, 7, 8a)"
     order = 50
     tables = {"events": EVENT_COLUMNS}
+    summary_type = ArenaSummary
     #: The figures a sweep sums up.
     key_figures = ("balls_caught", "trials", "v_th_final")
 
@@ -292,23 +350,23 @@ class ArenaExperiment(Experiment):
         for r in log.rows:
             if r["run"] == "learning" and r.get("outcome"):
                 outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
-        summary = {
-            "tool_length_m": config.tool_length_m,
-            "balls": config.balls,
-            "balls_caught": caught,
-            "distractors_caught": distractors_caught,
-            "trials": trials,
-            "v_th_final": model.v_th,
-            "outcomes": outcomes,
-            "ball_positions": balls_shown,
-            "fig7": fig7,
-            "choices_red_fraction": None
+        summary = ArenaSummary(
+            tool_length_m=config.tool_length_m,
+            balls=config.balls,
+            balls_caught=caught,
+            distractors_caught=distractors_caught,
+            trials=trials,
+            v_th_final=model.v_th,
+            outcomes=outcomes,
+            ball_positions=balls_shown,
+            fig7=fig7,
+            choices_red_fraction=None
             if not choices
             else float(np.mean([c["colour"] == "red" for c in choices])),
-            "fb_weights": dict(zip(FEATURES, map(float, fb.weights), strict=True)),
-            "engine": model.network.engine,
-            "learn_wall_s": learn_wall,
-        }
+            fb_weights=dict(zip(FEATURES, map(float, fb.weights), strict=True)),
+            engine=model.network.engine,
+            learn_wall_s=learn_wall,
+        )
         figures = _figures(summary, log.rows, balls_shown, eb_record)
         return Result(
             summary,

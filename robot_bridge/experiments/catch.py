@@ -26,7 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from cx_bodysize.experiment import Experiment, Result, RunContext, register, run_and_write
+from cx_bodysize.experiment import (
+    Experiment,
+    Result,
+    RunContext,
+    Summary,
+    register,
+    run_and_write,
+)
 from cx_bodysize.geometry import parallax_ratio
 from cx_bodysize.model import BodySizeModel
 from cx_bodysize.validation import param
@@ -47,6 +54,7 @@ __all__ = [
     "nwb_content",
     "CatchConfig",
     "CatchExperiment",
+    "CatchSummary",
     "EXPERIMENT",
     "PAPER",
     "ball_sequence",
@@ -300,6 +308,85 @@ def _last_change(trace: list[float], start: float) -> int:
     return changes[-1] if changes else 0
 
 
+@dataclass(frozen=True, kw_only=True)
+class CatchSummary(Summary):
+    """The summary of a ``catch`` run (``summary.json``), besides the run's fields.
+
+    Attributes
+    ----------
+    tool_length_m : float, m
+        The tool at the end of the run (after a switch, the new one).
+    tool_length_start_m : float, m
+        The tool the run started with.
+    balls : int
+        Balls presented.
+    balls_caught : int
+        Balls taken.
+    trials : int
+        Decisions made (a trial is one decision on one ball, ``trials.csv``).
+    attempts : int
+        Catch attempts (the paper's trials): decisions that fired, and exploratory ones.
+    v_th_start, v_th_final : float, mV
+        V_th before the first trial and after the last.
+    v_th_trace : list of float, mV
+        V_th after each trial.
+    last_change_trial : int
+        The trial (1-based) after which V_th last changed (0: never).
+    learned_reach_k : float
+        The frozen model's decision boundary in k = D/E.
+    learned_reach_m : float, m
+        ``learned_reach_k`` as a distance from the toes, through the body's measured k(d)
+        on the test grid.
+    true_reach_m : float, m
+        The body's reach, found by sweeping the physics (never given to learning).
+    learned_reach_error : float
+        (learned - true) / true reach.
+    test_accuracy : float, in [0, 1]
+        Fraction of the test grid decided right (the band around the true reach left out).
+    ball_distances_m : list of float, m
+        Each ball's distance from the toes when it appeared.
+    outcomes : dict of str -> int
+        Trials by Eq. 3 outcome (``cx_bodysize.Outcome`` values).
+    paper : dict
+        The paper's figures for this tool (V_th, reach, the figure's number).
+    switch : dict or None
+        With ``switch_tool_at_ball``: when the tool changed, the tool and true reach before
+        and after (m), V_th at the switch (mV), the learned reach after each trial since
+        (m), and the trials and attempts it took to adopt the new reach; None without.
+    trials_to_adopt, attempts_to_adopt : int or None
+        The trials and attempts after the switch until the learned reach came within
+        ``adopt_tolerance`` of the new true reach (None: no switch, or never).
+    engine : str
+        The engine that ran the brain.
+    learn_wall_s : float, s
+        Wall time of the learning phase.
+    """
+
+    tool_length_m: float
+    tool_length_start_m: float
+    balls: int
+    balls_caught: int
+    trials: int
+    attempts: int
+    v_th_start: float
+    v_th_trace: list
+    v_th_final: float
+    last_change_trial: int
+    learned_reach_k: float
+    learned_reach_m: float
+    true_reach_m: float
+    learned_reach_error: float
+    test_accuracy: float
+    ball_distances_m: list
+    outcomes: dict
+    paper: dict
+    switch: dict | None
+    trials_to_adopt: int | None
+    attempts_to_adopt: int | None
+    engine: str
+    learn_wall_s: float
+
+
 class CatchExperiment(Experiment):
     """Catch trials with one body (``cx-bodysize catch``): learn the reach, then test it."""
 
@@ -310,6 +397,7 @@ class CatchExperiment(Experiment):
     )
     order = 20
     tables = {"trials": TRIAL_COLUMNS}
+    summary_type = CatchSummary
     #: The figures a sweep sums up.
     key_figures = ("learned_reach_error", "v_th_final", "trials", "test_accuracy")
     nwb = True
@@ -389,34 +477,34 @@ class CatchExperiment(Experiment):
             switch.update(
                 _adoption(model, config, trace[switch["at_trial"] :], attempted, true_reach)
             )
-        summary = {
-            "tool_length_m": scene.params.tool_length_m,
-            "tool_length_start_m": config.tool_length_m,
-            "balls": config.balls,
-            "balls_caught": loop.ball,
-            "trials": loop.trial,
-            "attempts": sum(bool(r["attempted"]) for r in rows),
-            "v_th_start": v_th_start,
-            "v_th_trace": trace,
-            "v_th_final": model.v_th,
-            "last_change_trial": _last_change(trace, v_th_start),
-            "learned_reach_k": test["learned_reach_k"],
-            "learned_reach_m": test["learned_reach_m"],
-            "true_reach_m": true_reach,
-            "learned_reach_error": (test["learned_reach_m"] - true_reach) / true_reach,
-            "test_accuracy": test["test_accuracy"],
-            "ball_distances_m": distances.tolist(),
-            "outcomes": {
+        summary = CatchSummary(
+            tool_length_m=scene.params.tool_length_m,
+            tool_length_start_m=config.tool_length_m,
+            balls=config.balls,
+            balls_caught=loop.ball,
+            trials=loop.trial,
+            attempts=sum(bool(r["attempted"]) for r in rows),
+            v_th_start=v_th_start,
+            v_th_trace=trace,
+            v_th_final=model.v_th,
+            last_change_trial=_last_change(trace, v_th_start),
+            learned_reach_k=test["learned_reach_k"],
+            learned_reach_m=test["learned_reach_m"],
+            true_reach_m=true_reach,
+            learned_reach_error=(test["learned_reach_m"] - true_reach) / true_reach,
+            test_accuracy=test["test_accuracy"],
+            ball_distances_m=distances.tolist(),
+            outcomes={
                 o: sum(r["outcome"] == o for r in rows)
                 for o in sorted({str(r["outcome"]) for r in rows})
             },
-            "paper": paper_figures(scene.params.tool_length_m),
-            "switch": switch,
-            "trials_to_adopt": None if switch is None else switch["trials_to_adopt"],
-            "attempts_to_adopt": None if switch is None else switch["attempts_to_adopt"],
-            "engine": model.network.engine,
-            "learn_wall_s": learn_wall,
-        }
+            paper=paper_figures(scene.params.tool_length_m),
+            switch=switch,
+            trials_to_adopt=None if switch is None else switch["trials_to_adopt"],
+            attempts_to_adopt=None if switch is None else switch["attempts_to_adopt"],
+            engine=model.network.engine,
+            learn_wall_s=learn_wall,
+        )
         figures = _figures(summary, rows, test, loop)
         files = {"model.json": model.save}
         if ctx.inputs.get("animate"):

@@ -37,7 +37,14 @@ from pathlib import Path
 
 import numpy as np
 
-from cx_bodysize.experiment import Experiment, Result, RunContext, register, run_and_write
+from cx_bodysize.experiment import (
+    Experiment,
+    Result,
+    RunContext,
+    Summary,
+    register,
+    run_and_write,
+)
 from cx_bodysize.geometry import parallax_ratio
 from cx_bodysize.model import MultiOutputModel
 from cx_bodysize.plasticity import Outcome, PlasticityParams, classify
@@ -46,7 +53,14 @@ from robot_bridge.experiments.common import robot_subject, v_th_series
 from robot_bridge.loop import network_angles
 from robot_bridge.stride import GapScene, MarkParams, StrideParams, true_stride_m
 
-__all__ = ["GapRobotConfig", "GapRobotExperiment", "EXPERIMENT", "STRIDE_COLUMNS", "run_gap_robot"]
+__all__ = [
+    "GapRobotConfig",
+    "GapRobotExperiment",
+    "GapRobotSummary",
+    "EXPERIMENT",
+    "STRIDE_COLUMNS",
+    "run_gap_robot",
+]
 
 #: The neuron's name.
 PASSABLE = "passable"
@@ -250,6 +264,87 @@ def _trial(scene: GapScene, model: MultiOutputModel, learn: bool, decisions=None
     return row
 
 
+@dataclass(frozen=True, kw_only=True)
+class GapRobotSummary(Summary):
+    """The summary of a ``gap_robot`` run (``summary.json``), besides the run's fields.
+
+    Attributes
+    ----------
+    neuron : str
+        The output neuron's name (``passable``).
+    gaps : int
+        Gaps met in the learning phase.
+    trials, attempts, failures : int
+        Decisions, strides tried and strides that put a foot in the gap, while learning.
+    outcomes : dict of str -> int
+        Learning decisions by Eq. 3 outcome.
+    v_th_start, v_th_final : float, mV
+        V_th before and after learning.
+    v_th_trace : list of float, mV
+        V_th after each learning decision.
+    boundary_k : float
+        The neuron's decision boundary in k = D/E.
+    mark_radius_m : float, m
+        The radius of the far edge's mark, whose parallax is measured.
+    true_stride_m : float, m
+        The widest gap the body steps across, found by sweeping the physics.
+    learned_gap_m : float, m
+        The widest gap the frozen neuron fires for.
+    gap_error : float
+        (learned - true) / true gap.
+    tolerance : float
+        The config's ``adopt_tolerance``.
+    within_tolerance : bool
+        Whether ``gap_error`` is within ``tolerance``.
+    test_widths_m : list of float, m
+        The test gaps.
+    test_approaches : list of int
+        Approaches to each test gap.
+    attempt_fraction, failure_fraction, crossed_fraction : list of float
+        Per test gap: the fraction of approaches with a stride, with a foot in the gap,
+        and across (NaN where none).
+    failure_peak_gap_m : float, m
+        The test gap with the most failures (NaN if none).
+    widest_crossed_p50_m : float, m
+        The widest test gap crossed in at least half its approaches.
+    approaches_by_mm, attempts_by_mm, failures_by_mm : dict of str -> int
+        The same counts keyed by the test gap in whole mm (scalars, for a sweep's table).
+    learn_widths_m : list of float, m
+        The learning gaps, in order.
+    engine : str
+        The engine that ran the brain.
+    """
+
+    neuron: str
+    gaps: int
+    trials: int
+    attempts: int
+    failures: int
+    outcomes: dict
+    v_th_start: float
+    v_th_final: float
+    v_th_trace: list
+    boundary_k: float
+    mark_radius_m: float
+    true_stride_m: float
+    learned_gap_m: float
+    gap_error: float
+    tolerance: float
+    within_tolerance: bool
+    test_widths_m: list
+    test_approaches: list
+    attempt_fraction: list
+    failure_fraction: list
+    crossed_fraction: list
+    failure_peak_gap_m: float
+    widest_crossed_p50_m: float
+    approaches_by_mm: dict
+    attempts_by_mm: dict
+    failures_by_mm: dict
+    learn_widths_m: list
+    engine: str
+
+
 class GapRobotExperiment(Experiment):
     """The robot at a gap (``cx-bodysize gap-robot``): a passable neuron tuned by strides."""
 
@@ -261,6 +356,7 @@ class GapRobotExperiment(Experiment):
     )
     order = 27
     tables = {"strides": STRIDE_COLUMNS}
+    summary_type = GapRobotSummary
     nwb = True
     #: The figures a sweep sums up.
     key_figures = ("gap_error", "learned_gap_m", "true_stride_m", "failure_peak_gap_m")
@@ -318,31 +414,29 @@ class GapRobotExperiment(Experiment):
         learned, _, _ = learned_gap(model, scene.mark, config.gap_max_m + 0.05)
         error = (learned - true_gap) / true_gap
         curves = _curves(test_rows, config.test_widths)
-        summary = {
-            "neuron": PASSABLE,
-            "gaps": config.gaps,
-            "trials": len(learn_rows),
-            "attempts": sum(bool(r["attempted"]) for r in learn_rows),
-            "failures": sum(r["success"] is False for r in learn_rows),
-            "outcomes": {
-                o.value: sum(r["outcome"] == o.value for r in learn_rows) for o in Outcome
-            },
-            "v_th_start": v_th_start,
-            "v_th_final": model.v_th[PASSABLE],
-            "v_th_trace": [r["v_th"] for r in learn_rows],
-            "boundary_k": boundary_k,
-            "mark_radius_m": r_mark,
-            "true_stride_m": true_gap,
-            "learned_gap_m": learned,
-            "gap_error": error,
-            "tolerance": config.adopt_tolerance,
-            "within_tolerance": bool(abs(error) <= config.adopt_tolerance),
-            "test_widths_m": [float(w) for w in config.test_widths],
+        summary = GapRobotSummary(
+            neuron=PASSABLE,
+            gaps=config.gaps,
+            trials=len(learn_rows),
+            attempts=sum(bool(r["attempted"]) for r in learn_rows),
+            failures=sum(r["success"] is False for r in learn_rows),
+            outcomes={o.value: sum(r["outcome"] == o.value for r in learn_rows) for o in Outcome},
+            v_th_start=v_th_start,
+            v_th_final=model.v_th[PASSABLE],
+            v_th_trace=[r["v_th"] for r in learn_rows],
+            boundary_k=boundary_k,
+            mark_radius_m=r_mark,
+            true_stride_m=true_gap,
+            learned_gap_m=learned,
+            gap_error=error,
+            tolerance=config.adopt_tolerance,
+            within_tolerance=bool(abs(error) <= config.adopt_tolerance),
+            test_widths_m=[float(w) for w in config.test_widths],
             **curves,
-            "learn_widths_m": widths.tolist(),
-            "engine": model.network.engine,
-            "wall_s": time.perf_counter() - t0,
-        }
+            learn_widths_m=widths.tolist(),
+            engine=model.network.engine,
+            wall_s=time.perf_counter() - t0,
+        )
         n, dt_s = model.pb_params.n, model.pb_params.dt_ms / 1e3
         data = {
             "trial_rows": rows,

@@ -30,7 +30,14 @@ from pathlib import Path
 
 import numpy as np
 
-from cx_bodysize.experiment import Experiment, Result, RunContext, register, run_and_write
+from cx_bodysize.experiment import (
+    Experiment,
+    Result,
+    RunContext,
+    Summary,
+    register,
+    run_and_write,
+)
 from cx_bodysize.model import MultiOutputModel
 from cx_bodysize.validation import param
 from robot_bridge.experiments.catch import (
@@ -44,7 +51,14 @@ from robot_bridge.experiments.common import new_model, robot_subject, v_th_serie
 from robot_bridge.loop import PLAN_BASE_COLUMNS, CatchLoop, PlanLoop, plan_columns
 from robot_bridge.scene import CatchScene
 
-__all__ = ["PlanConfig", "PlanExperiment", "EXPERIMENT", "neuron_names", "run_plan"]
+__all__ = [
+    "PlanConfig",
+    "PlanExperiment",
+    "PlanSummary",
+    "EXPERIMENT",
+    "neuron_names",
+    "run_plan",
+]
 
 
 def neuron_names(plan_steps: int) -> tuple[str, ...]:
@@ -158,6 +172,110 @@ def _test_summary(per_ball: list[int], loop) -> dict:
     }
 
 
+@dataclass(frozen=True, kw_only=True)
+class PlanSummary(Summary):
+    """The summary of a ``plan`` run (``summary.json``), besides the run's fields. Per-neuron
+    values are dicts by neuron name (``steps0`` ... ``stepsN``).
+
+    Attributes
+    ----------
+    tool_length_m : float, m
+        The robot's tool.
+    plan_steps : int
+        The largest n of a neuron "reachable after n steps".
+    neurons : list of str
+        The output neurons, ``steps0`` first.
+    steps : list of int
+        Each neuron's n.
+    balls, balls_caught : int
+        Balls presented and taken in the learning phase.
+    trials : int
+        Decisions made in the learning phase.
+    attempts : int
+        Reaches made in the learning phase.
+    step_length_m : float, m
+        The mean length of the plan's steps, as walked in this run.
+    step_length_nominal_m : float, m
+        The walk's nominal step.
+    true_reach_m : float, m
+        The body's reach (0 steps), found by sweeping the physics.
+    v_th_start, v_th_final : dict of str -> float, mV
+        Each neuron's V_th before and after learning.
+    v_th_trace : dict of str -> list of float, mV
+        Each neuron's V_th after each decision.
+    boundary_k : dict of str -> float
+        Each neuron's decision boundary in k = D/E.
+    true_boundary_m : dict of str -> float, m
+        Each neuron's true boundary: the true reach plus n steps of ``step_length_m``.
+    learned_boundary_m : dict of str -> float, m
+        Each neuron's ``boundary_k`` as a distance from the toes (the body's k(d)).
+    boundary_error : dict of str -> float
+        (learned - true) / true boundary, by neuron.
+    max_abs_boundary_error : float
+        The largest absolute ``boundary_error``.
+    tolerance : float
+        The config's ``adopt_tolerance``.
+    fraction_within_tolerance : float, in [0, 1]
+        Fraction of the neurons whose ``boundary_error`` is within ``tolerance``.
+    boundaries_ordered : bool
+        Whether the learned boundaries grow with n.
+    outcomes : dict of str -> dict of str -> int
+        By neuron, its decisions by Eq. 3 outcome.
+    learn_decisions_by_ball : list of int
+        Decisions the plan made on each ball while learning.
+    test : dict
+        The frozen plan on the test balls: ``balls_caught``, ``decisions``,
+        ``decisions_per_ball`` (over the balls caught) and ``decisions_by_ball``.
+    test_decisions_per_ball : float
+        ``test["decisions_per_ball"]``.
+    single : dict or None
+        The one-neuron catch protocol on the same balls (``compare_single``): its final V_th
+        (mV), its learning phase's balls and decisions, and its ``test`` as above; None
+        without.
+    single_test_decisions_per_ball : float or None
+        ``single["test"]["decisions_per_ball"]``.
+    ball_distances_m, test_distances_m : list of float, m
+        The learning and the test balls' distances from the toes.
+    engine : str
+        The engine that ran the brain.
+    learn_wall_s : float, s
+        Wall time of the learning phase.
+    """
+
+    tool_length_m: float
+    plan_steps: int
+    neurons: list
+    steps: list
+    balls: int
+    balls_caught: int
+    trials: int
+    attempts: int
+    step_length_m: float
+    step_length_nominal_m: float
+    true_reach_m: float
+    v_th_start: dict
+    v_th_final: dict
+    v_th_trace: dict
+    boundary_k: dict
+    true_boundary_m: dict
+    learned_boundary_m: dict
+    boundary_error: dict
+    max_abs_boundary_error: float
+    tolerance: float
+    fraction_within_tolerance: float
+    boundaries_ordered: bool
+    outcomes: dict
+    learn_decisions_by_ball: list
+    test: dict
+    test_decisions_per_ball: float
+    single: dict | None
+    single_test_decisions_per_ball: float | None
+    ball_distances_m: list
+    test_distances_m: list
+    engine: str
+    learn_wall_s: float
+
+
 class PlanExperiment(Experiment):
     """Reach within n steps (``cx-bodysize plan``): several output neurons tuned apart."""
 
@@ -169,6 +287,7 @@ class PlanExperiment(Experiment):
     )
     order = 25
     tables = {"plan": PLAN_BASE_COLUMNS}
+    summary_type = PlanSummary
     nwb = True
     #: The figures a sweep sums up.
     key_figures = (
@@ -239,52 +358,52 @@ class PlanExperiment(Experiment):
                 "test": _test_summary(_run_balls(tester, test_d, config.max_trials), tester),
             }
         tol = config.adopt_tolerance
-        summary = {
-            "tool_length_m": config.tool_length_m,
-            "plan_steps": config.plan_steps,
-            "neurons": list(names),
-            "steps": list(steps),
-            "balls": config.balls,
-            "balls_caught": loop.ball,
-            "trials": loop.trial,
-            "attempts": sum(bool(r["attempted"]) for r in rows),
-            "step_length_m": step_m,
-            "step_length_nominal_m": nominal,
-            "true_reach_m": true_reach,
-            "v_th_start": v_th_start,
-            "v_th_final": dict(model.v_th),
-            "v_th_trace": {n: [r[f"v_th_{n}"] for r in rows] for n in names},
-            "boundary_k": boundary_k,
-            "true_boundary_m": true_b,
-            "learned_boundary_m": learned_b,
-            "boundary_error": error,
-            "max_abs_boundary_error": max(abs(e) for e in error.values()),
-            "tolerance": tol,
-            "fraction_within_tolerance": float(np.mean([abs(e) <= tol for e in error.values()])),
-            "boundaries_ordered": bool(
+        summary = PlanSummary(
+            tool_length_m=config.tool_length_m,
+            plan_steps=config.plan_steps,
+            neurons=list(names),
+            steps=list(steps),
+            balls=config.balls,
+            balls_caught=loop.ball,
+            trials=loop.trial,
+            attempts=sum(bool(r["attempted"]) for r in rows),
+            step_length_m=step_m,
+            step_length_nominal_m=nominal,
+            true_reach_m=true_reach,
+            v_th_start=v_th_start,
+            v_th_final=dict(model.v_th),
+            v_th_trace={n: [r[f"v_th_{n}"] for r in rows] for n in names},
+            boundary_k=boundary_k,
+            true_boundary_m=true_b,
+            learned_boundary_m=learned_b,
+            boundary_error=error,
+            max_abs_boundary_error=max(abs(e) for e in error.values()),
+            tolerance=tol,
+            fraction_within_tolerance=float(np.mean([abs(e) <= tol for e in error.values()])),
+            boundaries_ordered=bool(
                 all(
                     learned_b[a] <= learned_b[b] for a, b in zip(names[:-1], names[1:], strict=True)
                 )
             ),
-            "outcomes": {
+            outcomes={
                 n: {
                     o: sum(r["neuron"] == n and r["outcome"] == o for r in rows)
                     for o in sorted({str(r["outcome"]) for r in rows if r["neuron"] == n})
                 }
                 for n in names
             },
-            "learn_decisions_by_ball": learn_by_ball,
-            "test": plan_test,
-            "test_decisions_per_ball": plan_test["decisions_per_ball"],
-            "single": single,
-            "single_test_decisions_per_ball": (
+            learn_decisions_by_ball=learn_by_ball,
+            test=plan_test,
+            test_decisions_per_ball=plan_test["decisions_per_ball"],
+            single=single,
+            single_test_decisions_per_ball=(
                 None if single is None else single["test"]["decisions_per_ball"]
             ),
-            "ball_distances_m": distances.tolist(),
-            "test_distances_m": test_d.tolist(),
-            "engine": model.network.engine,
-            "learn_wall_s": learn_wall,
-        }
+            ball_distances_m=distances.tolist(),
+            test_distances_m=test_d.tolist(),
+            engine=model.network.engine,
+            learn_wall_s=learn_wall,
+        )
         figures = _figures(summary)
         n, dt_s = model.pb_params.n, model.pb_params.dt_ms / 1e3
         data = {
