@@ -313,25 +313,10 @@ class BodySizeModel:
         )
 
     def fires_batch(self, alphas, betas, v_th: float | None = None) -> np.ndarray:
-        """Whether the decision neuron fires for many angle pairs (no exploration, no learning).
-
-        The ``fired`` of :meth:`decide_batch`.
-
-        Parameters
-        ----------
-        alphas, betas : array_like of float, rad, shape (n,)
-            Parallax angle pairs.
-        v_th : float, mV, optional
-            The threshold to use (default: the model's V_th).
-
-        Returns
-        -------
-        ndarray of bool, shape (n,)
-        """
-        v = self.v_th if v_th is None else float(v_th)
-        return np.asarray(
-            self.network.run_batch(alphas, betas, v_th=v).readout["fired"], dtype=bool
-        )
+        """Whether the decision neuron fires for many angle pairs (no exploration, no
+        learning): the ``fired`` of :meth:`decide_batch` (same arguments, angles in rad and
+        ``v_th`` in mV), an ndarray of bool of shape (n,)."""
+        return self.decide_batch(alphas, betas, v_th).fired
 
     def boundary_k(self, v_th: float | None = None, alpha: float = math.radians(45.0)) -> float:
         """The decision boundary in k = D/E: midway between the last firing and first silent k.

@@ -87,9 +87,6 @@ EXTERNAL_PACKAGES = (
     "threading",
     "subprocess",
     "ctypes",
-    "os",
-    "io",
-    "types",
     "typing_extensions",
 )
 nitpick_ignore_regex = [(r"py:.*", rf"({'|'.join(EXTERNAL_PACKAGES)})(\..+)?")]
