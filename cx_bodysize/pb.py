@@ -186,7 +186,7 @@ class ParallaxEstimate:
         0-based index of the winning layer-2 neuron (the first to fire), -1 if none fired
         (as in :class:`ParallaxBatch`).
     in_range : bool
-        Whether k was resolved (G_1 < k < G_N).
+        Whether k was resolved (G[0] < k < G[N-1]).
     n_winners : int
         Number of distinct layer-2 neurons that fired (1 for a clean winner-takes-all).
     layer1_spikes, layer2_spikes : tuple of ndarray

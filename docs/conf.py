@@ -230,8 +230,10 @@ def _home(modname: str, name: str) -> str:
 
 _LITERAL = re.compile(r"(``.*?``)")
 _ABS = re.compile(r"(?<!\\)\|([^|\n`]+?)(?<!\\)\|")
-_SECTION = {"Parameters", "Attributes", "Other Parameters", "Returns", "Yields"}
-_TYPED_SECTIONS = {"Parameters", "Attributes", "Other Parameters", "Returns", "Yields"}
+#: Sections of entries, whose wrapped name lines are joined.
+_SECTION = {"Parameters", "Attributes", "Other Parameters", "Returns", "Yields", "Raises"}
+#: Sections whose entries give a type (``name : type``).
+_TYPED_SECTIONS = _SECTION - {"Raises"}
 _IDENT = re.compile(r"[A-Za-z_][\w.]*\Z")
 _TYPE_DELIMS = re.compile(r"(\s+or\s+|\s+of\s+|\s*->\s*|\s*\|\s*)")
 
@@ -318,16 +320,10 @@ def _numpydoc_tolerance(app, what, name, obj, options, lines: list[str]) -> None
         _ATTRIBUTE_PROSE[name] = list(lines)
     out: list[str] = []
     section = None
-    entry_indent = None
     for i, line in enumerate(lines):
         stripped = line.strip()
         if i + 1 < len(lines) and set(lines[i + 1].strip()) == {"-"} and stripped:
             section = stripped
-            entry_indent = None
-        elif section and stripped and set(stripped) == {"-"}:
-            pass
-        elif section in _TYPED_SECTIONS and stripped and entry_indent is None:
-            entry_indent = len(line) - len(line.lstrip())
         parts = _LITERAL.split(line)
         line = "".join(p if p.startswith("``") else _ABS.sub(r"\\|\1\\|", p) for p in parts)
         prev = out[-1] if out else ""
@@ -360,10 +356,6 @@ def _numpydoc_tolerance(app, what, name, obj, options, lines: list[str]) -> None
                     line = f"{head} : {_type_markup(spec.strip())}"
                 elif section in ("Returns", "Yields"):
                     line = " " * indent + _type_markup(stripped)
-        elif not stripped and section is not None and i + 1 < len(out):
-            nxt = out[i + 1]
-            if nxt.strip() and len(nxt) - len(nxt.lstrip()) < (entry_indent or 0):
-                section = None
         typed.append(line)
     lines[:] = _one_entry_per_name(typed)
 

@@ -104,6 +104,8 @@ class RuntimeRunner:
                 )
             )
         b.network.store("init")
+        #: The network's objects when its state was stored (`reset` compares).
+        self._stored_names = frozenset(obj.name for obj in b.network.objects)
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -133,28 +135,34 @@ class RuntimeRunner:
         the state is stored again with the new objects in it, so that each run starts them
         afresh too), and objects removed leave it.
         """
+        net = self.built.network
+        if {obj.name for obj in net.objects} != self._stored_names:
+            self._store_changed_network()
+        else:
+            net.restore("init")
+
+    def _store_changed_network(self) -> None:
+        """Restore the objects that were stored, then store again with the network as it is."""
         from brian2.core.network import _get_all_objects
 
         net = self.built.network
-        stored = net._stored_state["init"]
         present = _get_all_objects(net.objects)
         names = {obj.name for obj in present} | {obj.clock.name for obj in present}
-        kept = {k: v for k, v in stored.items() if k in names or k in _STATE_KEYS}
-        if len(kept) != len(stored):
-            net._stored_state["init"] = stored = kept
+        stored = {
+            k: v for k, v in net._stored_state["init"].items() if k in names or k in _STATE_KEYS
+        }
+        net._stored_state["init"] = stored
         # Objects without a state of their own (a NetworkOperation) are never stored.
         extra = [
             obj
             for obj in net.objects
             if obj.name not in stored and hasattr(obj, "_restore_from_full_state")
         ]
-        if extra:
-            net.remove(*extra)
-            net.restore("init")
-            net.add(*extra)
-            net.store("init")
-        else:
-            net.restore("init")
+        net.remove(*extra)
+        net.restore("init")
+        net.add(*extra)
+        net.store("init")
+        self._stored_names = frozenset(obj.name for obj in net.objects)
 
     def run(
         self,
