@@ -648,12 +648,12 @@ class ParallaxNetwork:
         stop = self.stop_early if stop_early is None else stop_early
         if not isinstance(stop, bool | np.bool_):
             raise ValueError(f"stop_early must be True or False, got stop_early={stop_early!r}")
-        self._check_readout_inputs(readout_inputs)
+        if self.readout is None:
+            self._check_readout_inputs(readout_inputs)
+        # The readout checks its inputs here, before anything is built.
+        inputs = self._inputs(np.array([a]), np.array([b]), readout_inputs, 1)
         runner = self._network(1)
-        spikes = runner.run(
-            self._inputs(np.array([a]), np.array([b]), readout_inputs, 1),
-            stop_early=bool(stop) and self.readout is not None,
-        )
+        spikes = runner.run(inputs, stop_early=bool(stop) and self.readout is not None)
         n = self.params.n
         i2, t2 = spikes["pb_spikes2"]
         winner, _, n_win = _first_spikes(i2, t2, n, 1)

@@ -36,6 +36,7 @@ from robot_bridge.kinematics import (
     reach_near_posture,
     reach_swing_angle,
     shoulder_pose,
+    tip_path_targets,
     tip_position,
 )
 
@@ -313,15 +314,21 @@ def approach(scene: Body, steps: int) -> float:
     if scene.robot.posture_name != "stand":
         stand(scene)
     n = _steps(scene, b.step_duration_s)
+    walk = getattr(scene, "walk_steps", None)
+    if type(scene.robot).translate is not DarwinOP.translate:
+        walk = None  # a robot of its own moves its own way
     walked = 0.0
     for _ in range(int(steps)):
         length = b.step_length_m * (
             1.0 + scene.step_noise * float(scene.step_rng.standard_normal())
         )
         length = max(0.0, length)
-        for _ in range(n):
-            scene.robot.translate(length / n)
-            scene.step(1)
+        if walk is not None:
+            walk(n, length / n)  # the loop below, compiled where it can be
+        else:
+            for _ in range(n):
+                scene.robot.translate(length / n)
+                scene.step(1)
         walked += length
         _check_upright(scene, "approach")
     scene.step(_steps(scene, b.settle_s))
@@ -399,6 +406,9 @@ def _tip_path(
     robot = scene.robot
     p = robot.params
     n = _steps(scene, duration_s)
+    if _plain_targets(scene):  # the same targets as the loop below, for all steps at once
+        scene.step_targets(tip_path_targets(p, ankle_x, body_from, body_to, tip_from, tip_to, n))
+        return
     with motor_program(scene) as step:
         for i in range(1, n + 1):
             s = i / n

@@ -43,6 +43,7 @@ __all__ = [
     "shoulder_pose",
     "reach_near_posture",
     "reach_swing_angle",
+    "tip_path_targets",
     "tip_position",
     "tip_radius",
 ]
@@ -345,16 +346,21 @@ def shoulder_pose(
     The same operations in the same order, on floats: the same values bit for bit, for the
     motor programs that need only these at every physics step (`behaviours.reach`).
     """
-    p = params
-    th_shank = 0.0 + posture.ankle
+    return _shoulder_pose(params, posture.ankle, posture.knee, posture.hip, ankle_x_m)
+
+
+def _shoulder_pose(
+    p: DarwinOPParams, ankle: float, knee: float, hip: float, ankle_x_m: float
+) -> tuple[tuple[float, float], float]:
+    th_shank = 0.0 + ankle
     c, s = math.cos(th_shank), math.sin(th_shank)
     kx = ankle_x_m + (c * 0.0 - s * p.shank_length_m)
     ky = p.ankle_height_m + (s * 0.0 + c * p.shank_length_m)
-    th_thigh = th_shank + posture.knee
+    th_thigh = th_shank + knee
     c, s = math.cos(th_thigh), math.sin(th_thigh)
     hx = kx + (c * 0.0 - s * p.thigh_length_m)
     hy = ky + (s * 0.0 + c * p.thigh_length_m)
-    th_torso = th_thigh + posture.hip
+    th_torso = th_thigh + hip
     up = p.hip_to_torso_frame_m + p.shoulder_above_torso_frame_m
     c, s = math.cos(th_torso), math.sin(th_torso)
     return (hx + (c * 0.0 - s * up), hy + (s * 0.0 + c * up)), th_torso
@@ -438,27 +444,78 @@ def arm_ik(
     gives the straight arm pointing at it; one too close is moved outwards along the ground
     until the elbow's range can reach it.
     """
+    (sx, sy), (tx, ty) = shoulder, target
+    return _arm_solver(params)(sx, sy, torso_angle, tx, ty)
+
+
+def _arm_solver(params: DarwinOPParams):
+    """`arm_ik` for one robot: ``solve(sx, sy, torso_angle, tx, ty)``, its constants computed
+    once (the same values, so the same angles bit for bit)."""
     hi_e = JOINT_LIMITS_RAD["elbow"][1]
     # Two links: shoulder -> elbow (l1, at delta forward of the upper arm's axis) and
     # elbow -> tip (l2, along the forearm); e1 is the forearm's angle to the first link.
     l1, delta = params.upper_arm_link_m, params.upper_arm_angle_rad
     l2 = params.forearm_length_m + params.tool_length_m + tip_radius(params)
-    sx, sy = shoulder
-    tx, ty = target
-    h = sy - ty
     d_min = math.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * math.cos(hi_e - delta))
-    if math.hypot(tx - sx, h) < d_min:
-        tx = sx + math.sqrt(max(d_min**2 - h**2, 0.0))
-    dx, dy = tx - sx, ty - sy
-    d = math.hypot(dx, dy)
-    phi = math.atan2(dx, -dy)  # direction from hanging straight down, CCW (forward) positive
-    if d >= l1 + l2:
-        e1 = 0.0
-    else:
-        c = (d**2 - l1**2 - l2**2) / (2 * l1 * l2)
-        e1 = min(hi_e - delta, math.acos(max(-1.0, min(1.0, c))))
-    link = phi - math.atan2(l2 * math.sin(e1), l1 + l2 * math.cos(e1))
-    return link - delta - torso_angle, e1 + delta
+
+    def solve(sx, sy, torso_angle, tx, ty):
+        h = sy - ty
+        if math.hypot(tx - sx, h) < d_min:
+            tx = sx + math.sqrt(max(d_min**2 - h**2, 0.0))
+        dx, dy = tx - sx, ty - sy
+        d = math.hypot(dx, dy)
+        phi = math.atan2(dx, -dy)  # direction from hanging straight down, CCW (forward) positive
+        if d >= l1 + l2:
+            e1 = 0.0
+        else:
+            c = (d**2 - l1**2 - l2**2) / (2 * l1 * l2)
+            e1 = min(hi_e - delta, math.acos(max(-1.0, min(1.0, c))))
+        link = phi - math.atan2(l2 * math.sin(e1), l1 + l2 * math.cos(e1))
+        return link - delta - torso_angle, e1 + delta
+
+    return solve
+
+
+def tip_path_targets(
+    params: DarwinOPParams,
+    ankle_x_m: float,
+    body_from: Posture,
+    body_to: Posture,
+    tip_from,
+    tip_to,
+    n: int,
+) -> np.ndarray:
+    """The servo targets of a tip path (`behaviours.reach`), one row per physics step.
+
+    Step ``i`` of ``n``: the body at the smoothstep ``s`` of ``i / n`` from ``body_from`` to
+    ``body_to`` (`Posture.lerp`), the tip at ``s`` along the line from ``tip_from`` to
+    ``tip_to`` (m), the arm's joints from `arm_ik` of the body's shoulder
+    (`shoulder_pose`), each joint within its limits as `DarwinOP.set_targets` clips it.
+    The same operations in the same order as setting those postures step by step: the same
+    targets bit for bit (``tests/test_stepper.py``), without a `Posture` a step.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n, 6), rad, in the order of `JOINTS`.
+    """
+    solve = _arm_solver(params)
+    lo = [JOINT_LIMITS_RAD[j][0] for j in JOINTS]
+    hi = [JOINT_LIMITS_RAD[j][1] for j in JOINTS]
+    a = list(body_from)
+    d = [b - x for x, b in zip(body_from, body_to, strict=True)]
+    fx, fy = tip_from[0], tip_from[1]
+    dx, dy = tip_to[0] - tip_from[0], tip_to[1] - tip_from[1]
+    ik = (JOINTS.index("shoulder"), JOINTS.index("elbow"))
+    rows = np.empty((n, len(JOINTS)))
+    for i in range(1, n + 1):
+        s = i / n
+        s = s * s * (3.0 - 2.0 * s)
+        body = [x + dd * s for x, dd in zip(a, d, strict=True)]
+        (sx, sy), torso = _shoulder_pose(params, body[0], body[1], body[2], ankle_x_m)
+        body[ik[0]], body[ik[1]] = solve(sx, sy, torso, fx + dx * s, fy + dy * s)
+        rows[i - 1] = [min(h, max(low, float(v))) for v, low, h in zip(body, lo, hi, strict=True)]
+    return rows
 
 
 def reach_swing_angle(params: DarwinOPParams, tip_clearance_m: float) -> float:

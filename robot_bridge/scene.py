@@ -246,8 +246,22 @@ class CatchScene:
                 servo.target = float(value)
             self.step(1)
 
-    def _compiled_step(self, n: int, targets) -> bool:
-        """``n`` steps in C (`robot_bridge.stepper`); False if this scene cannot have them."""
+    def walk_steps(self, n: int, dx_m: float) -> None:
+        """``n`` physics steps, the whole robot moved by ``dx_m`` (m) along x before each
+        (`DarwinOP.translate`): the quasi-static walk of `behaviours.approach`. The same
+        state as translating and calling ``step(1)`` ``n`` times."""
+        n, dx_m = int(n), float(dx_m)
+        if n < 1:
+            return
+        if not self._observers and self._compiled_step(n, None, shift_dx=dx_m):
+            return
+        for _ in range(n):
+            self.robot.translate(dx_m)
+            self.step(1)
+
+    def _compiled_step(self, n: int, targets, shift_dx: float | None = None) -> bool:
+        """``n`` steps in C (`robot_bridge.stepper`), the robot moved by ``shift_dx`` (m)
+        before each if given; False if this scene cannot have them."""
         stepper = self._stepper
         servos = list(self.robot.servos.values())
         if stepper is None or stepper.space is not self.space or stepper.servos != servos:
@@ -258,9 +272,10 @@ class CatchScene:
             stepper = self._stepper = Stepper(
                 self.space, servos, *(ball if ball is not None else (None, 0.0, 1.0))
             )
-        if not stepper.step(self.dt_s, n, targets):
+        shift = None if shift_dx is None else list(self.robot.bodies.values())
+        if not stepper.step(self.dt_s, n, targets, shift, shift_dx or 0.0):
             return False
-        if targets is None:
+        if targets is None and shift is None:
             self.time_s += n * self.dt_s  # as `step` adds it
         else:
             for _ in range(n):  # as `step(1)` n times adds it

@@ -13,7 +13,10 @@ pointers pymunk holds:
 - ``cpSpaceStep(space, dt)`` (as ``pymunk.Space.step`` without callbacks, which nothing
   here registers);
 - the ball, while it rests on the ground and moves: its velocity and spin times
-  ``exp(-rolling_decay * dt)`` (as `World.damp_ball`; the factor is computed in Python).
+  ``exp(-rolling_decay * dt)`` (as `World.damp_ball`; the factor is computed in Python);
+- for a walk, before each step, every body of the robot moved by the same distance along x
+  (as `darwin.DarwinOP.translate`, through ``cpBodyGetPosition``/``cpBodySetPosition`` as
+  pymunk's ``Body.position`` does).
 
 The operations are those of the Python code, in the same order, in double precision with
 no fused multiply-adds, so a scene steps to the same state bit for bit
@@ -55,16 +58,24 @@ typedef struct {
     void (*body_set_velocity)(void *, cx_vect);
     double (*body_angular_velocity)(const void *);
     void (*body_set_angular_velocity)(void *, double);
+    void (*body_set_position)(void *, cx_vect);
 } cx_api;
 
 /* n_steps physics steps; targets has target_rows rows of n_servos (row i for step i, the
-   last row held after). ball may be 0 (nothing rolls). */
+   last row held after). ball may be 0 (nothing rolls). Before each step, the n_shift bodies
+   of shift are moved by shift_dx along x (the quasi-static walk). */
 void cx_step(const cx_api *api, void *space, double dt, long n_steps, int n_servos,
              void **children, void **parents, void **motors, const double *gain,
              const double *max_speed, const double *targets, long target_rows, void *ball,
-             double ball_ground_y, double ball_factor)
+             double ball_ground_y, double ball_factor, void **shift, int n_shift,
+             double shift_dx)
 {
     for (long i = 0; i < n_steps; i++) {
+        for (int k = 0; k < n_shift; k++) {
+            cx_vect p = api->body_position(shift[k]);
+            cx_vect moved = {p.x + shift_dx, p.y};
+            api->body_set_position(shift[k], moved);
+        }
         const double *t = targets + (i < target_rows ? i : target_rows - 1) * n_servos;
         for (int j = 0; j < n_servos; j++) {
             double angle = api->body_angle(children[j]) - api->body_angle(parents[j]);
@@ -97,6 +108,7 @@ _API_FUNCTIONS = (
     "cpBodySetVelocity",
     "cpBodyGetAngularVelocity",
     "cpBodySetAngularVelocity",
+    "cpBodySetPosition",
 )
 
 
@@ -156,7 +168,7 @@ def _load(folder: str) -> tuple[ctypes.CDLL, _Api] | None:
     p, d = ctypes.c_void_p, ctypes.c_double
     dll.cx_step.argtypes = [
         ctypes.POINTER(_Api), p, d, ctypes.c_long, ctypes.c_int,
-        p, p, p, p, p, p, ctypes.c_long, p, d, d,
+        p, p, p, p, p, p, ctypes.c_long, p, d, d, p, ctypes.c_int, d,
     ]  # fmt: skip
     api = _Api(*(_address(ffi.addressof(lib, name)) for name in _API_FUNCTIONS))
     return dll, api
@@ -204,9 +216,18 @@ class Stepper:
             or [v.max_speed for v in self.servos] != self._max_speeds
         )
 
-    def step(self, dt: float, n: int, targets: np.ndarray | None = None) -> bool:
+    def step(
+        self,
+        dt: float,
+        n: int,
+        targets: np.ndarray | None = None,
+        shift: list[pymunk.Body] | None = None,
+        shift_dx: float = 0.0,
+    ) -> bool:
         """``n`` steps of ``dt`` s. ``targets``, shape (rows, servos): the servo targets of
-        step ``i`` in row ``i`` (the last row held after); default: the servos' own."""
+        step ``i`` in row ``i`` (the last row held after); default: the servos' own.
+        ``shift``: bodies moved by ``shift_dx`` (m) along x before each step, as
+        ``body.position = (body.position.x + shift_dx, body.position.y)`` moves them."""
         if not fast_step_enabled() or n < 1:
             return False
         if self._library is None:
@@ -214,6 +235,9 @@ class Stepper:
         if not self._library or not self._can():
             return False
         dll, api = self._library
+        shifted = None
+        if shift:
+            shifted = (ctypes.c_void_p * len(shift))(*(_address(b._body) for b in shift))
         if targets is None:
             targets = np.array([[s.target for s in self.servos]], dtype=np.float64)
         targets = np.ascontiguousarray(targets, dtype=np.float64)
@@ -237,6 +261,9 @@ class Stepper:
             self._ball_ptr,
             self.ball_ground_y,
             self.ball_factor,
+            shifted,
+            len(shift or ()),
+            float(shift_dx),
         )
         for servo, value in zip(self.servos, targets[min(n, len(targets)) - 1], strict=True):
             servo.target = float(value)  # where the Python loop would have left them

@@ -7,6 +7,7 @@ A small PB network with its decision neuron (N = 8) is built into a private cach
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -148,10 +149,61 @@ def test_a_run_that_reports_an_error_is_a_failure_not_a_result(cache, monkeypatc
     net.estimate(*GRID[0])
     runner = net._network(1)
     name = next(iter(runner.manifest["inputs"].values()))["arg"]
-    code = runner._pool.run(str(tmp_path) + "/", [f"{name}={tmp_path / 'missing.dat'}"])
-    said = (tmp_path / serve.OUTPUT_FILE).read_text()
-    assert code != 0 or said.strip(), "a missing input file went unreported"
+    seen = {}
+
+    def results(folder, code):
+        seen["code"], seen["said"] = code, Path(folder, serve.OUTPUT_FILE).read_text()
+        return "read"
+
+    out = runner._pool.run(lambda folder: [f"{name}={tmp_path / 'missing.dat'}"], results)
+    assert out == "read"
+    assert seen["code"] != 0 or seen["said"].strip(), "a missing input file went unreported"
     assert runner._pool.failed is None  # the server itself is fine
+    # and the run path makes it a failure, not a result
+    with pytest.raises(compiled._BrokenBuild, match="exit code"):
+        runner._served_results(runner._pool._idle[0].path, 1)
+
+
+def test_an_answer_to_another_request_is_a_failure_not_a_result(cache, monkeypatch):
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "1")
+    net = _net()
+    reference = _spikes(net.estimate(*GRID[4]))
+    runner = net._network(1)
+    pool = runner._pool
+    (server,) = pool._idle
+    real = server.proc.stdout
+
+    class Stale:  # the server's next answer carries the number of an earlier request
+        def readline(self):
+            answer = real.readline()
+            number = int(answer.split()[1])
+            return answer.replace(f" {number} ", f" {number - 1} ", 1)
+
+        def close(self):
+            real.close()
+
+    server.proc.stdout = Stale()
+    assert _same(reference, _spikes(net.estimate(*GRID[4])))  # a one-off run instead
+    assert pool.failed is not None and "to request" in pool.failed
+    assert server.proc.poll() is not None
+    runner._pool = None  # a new pool for the other tests
+
+
+def test_a_child_that_dies_mid_run_is_answered_by_its_server(cache, monkeypatch, tmp_path):
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "1")
+    net = _net()
+    net.estimate(*GRID[0])
+    runner = net._network(1)
+    pool = runner._pool
+    name = next(iter(runner.manifest["inputs"].values()))["arg"]
+    bad = tmp_path / "not_a_number.dat"
+    bad.write_bytes(b"\x00")  # a size the binary refuses: Brian2 reports it and exits non-zero
+    codes = []
+    out = pool.run(lambda folder: [f"{name}={bad}"], lambda folder, code: codes.append(code))
+    assert out is None or codes  # answered, by the child or its server, never left waiting
+    assert codes and (codes[0] != 0 or (Path(pool._idle[0].path) / serve.OUTPUT_FILE).read_text())
+    assert pool.failed is None
+    assert _same(_spikes(net.estimate(*GRID[0])), _spikes(net.estimate(*GRID[0])))
 
 
 def test_an_interrupted_request_drops_its_server(cache, monkeypatch):

@@ -99,3 +99,20 @@ def test_step_targets_checks_its_shape():
     scene = CatchScene(ball_distance_m=0.3, seed=206)
     with pytest.raises(ValueError, match=r"targets must have shape \(steps, 6\), got \(3, 5\)"):
         scene.step_targets(np.zeros((3, 5)))
+
+
+@needs_stepper
+def test_motor_programs_computed_at_once_set_the_targets_of_step_by_step(monkeypatch):
+    """`kinematics.tip_path_targets` and the compiled walk against the per-step loops they
+    replace (each posture set through `DarwinOP.set_targets`, each step a `translate` and a
+    `step(1)`): the same state bit for bit."""
+    monkeypatch.setenv("CX_BODYSIZE_FAST_STEP", "1")
+    states = {}
+    for at_once in (True, False):
+        if not at_once:
+            monkeypatch.setattr(behaviours, "_plain_targets", lambda scene: False)
+            monkeypatch.setattr(CatchScene, "walk_steps", property(lambda self: None))
+        scene = CatchScene(ball_distance_m=0.25, seed=205, tool_length_m=0.12)
+        _reach_and_walk(scene)
+        states[at_once] = _state(scene)
+    assert states[True] == states[False]

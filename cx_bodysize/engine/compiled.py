@@ -431,7 +431,7 @@ class CompiledRunner:
             # No parent-death signal: it fires when the *thread* that started the server
             # ends (a batch's pool thread); a server ends at the end of its input instead,
             # which closes when this process ends, however it ends.
-            self._pool = ServerPool(binary, self.path)
+            self._pool = ServerPool(binary, self.path, self._served_folder)
         _SERVED[self.key] = self
         _SERVED.move_to_end(self.key)  # most recently used last
         while len(_SERVED) > MAX_SERVED:  # the least recently used build stops serving
@@ -552,40 +552,18 @@ class CompiledRunner:
             if problem is not None:
                 raise _BrokenBuild(problem)
         _clean_stale_run_folders()
-        inputs = self.manifest["inputs"]
         arrays = {}
-        for name, spec in inputs.items():
-            dtype = np.dtype(spec.get("dtype", "float64"))
-            arrays[name] = np.ascontiguousarray(
-                np.broadcast_to(np.asarray(values.get(name, 0.0), dtype=dtype), (spec["size"],))
-            )
-        need = sum(a.nbytes for a in arrays.values()) + 16 * self.batch * 128 + (64 << 10)
-        with _run_folder(need) as tmp:
-            args = []
-            for name, spec in inputs.items():
-                v = arrays[name]
-                if spec["size"] == 1:
-                    args.append(f"{spec['arg']}={float(v[0])!r}")
-                    continue
-                fname = os.path.join(tmp, f"{name}.dat")
-                try:
-                    v.tofile(fname)
-                except OSError as exc:
-                    raise RuntimeError(f"cannot write the run inputs to {tmp}: {exc}") from None
-                if os.path.getsize(fname) != v.nbytes:
-                    raise RuntimeError(
-                        f"cannot write the run inputs to {tmp}: {os.path.getsize(fname)} of "
-                        f"{v.nbytes} bytes written (is the folder full?)"
-                    )
-                args.append(f"{spec['arg']}={fname}")
-            code = pool.run(tmp + os.sep, args) if pool is not None else None
-            if code is not None:
-                said = ""
-                with contextlib.suppress(OSError):
-                    said = Path(tmp, OUTPUT_FILE).read_text(errors="replace").strip()
-                if code != 0 or said:
-                    raise _BrokenBuild(f"exit code {code}: {said[-1500:]}")
-                return self._results(tmp)
+        for name, spec in self.manifest["inputs"].items():
+            v = np.asarray(values.get(name, 0.0), dtype=spec.get("dtype", "float64"))
+            if v.shape != (spec["size"],):
+                v = np.broadcast_to(v, (spec["size"],))
+            arrays[name] = np.ascontiguousarray(v)
+        if pool is not None:
+            out = pool.run(lambda folder: self._write_inputs(folder, arrays), self._served_results)
+            if out is not None:
+                return out
+        with _run_folder(self._need_bytes(arrays)) as tmp:
+            args = self._write_inputs(tmp + os.sep, arrays)
             try:
                 proc = subprocess.run(
                     [
@@ -605,27 +583,78 @@ class CompiledRunner:
             said = (proc.stdout + proc.stderr).strip()
             if proc.returncode != 0 or said:
                 raise _BrokenBuild(f"exit code {proc.returncode}: {said[-1500:]}")
-            return self._results(tmp)
+            return self._results(tmp + os.sep)
 
-    def _results(self, tmp: str) -> dict:
+    def _need_bytes(self, arrays: dict) -> int:
+        """Room a run's files need: its inputs and (a generous bound on) its spikes."""
+        return sum(a.nbytes for a in arrays.values()) + 16 * self.batch * 128 + (64 << 10)
+
+    def _served_folder(self) -> tempfile.TemporaryDirectory:
+        """A served run folder: room for a run of this build (a server keeps it)."""
+        full = {
+            n: np.zeros(s["size"], dtype=s.get("dtype", "float64"))
+            for n, s in self.manifest["inputs"].items()
+        }
+        return _run_folder(self._need_bytes(full))
+
+    def _write_inputs(self, folder: str, arrays: dict) -> list[str]:
+        """Write the array inputs into ``folder``; the run's ``name=value`` arguments."""
+        args = []
+        for name, spec in self.manifest["inputs"].items():
+            v = arrays[name]
+            if spec["size"] == 1:
+                args.append(f"{spec['arg']}={float(v[0])!r}")
+                continue
+            fname = f"{folder}{name}.dat"
+            data = v.tobytes()
+            try:
+                fd = os.open(fname, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+                try:
+                    written = os.write(fd, data)
+                finally:
+                    os.close(fd)
+            except OSError as exc:
+                raise RuntimeError(f"cannot write the run inputs to {folder}: {exc}") from None
+            if written != len(data):
+                raise RuntimeError(
+                    f"cannot write the run inputs to {folder}: {written} of "
+                    f"{len(data)} bytes written (is the folder full?)"
+                )
+            args.append(f"{spec['arg']}={fname}")
+        return args
+
+    def _served_results(self, folder: str, code: int) -> dict:
+        said = ""
+        with contextlib.suppress(OSError):
+            with open(folder + OUTPUT_FILE, "rb") as f:
+                said = f.read().decode(errors="replace").strip()
+        if code != 0 or said:
+            raise _BrokenBuild(f"exit code {code}: {said[-1500:]}")
+        return self._results(folder)
+
+    def _results(self, folder: str) -> dict:
+        """Read the spike monitors a run wrote into ``folder`` (and remove their files)."""
         out = {}
         for key, files in self.manifest["outputs"].items():
             arrays = []
             for v in ("i", "t"):
-                path = os.path.join(tmp, files[v]["file"])
+                path = folder + files[v]["file"]
                 dtype = np.dtype(files[v]["dtype"])
-                if not os.path.isfile(path):
-                    raise _BrokenBuild(f"the run wrote no {files[v]['file']}")
-                size = os.path.getsize(path)
-                if size % dtype.itemsize:
-                    self._space_check(tmp)
+                try:
+                    with open(path, "rb") as f:
+                        data = f.read()
+                except FileNotFoundError:
+                    raise _BrokenBuild(f"the run wrote no {files[v]['file']}") from None
+                os.unlink(path)  # a later run in this folder cannot read these results
+                if len(data) % dtype.itemsize:
+                    self._space_check(folder)
                     raise _BrokenBuild(
-                        f"{files[v]['file']} has {size} bytes, not a whole number of {dtype}"
+                        f"{files[v]['file']} has {len(data)} bytes, not a whole number of {dtype}"
                     )
-                arrays.append(np.fromfile(path, dtype=dtype))
+                arrays.append(np.frombuffer(data, dtype=dtype))
             i, t = arrays
             if i.size != t.size:
-                self._space_check(tmp)
+                self._space_check(folder)
                 raise _BrokenBuild(f"monitor {key!r} wrote {i.size} indices but {t.size} times")
             out[key] = (i.astype(int), t.astype(float) * 1e3)
         return out
