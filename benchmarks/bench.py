@@ -302,7 +302,7 @@ def fresh_process(engine: str, size: int = 0, cache_dir: str | None = None) -> d
 
 
 def binary_peak_mb() -> float | None:
-    """Peak memory of the largest compiled chunk (4096 decisions), run once under GNU time.
+    """Peak memory of the largest compiled chunk (`max(SIZES)` decisions), run once under GNU time.
 
     A child's own ``ru_maxrss`` cannot be used: it counts the parent's pages at the fork.
     None where ``/usr/bin/time`` is missing.

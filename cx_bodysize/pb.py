@@ -565,7 +565,7 @@ class ParallaxNetwork:
             if batch == 1:
                 # A first single estimate: build the small batch sizes in the background
                 # (a new machine's builds then overlap with the first runs).
-                _engine.prefetch(BUILDER, [self._spec(s) for s in SIZES[1:-1]], self.engine)
+                _engine.prefetch(BUILDER, [self._spec(s) for s in SIZES[1:]], self.engine)
             while len(self._runners) > self._CACHE_SIZE:
                 self._runners.popitem(last=False)
         else:

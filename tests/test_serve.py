@@ -1,5 +1,6 @@
-"""The compiled network kept loaded (cx_bodysize.engine.serve): the same spikes as a one-off
-run of the binary, and the one-off run whenever serving is not possible.
+"""The compiled network kept loaded, in the process (cx_bodysize.engine.inprocess) and in a
+fork server (cx_bodysize.engine.serve): the same spikes as a one-off run of the binary, and
+the next way down whenever one is not possible.
 
 A small PB network with its decision neuron (N = 8) is built into a private cache.
 """
@@ -12,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cx_bodysize.engine import compiled, select, serve
+from cx_bodysize.engine import compiled, inprocess, select, serve
 from cx_bodysize.output import DecisionNeuron
 from cx_bodysize.pb import ParallaxNetwork, ParallaxParams
 
@@ -28,6 +29,7 @@ GRID = [
 def cache(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setenv("CX_BODYSIZE_CACHE_DIR", str(tmp_path_factory.mktemp("serve_cache")))
+    mp.setenv("CX_BODYSIZE_IN_PROCESS", "0")  # the servers; the in-process tests turn it on
     mp.setattr(compiled.CompiledRunner, "_loaded", {})
     yield compiled.cache_dir()
     compiled.CompiledRunner.close_all()
@@ -244,3 +246,140 @@ def test_only_the_most_recently_used_builds_keep_servers(cache, monkeypatch):
     assert second._network(1)._pool is not None
     assert _same(reference, _spikes(first.estimate(*GRID[2])))  # serves again, the same
     assert second._network(1)._pool is None
+
+
+# -- in the process ---------------------------------------------------------------------------
+def _all_runs(net, monkeypatch, mode: str, v_th: float):
+    monkeypatch.setenv("CX_BODYSIZE_IN_PROCESS", "1" if mode == "in_process" else "0")
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "1" if mode == "served" else "0")
+    return [
+        _spikes(est) + [est.readout] for est in (net.estimate(a, b, v_th=v_th) for a, b in GRID)
+    ]
+
+
+def _same_runs(x, y) -> bool:
+    for s, o in zip(x, y, strict=True):
+        if not _same(s[:-1], o[:-1]) or s[-1].keys() != o[-1].keys():
+            return False
+        for key in s[-1]:
+            a, b = np.asarray(s[-1][key]), np.asarray(o[-1][key])
+            if a.dtype == object:
+                if not all(np.array_equal(p, q) for p, q in zip(a, b, strict=True)):
+                    return False
+            elif not np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
+                return False
+    return True
+
+
+@pytest.mark.parametrize("stop_early", [True, False])
+def test_in_process_runs_give_the_spikes_of_one_off_and_served_runs(cache, monkeypatch, stop_early):
+    net = _net(stop_early)
+    runner = net._network(1)
+    for v_th in (0.0, 2.0):
+        requests = sum(s.requests for s in runner._pool._idle) if runner._pool else 0
+        inside = _all_runs(net, monkeypatch, "in_process", v_th)
+        assert runner.manifest["library"] == "cx_lib.so"
+        assert isinstance(runner._library, inprocess.Library)  # the runs were in the process
+        assert requests == (sum(s.requests for s in runner._pool._idle) if runner._pool else 0)
+        one_off = _all_runs(net, monkeypatch, "one_off", v_th)
+        served = _all_runs(net, monkeypatch, "served", v_th)
+        assert _same_runs(inside, one_off)
+        assert _same_runs(served, one_off)
+    # a decision neuron that fired stopped the run early in the process too
+    fired = [r for r in inside if r[-1]["fired"][0]]
+    assert fired and all(r[-1]["n_spikes"][0] == 1 for r in fired) == stop_early
+
+
+def test_in_process_runs_from_two_threads_are_those_of_one(cache, monkeypatch):
+    from concurrent.futures import ThreadPoolExecutor
+
+    net = _net()
+    reference = _all_runs(net, monkeypatch, "in_process", 1.0)
+    with ThreadPoolExecutor(2) as pool:
+        results = list(pool.map(lambda ab: net.estimate(*ab, v_th=1.0), GRID * 3))
+    for k, est in enumerate(results):
+        assert _same(_spikes(est), reference[k % len(GRID)][:-1])
+
+
+def test_a_library_that_cannot_be_loaded_falls_back_to_a_server(cache, monkeypatch):
+    net = _net()
+    reference = _all_runs(net, monkeypatch, "one_off", 0.0)
+    runner = net._network(1)
+    monkeypatch.setitem(runner.manifest, "library", "not_there.so")
+    old, runner._library = runner._library, None
+    served = _all_runs(net, monkeypatch, "in_process", 0.0)  # asked for, not possible
+    assert runner._library is False and runner._pool is not None and runner._pool.started >= 1
+    assert _same_runs(served, reference)
+    runner._library = old
+
+
+def test_a_failing_in_process_run_falls_back_to_a_server(cache, monkeypatch):
+    net = _net()
+    reference = _all_runs(net, monkeypatch, "one_off", 2.0)
+    inside = _all_runs(net, monkeypatch, "in_process", 2.0)
+    runner = net._network(1)
+    library = runner._library
+    assert isinstance(library, inprocess.Library)
+
+    def broken(values):
+        raise OSError("the run did not end")
+
+    monkeypatch.setattr(library, "run", broken)
+    after = _all_runs(net, monkeypatch, "in_process", 2.0)
+    assert runner._library is False  # and it stays off for this build
+    assert _same_runs(inside, reference) and _same_runs(after, reference)
+    runner._library = None
+
+
+def test_in_process_off_runs_in_a_server(cache, monkeypatch):
+    net = _net()
+    runner = net._network(1)
+    runner._library = None
+    _all_runs(net, monkeypatch, "served", 0.0)
+    assert runner._library is None and runner._pool is not None and runner._pool.started >= 1
+
+
+def test_a_build_whose_state_is_not_known_gets_no_library(tmp_path):
+    assert inprocess._state("extern float *_array_g_v;\nextern const int _num__array_g_v;\n")
+    assert inprocess._state("extern SomethingNew thing;\n") is None  # unknown: no snapshot
+    assert inprocess._state("extern float *_array_g_v;\n") is None  # an array without a size
+    for name, text in {
+        "objects.h": "extern float *_array_g_v;\nextern const int _num__array_g_v;\n",
+        "objects.cpp": "namespace brian {\n}\n",
+        "main.cpp": "int main(int argc, char **argv) { return 0; }\n",
+    }.items():
+        (tmp_path / name).write_text(text)
+    assert inprocess.write_source(tmp_path, ["_array_g_v"], []) is False
+    assert not (tmp_path / inprocess.SOURCE).exists()
+    assert (tmp_path / "objects.cpp").read_text() == "namespace brian {\n}\n"
+
+
+def test_a_library_that_cannot_read_its_static_arrays_fails_its_set_up(
+    cache, monkeypatch, tmp_path
+):
+    net = _net()
+    _all_runs(net, monkeypatch, "in_process", 0.0)
+    runner = net._network(1)
+    specs = runner.manifest["inputs"]
+    copy = tmp_path / "lib" / "cx_lib.so"  # another file: another state than the runner's
+    copy.parent.mkdir()
+    copy.write_bytes((runner.path / runner.manifest["library"]).read_bytes())
+    with pytest.raises(OSError, match="set-up failed"):
+        inprocess.Library.load(
+            copy,
+            tmp_path,  # a folder without the build's static arrays
+            [(specs[n]["dtype"], specs[n]["size"]) for n in runner.manifest["library_inputs"]],
+            [],
+        )
+
+
+def test_a_library_is_set_up_once_per_process(cache, monkeypatch):
+    net = _net()
+    reference = _all_runs(net, monkeypatch, "in_process", 0.0)
+    runner = net._network(1)
+    first = runner._library
+    monkeypatch.setattr(compiled.CompiledRunner, "_loaded", {})  # a second runner of the build
+    again = _net()
+    assert _same_runs(_all_runs(again, monkeypatch, "in_process", 0.0), reference)
+    assert again._network(1)._library is first
+    assert _same_runs(_all_runs(net, monkeypatch, "in_process", 0.0), reference)

@@ -43,8 +43,9 @@ Early stop
     (``Network::_globally_stopped``).
 What a build changes
     State variables are float32 (:data:`FLOAT`; spike times stay float64); the binary writes
-    only the spike monitors at its end (``_write_only``); thresholds use the blocked
-    template in ``templates/threshold.cpp``. The last two leave every spike as it was; with
+    only the spike monitors at its end (``_write_only``); its run loop reads the CPU clock
+    once, not at every step (``_read_clock_once``); thresholds use the blocked
+    template in ``templates/threshold.cpp``. The last three leave every spike as it was; with
     float32 too, the winners and decisions on the accuracy grid were those of the float64
     runtime in every case (``tests/test_engines.py`` compares the engines).
 
@@ -75,6 +76,7 @@ from typing import Any
 
 import numpy as np
 
+from cx_bodysize.engine import inprocess
 from cx_bodysize.engine.buildtime import drop_precompiled_header, precompiled_header
 from cx_bodysize.engine.network import source_digest
 from cx_bodysize.engine.serve import (
@@ -419,6 +421,7 @@ class CompiledRunner:
         self.path, self.manifest = Path(path), manifest
         self.batch = int(spec.get("batch", 1))
         self._pool: ServerPool | None = None
+        self._library: inprocess.Library | bool | None = None  # False: not in the process
 
     def _server_pool(self) -> ServerPool | None:
         """The fork servers of this build (:mod:`cx_bodysize.engine.serve`), if it serves."""
@@ -535,6 +538,7 @@ class CompiledRunner:
                         "the problem"
                     ) from None
                 _log.warning("compiled build %s is damaged (%s): rebuilding it", self.path, exc)
+                self._library = None  # the rebuilt one is loaded at its first run
                 self.path, self.manifest = _ensure_built(
                     self.key,
                     {"builder": self.builder, "spec": self.spec, "env": self.manifest["env"]},
@@ -543,8 +547,53 @@ class CompiledRunner:
                 )
         raise AssertionError("unreachable")  # pragma: no cover
 
+    def _in_process(self) -> inprocess.Library | None:
+        """This build loaded into the process (:mod:`cx_bodysize.engine.inprocess`), if it
+        has a library and it loads; None otherwise (the runs go to a server)."""
+        if self._library is None:
+            self._library = False
+            if self.manifest.get("library") and inprocess.in_process_enabled():
+                problem = _problem(self.path, self.manifest)
+                if problem is not None:
+                    raise _BrokenBuild(problem)
+                specs = self.manifest["inputs"]
+                try:
+                    self._library = inprocess.Library.load(
+                        self.path / self.manifest["library"],
+                        self.path,
+                        [
+                            (specs[n]["dtype"], specs[n]["size"])
+                            for n in self.manifest["library_inputs"]
+                        ],
+                        [
+                            self.manifest["outputs"][key][v]["dtype"]
+                            for key, v in self.manifest["library_outputs"]
+                        ],
+                    )
+                except OSError as exc:
+                    _log.warning(
+                        "cannot load %s in the process (%s): it runs in a server", self.path, exc
+                    )
+        return self._library or None
+
+    def _run_in_process(self, library: inprocess.Library, arrays: dict) -> dict | None:
+        try:
+            outs = library.run([arrays[n] for n in self.manifest["library_inputs"]])
+        except OSError as exc:
+            _log.warning(
+                "a run of %s in the process failed (%s): it runs in a server", self.path, exc
+            )
+            self._library = False
+            return None
+        got = dict(zip(map(tuple, self.manifest["library_outputs"]), outs, strict=True))
+        return {
+            key: (got[key, "i"].astype(int), got[key, "t"].astype(float) * 1e3)
+            for key in self.manifest["outputs"]
+        }
+
     def _run_once(self, values: dict) -> dict:
-        pool = self._server_pool()
+        library = self._in_process() if self.batch == 1 and inprocess.in_process_enabled() else None
+        pool = self._server_pool() if library is None else None
         # A loaded server read its files when it started; a new server or a one-off run
         # reads them now, so check them first.
         if pool is None or not pool.has_idle():
@@ -558,6 +607,11 @@ class CompiledRunner:
             if v.shape != (spec["size"],):
                 v = np.broadcast_to(v, (spec["size"],))
             arrays[name] = np.ascontiguousarray(v)
+        if library is not None:
+            out = self._run_in_process(library, arrays)
+            if out is not None:
+                return out
+            pool = self._server_pool()
         if pool is not None:
             out = pool.run(lambda folder: self._write_inputs(folder, arrays), self._served_results)
             if out is not None:
@@ -873,6 +927,13 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
     # Single-precision state: the step is bound by memory traffic, and float32 made it 1.35x
     # faster with the same decisions as the float64 runtime (docs/performance.md).
     b2.prefs.core.default_float_dtype = np.dtype(FLOAT).type
+    library = int(request["spec"].get("batch", 1)) == 1
+    if library:  # objects that link into cx_lib.so too (cx_bodysize.engine.inprocess)
+        b2.prefs.codegen.cpp.extra_compile_args_gcc = [
+            *b2.prefs.codegen.cpp.extra_compile_args_gcc,
+            "-fPIC",
+            "-fvisibility=hidden",
+        ]
     built = load_builder(request["builder"])(request["spec"], _code_object_class())
     inputs = {}
     for name, (group, var) in built.inputs.items():
@@ -881,6 +942,7 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
             "arg": f"{group.name}.{var}",
             "size": 1 if variable.scalar else int(variable.size),
             "dtype": np.dtype(variable.dtype).name,
+            "array": b2.device.get_array_name(variable),
         }
     if built.stop_on is not None:
         source = built.monitors[built.stop_on].source
@@ -897,7 +959,12 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
         )
         syn.connect(j="0")
         built.network.add(stopper, syn)
-        inputs[_STOP_INPUT] = {"arg": "engine_stopper.stop_enabled", "size": 1, "dtype": "float64"}
+        inputs[_STOP_INPUT] = {
+            "arg": "engine_stopper.stop_enabled",
+            "size": 1,
+            "dtype": np.dtype(stopper.variables["stop_enabled"].dtype).name,
+            "array": b2.device.get_array_name(stopper.variables["stop_enabled"]),
+        }
     built.network.run(built.duration, namespace={})  # names come from the groups' own namespaces
     b2.device.build(directory=directory, compile=False, run=False, with_output=False)
     serves = patch_main(Path(directory) / "main.cpp")
@@ -908,8 +975,24 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
         for v in ("i", "t")
     ]
     patched = _write_only(Path(directory) / "objects.cpp", keep)
+    clock_once = _read_clock_once(Path(directory) / "network.cpp")
+    lib_inputs = list(inputs)
+    if library:
+        library = inprocess.write_source(
+            Path(directory),
+            [inputs[name]["array"] for name in lib_inputs],
+            keep,
+        )
+    if library:
+        with open(Path(directory) / "makefile", "a") as f:
+            f.write(inprocess.link_rule())
     pch = precompiled_header(Path(directory))
     b2.device.compile_source(directory, "gcc", debug=False, clean=False)
+    if library:
+        proc = subprocess.run(
+            ["make", inprocess.LIBRARY], cwd=directory, capture_output=True, text=True
+        )
+        library = proc.returncode == 0 and (Path(directory) / inprocess.LIBRARY).is_file()
     drop_precompiled_header(Path(directory))
     outputs = {
         key: {
@@ -930,6 +1013,12 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
         "inputs": inputs,
         "outputs": outputs,
         "writes_only_monitors": patched,
+        "reads_cpu_clock_once": clock_once,
+        # In the process (cx_bodysize.engine.inprocess): the inputs in the library's order,
+        # and its outputs, (monitor, "i" or "t") in the order of `keep`.
+        "library": inprocess.LIBRARY if library else None,
+        "library_inputs": lib_inputs,
+        "library_outputs": [[key, v] for key in monitors for v in ("i", "t")],
         "serves": serves,
         "precompiled_header": pch,
         "files": _files_of(Path(directory)),
@@ -938,6 +1027,33 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
     tmp = Path(directory) / (_MANIFEST + ".tmp")
     tmp.write_text(json.dumps(manifest, indent=1))
     os.replace(tmp, Path(directory) / _MANIFEST)
+
+
+_CLOCK_EVERY_STEP = re.compile(
+    r"(\n[ \t]*clock = next_clocks\(\);[ \t]*\n)"
+    r"(\s*current = std::clock\(\);[ \t]*\n"
+    r"\s*elapsed_realtime = \(double\)\(current - start\)/\(1 \* CLOCKS_PER_SEC\);[ \t]*\n)"
+    r"(\s*\})"
+)
+
+
+def _read_clock_once(network_cpp: Path) -> bool:
+    """Make ``Network::run`` read the CPU clock once, after its loop, not at every step.
+
+    Brian2's run loop calls ``std::clock()`` (a system call: the process's CPU time) after
+    every time step, only to report the run's duration at its end (``last_run_info.txt``)
+    when no report function is given, as here. For a single decision that was about 40% of
+    the run (75 of 192 us). Reading it once after the loop gives the same spikes and the
+    same duration report. Returns False, leaving the file as it is, if the loop does not
+    have the expected shape.
+    """
+    text = network_cpp.read_text()
+    if "report_func(elapsed" not in text or len(_CLOCK_EVERY_STEP.findall(text)) != 1:
+        return False
+    m = _CLOCK_EVERY_STEP.search(text)
+    text = text[: m.start()] + m.group(1) + m.group(3) + "\n" + m.group(2) + text[m.end() :]
+    network_cpp.write_text(text)
+    return True
 
 
 def _write_only(objects_cpp: Path, keep: list[str]) -> bool:

@@ -63,7 +63,8 @@ OUTPUT_FILE = "cx_output.txt"
 _DONE = "cx-done"
 _ANSWER = re.compile(rf"{_DONE} (-?\d+) (-?\d+)\n")
 #: Builds of larger batches are not served: their run is long beside the start-up saved
-#: (under 1% at 4096 estimates), and a parked server would hold the batch's memory.
+#: (under 1% at 4096 estimates), and a parked server would hold the batch's memory. (The
+#: built sizes, `batching.SIZES`, are all served.)
 SERVE_MAX_BATCH = 256
 
 _SERVE_CPP = r"""
