@@ -312,7 +312,7 @@ def _cmd_experiment(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from cx_bodysize import __version__, experiment
+    from cx_bodysize import __version__, experiment, warmup
     from cx_bodysize.io import atomic_write_text, ensure_out_dir
 
     out = ensure_out_dir(args.out)
@@ -321,6 +321,35 @@ def _cmd_reproduce(args) -> int:
     for exp in exps:
         print(f"  - {exp.title}")
     t0 = time.perf_counter()
+    # Compile ahead what the later experiments need, on the other core (cx_bodysize.warmup).
+    warming = warmup.start(
+        [(exp, config) for exp in exps for _, config in exp.reproduce_runs()], args.engine
+    )
+    try:
+        sections, engine = _reproduce_all(args, exps, out)
+    finally:
+        warmup.stop(warming)
+    wall = time.perf_counter() - t0
+    lines = [
+        "# cx-bodysize reproduce",
+        "",
+        f"seed {args.seed}, engine {engine}, cx_bodysize {__version__}, {wall:.0f} s in all",
+        "",
+        *sections,
+        "## Not reproduced",
+        "",
+        "- Fig. 9, the real Darwin-OP: there is no hardware here.",
+        "",
+    ]
+    atomic_write_text(out / "report.md", "\n".join(lines))
+    print(f"report written to {out / 'report.md'} ({wall:.0f} s)")
+    return 0
+
+
+def _reproduce_all(args, exps, out) -> tuple[list[str], str | None]:
+    """Every experiment's reproduce runs and report sections; (sections, engine)."""
+    from cx_bodysize import experiment
+
     sections: list[str] = []
     engine = None
     for exp in exps:
@@ -356,21 +385,7 @@ def _cmd_reproduce(args) -> int:
                     progress=_progress(args),
                 )
             sections += exp.report(results, out)
-    wall = time.perf_counter() - t0
-    lines = [
-        "# cx-bodysize reproduce",
-        "",
-        f"seed {args.seed}, engine {engine}, cx_bodysize {__version__}, {wall:.0f} s in all",
-        "",
-        *sections,
-        "## Not reproduced",
-        "",
-        "- Fig. 9, the real Darwin-OP: there is no hardware here.",
-        "",
-    ]
-    atomic_write_text(out / "report.md", "\n".join(lines))
-    print(f"report written to {out / 'report.md'} ({wall:.0f} s)")
-    return 0
+    return sections, engine
 
 
 def _cmd_cache(args) -> int:

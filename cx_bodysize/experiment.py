@@ -327,6 +327,13 @@ class Experiment:
         """The config of a plain ``cx-bodysize NAME`` (default: the config type's defaults)."""
         return self.config_type()
 
+    def warm_up_config(self, config: Any) -> Any | None:
+        """A cheap config whose run compiles what a run of ``config`` will need (compiled
+        builds, Brian2's Cython extensions), for ``reproduce``'s background warm-up
+        (:mod:`cx_bodysize.warmup`); its results are thrown away. None (the default): no
+        warm-up, for experiments whose first run compiles little."""
+        return None
+
     def reproduce_runs(self) -> list[tuple[str, Any]]:
         """The runs ``cx-bodysize reproduce`` makes: (sub-folder, config) pairs."""
         return [(self.name, self.default_config())]

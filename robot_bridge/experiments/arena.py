@@ -26,6 +26,7 @@ last, ``summary.json``. Every decision's row carries its :class:`~cx_bodysize.pl
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -280,6 +281,12 @@ class ArenaExperiment(Experiment):
     config_type = ArenaConfig
     title = "the top-view arena with EB memory and FB steering (Fig. 5a, 7, 8a)"
     order = 50
+
+    def warm_up_config(self, config: ArenaConfig) -> ArenaConfig:
+        """One ball, no Fig. 7: the same EB, FB and PB code (the arena's first run on a new
+        machine is mostly compiling them)."""
+        return dataclasses.replace(config, balls=1, fig7=False)
+
     tables = {"events": EVENT_COLUMNS}
     summary_type = ArenaSummary
     #: The figures a sweep sums up.
