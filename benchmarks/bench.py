@@ -14,10 +14,15 @@ Figures
 -------
 ``single_decision_ms``
     Median wall time of one warm ``BodySizeModel.decide`` (PB network + decision neuron),
-    over cases of the accuracy grid, at a V_th where about half of them fire.
+    over cases of the accuracy grid, at a V_th where about half of them fire: in the
+    process (``cx_bodysize.engine.inprocess``).
+``single_decision_served_ms``
+    The same in a fork server (``CX_BODYSIZE_IN_PROCESS=0``, as before the library), in the
+    same run.
 ``single_decision_oneoff_ms``
-    The same with the compiled network not kept loaded (``CX_BODYSIZE_SERVE=0``: one start
-    of the binary per decision, as before the fork server), measured in the same run.
+    The same with the compiled network not kept loaded (``CX_BODYSIZE_IN_PROCESS=0`` and
+    ``CX_BODYSIZE_SERVE=0``: one start of the binary per decision, as before the fork
+    server), in the same run.
 ``single_estimate_ms``
     The same for one ``ParallaxNetwork.estimate`` (PB alone, 50 ms window).
 ``batch_decisions_per_s``
@@ -41,7 +46,9 @@ Figures
 ``first_reproduce_s``
     ``cx-bodysize reproduce`` as on a new machine: a new process whose home folder is new
     and empty, so that both the compiled builds and Brian2's Cython extensions are made
-    (full mode only). ``first_reproduce_ratio`` is it over ``reproduce_s``.
+    (full mode only). ``first_reproduce_ratio`` is it over ``reproduce_s``;
+    ``first_reproduce_no_warmup_s`` the same without reproduce's background warm-up
+    (``CX_BODYSIZE_WARMUP=0``, as before it), in the same run.
 ``batch_floor_decisions_per_s``
     A minimal compiled loop of the same neurons and steps (``benchmarks/floor.c``, the
     compiler flags of the builds), one process per core, on the batch of the best
@@ -383,8 +390,10 @@ def main(argv: list[str] | None = None) -> int:
     }
     t0 = time.perf_counter()
     single = bench_single(fast, repeats)
-    with _env(CX_BODYSIZE_SERVE="0"):
-        fig["single_decision_oneoff_ms"] = bench_single(fast, repeats)["decision_ms"]
+    with _env(CX_BODYSIZE_IN_PROCESS="0"):  # the fork server, then a binary start each
+        fig["single_decision_served_ms"] = bench_single(fast, repeats)["decision_ms"]
+        with _env(CX_BODYSIZE_SERVE="0"):
+            fig["single_decision_oneoff_ms"] = bench_single(fast, repeats)["decision_ms"]
     with _plain():
         base = bench_single("numpy", min(repeats, 10), plain=True)
     _pair(fig, "single_decision_ms", single["decision_ms"], base["decision_ms"])
@@ -431,6 +440,8 @@ def main(argv: list[str] | None = None) -> int:
         )
         fig["first_reproduce_s"] = bench_first_reproduce()
         fig["first_reproduce_ratio"] = fig["first_reproduce_s"] / fig["reproduce_s"]
+        with _env(CX_BODYSIZE_WARMUP="0"):
+            fig["first_reproduce_no_warmup_s"] = bench_first_reproduce()
 
     with tempfile.TemporaryDirectory() as empty:
         fresh = fresh_process(fast, cache_dir=empty)

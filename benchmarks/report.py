@@ -50,7 +50,8 @@ def render(fig: dict) -> str:
     row(
         "`single_decision_ms`, median, warm",
         ">= 200x plain",
-        f"{_n(sd, 2)} ms (kept loaded)",
+        f"{_n(sd, 2)} ms (in the process)",
+        f"{_n(g('single_decision_served_ms'), 2)} ms (fork server), "
         f"{_n(g('single_decision_oneoff_ms'), 2)} ms (a binary start each)",
         f"{_n(sd_base, 0)} ms",
         f"{_n(ratio, 0)}x",
@@ -61,8 +62,8 @@ def render(fig: dict) -> str:
     row(
         "`first_reproduce_s`, new home folder",
         "<= 2x `reproduce_s`",
-        f"{_n(first, 0)} s",
-        "-",
+        f"{_n(first, 0)} s (warm-up in the background)",
+        f"{_n(g('first_reproduce_no_warmup_s'), 0)} s (without)",
         "-",
         f"{_n(fr, 2)}x `reproduce_s`",
         None if fr is None else fr <= 2.0,

@@ -11,7 +11,8 @@ experiments run; the foreground finds the work done, or waits for it on the cach
 (Brian2's per-module lock, the build cache's lock), or does it itself. Nothing is read back
 from the background: its runs write into a temporary folder that is removed, and a failure
 there changes nothing but the time. It dies with its parent, and is ended when
-``reproduce`` ends. ``CX_BODYSIZE_PREFETCH=0`` turns it off, with the background builds.
+``reproduce`` ends. ``CX_BODYSIZE_WARMUP=0`` turns it off (``CX_BODYSIZE_PREFETCH=0`` too,
+with the background builds).
 
 ``python -m cx_bodysize.warmup REQUEST`` is the child's entry point.
 """
@@ -27,7 +28,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["start", "stop", "warm_up_runs"]
+__all__ = ["start", "stop", "warm_up_enabled", "warm_up_runs"]
 
 
 def warm_up_runs(runs: list[tuple[Any, Any]]) -> list[dict]:
@@ -43,13 +44,19 @@ def warm_up_runs(runs: list[tuple[Any, Any]]) -> list[dict]:
     return out
 
 
+def warm_up_enabled() -> bool:
+    """False when ``$CX_BODYSIZE_WARMUP`` is ``0``, or background builds are off
+    (``$CX_BODYSIZE_PREFETCH=0``)."""
+    from cx_bodysize.engine.compiled import prefetch_enabled
+
+    return prefetch_enabled() and os.environ.get("CX_BODYSIZE_WARMUP", "1").strip() != "0"
+
+
 def start(runs: list[tuple[Any, Any]], engine: str | None = None) -> subprocess.Popen | None:
     """Start the warm-up of ``(experiment, config)`` pairs in a background process; None
     if there is nothing to warm up or background work is off."""
-    from cx_bodysize.engine.compiled import prefetch_enabled
-
     requests = warm_up_runs(runs)
-    if not requests or not prefetch_enabled():
+    if not requests or not warm_up_enabled():
         return None
     fd, path = tempfile.mkstemp(prefix="cx_warmup_", suffix=".json")
     with os.fdopen(fd, "w") as f:

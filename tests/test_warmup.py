@@ -32,8 +32,11 @@ def test_the_arena_warms_up_with_one_ball_and_no_fig7():
     assert arena["config"]["loop"] == to_dict(reproduce)["loop"]
 
 
-def test_no_warm_up_with_the_background_builds_off(monkeypatch):
+def test_no_warm_up_when_it_or_the_background_builds_are_off(monkeypatch):
     monkeypatch.setenv("CX_BODYSIZE_PREFETCH", "0")
+    assert warmup.start(_reproduce_runs()) is None
+    monkeypatch.setenv("CX_BODYSIZE_PREFETCH", "1")
+    monkeypatch.setenv("CX_BODYSIZE_WARMUP", "0")
     assert warmup.start(_reproduce_runs()) is None
 
 
