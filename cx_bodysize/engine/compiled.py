@@ -592,8 +592,21 @@ class CompiledRunner:
         }
 
     def _run_once(self, values: dict) -> dict:
-        library = self._in_process() if self.batch == 1 and inprocess.in_process_enabled() else None
-        pool = self._server_pool() if library is None else None
+        arrays = {}
+        for name, spec in self.manifest["inputs"].items():
+            v = np.asarray(values.get(name, 0.0), dtype=spec.get("dtype", "float64"))
+            if v.shape != (spec["size"],):
+                v = np.broadcast_to(v, (spec["size"],))
+            arrays[name] = np.ascontiguousarray(v)
+        # In the process (its files were checked when it was loaded), else a server, else
+        # a one-off run of the binary.
+        if self.batch == 1 and inprocess.in_process_enabled():
+            library = self._in_process()
+            if library is not None:
+                out = self._run_in_process(library, arrays)
+                if out is not None:
+                    return out
+        pool = self._server_pool()
         # A loaded server read its files when it started; a new server or a one-off run
         # reads them now, so check them first.
         if pool is None or not pool.has_idle():
@@ -601,17 +614,6 @@ class CompiledRunner:
             if problem is not None:
                 raise _BrokenBuild(problem)
         _clean_stale_run_folders()
-        arrays = {}
-        for name, spec in self.manifest["inputs"].items():
-            v = np.asarray(values.get(name, 0.0), dtype=spec.get("dtype", "float64"))
-            if v.shape != (spec["size"],):
-                v = np.broadcast_to(v, (spec["size"],))
-            arrays[name] = np.ascontiguousarray(v)
-        if library is not None:
-            out = self._run_in_process(library, arrays)
-            if out is not None:
-                return out
-            pool = self._server_pool()
         if pool is not None:
             out = pool.run(lambda folder: self._write_inputs(folder, arrays), self._served_results)
             if out is not None:
