@@ -346,24 +346,30 @@ def shoulder_pose(
     The same operations in the same order, on floats: the same values bit for bit, for the
     motor programs that need only these at every physics step (`behaviours.reach`).
     """
-    return _shoulder_pose(params, posture.ankle, posture.knee, posture.hip, ankle_x_m)
+    return _shoulder_solver(params)(posture.ankle, posture.knee, posture.hip, ankle_x_m)
 
 
-def _shoulder_pose(
-    p: DarwinOPParams, ankle: float, knee: float, hip: float, ankle_x_m: float
-) -> tuple[tuple[float, float], float]:
-    th_shank = 0.0 + ankle
-    c, s = math.cos(th_shank), math.sin(th_shank)
-    kx = ankle_x_m + (c * 0.0 - s * p.shank_length_m)
-    ky = p.ankle_height_m + (s * 0.0 + c * p.shank_length_m)
-    th_thigh = th_shank + knee
-    c, s = math.cos(th_thigh), math.sin(th_thigh)
-    hx = kx + (c * 0.0 - s * p.thigh_length_m)
-    hy = ky + (s * 0.0 + c * p.thigh_length_m)
-    th_torso = th_thigh + hip
+def _shoulder_solver(p: DarwinOPParams):
+    """`shoulder_pose` for one robot: ``pose(ankle, knee, hip, ankle_x_m)``, its lengths
+    read once (the same values, so the same pose bit for bit)."""
+    shank, thigh, ankle_height = p.shank_length_m, p.thigh_length_m, p.ankle_height_m
     up = p.hip_to_torso_frame_m + p.shoulder_above_torso_frame_m
-    c, s = math.cos(th_torso), math.sin(th_torso)
-    return (hx + (c * 0.0 - s * up), hy + (s * 0.0 + c * up)), th_torso
+    cos, sin = math.cos, math.sin
+
+    def pose(ankle: float, knee: float, hip: float, ankle_x_m: float):
+        th_shank = 0.0 + ankle
+        c, s = cos(th_shank), sin(th_shank)
+        kx = ankle_x_m + (c * 0.0 - s * shank)
+        ky = ankle_height + (s * 0.0 + c * shank)
+        th_thigh = th_shank + knee
+        c, s = cos(th_thigh), sin(th_thigh)
+        hx = kx + (c * 0.0 - s * thigh)
+        hy = ky + (s * 0.0 + c * thigh)
+        th_torso = th_thigh + hip
+        c, s = cos(th_torso), sin(th_torso)
+        return (hx + (c * 0.0 - s * up), hy + (s * 0.0 + c * up)), th_torso
+
+    return pose
 
 
 def body_specs(p: DarwinOPParams) -> dict[str, dict]:
@@ -499,23 +505,28 @@ def tip_path_targets(
     numpy.ndarray
         Shape (n, 6), rad, in the order of `JOINTS`.
     """
-    solve = _arm_solver(params)
-    lo = [JOINT_LIMITS_RAD[j][0] for j in JOINTS]
-    hi = [JOINT_LIMITS_RAD[j][1] for j in JOINTS]
-    a = list(body_from)
-    d = [b - x for x, b in zip(body_from, body_to, strict=True)]
-    fx, fy = tip_from[0], tip_from[1]
-    dx, dy = tip_to[0] - tip_from[0], tip_to[1] - tip_from[1]
-    ik = (JOINTS.index("shoulder"), JOINTS.index("elbow"))
-    rows = np.empty((n, len(JOINTS)))
-    for i in range(1, n + 1):
-        s = i / n
-        s = s * s * (3.0 - 2.0 * s)
-        body = [x + dd * s for x, dd in zip(a, d, strict=True)]
-        (sx, sy), torso = _shoulder_pose(params, body[0], body[1], body[2], ankle_x_m)
-        body[ik[0]], body[ik[1]] = solve(sx, sy, torso, fx + dx * s, fy + dy * s)
-        rows[i - 1] = [min(h, max(low, float(v))) for v, low, h in zip(body, lo, hi, strict=True)]
-    return rows
+    solve, pose = _arm_solver(params), _shoulder_solver(params)
+    # The smoothstep, the body's lerp, the tip's line and the clipping are elementwise, so
+    # numpy gives the values of the scalar code (no fused operations; `np.where` keeps
+    # `max(lo, v)` and `min(hi, v)` exactly, NaN included, as `move_to` does).
+    s = np.arange(1, n + 1) / n
+    s = s * s * (3.0 - 2.0 * s)
+    a = np.array(body_from, dtype=float)
+    rows = a + (np.array(body_to, dtype=float) - a) * s[:, None]
+    tip_from = np.asarray(tip_from, dtype=float)
+    tip_to = np.asarray(tip_to, dtype=float)
+    tx = (tip_from[0] + (tip_to[0] - tip_from[0]) * s).tolist()
+    ty = (tip_from[1] + (tip_to[1] - tip_from[1]) * s).tolist()
+    ankle, knee, hip = (rows[:, JOINTS.index(j)].tolist() for j in ("ankle", "knee", "hip"))
+    arm = np.empty((n, 2))
+    for k in range(n):  # the arm's inverse kinematics: scalar, libm's functions
+        (sx, sy), torso = pose(ankle[k], knee[k], hip[k], ankle_x_m)
+        arm[k] = solve(sx, sy, torso, tx[k], ty[k])
+    rows[:, [JOINTS.index("shoulder"), JOINTS.index("elbow")]] = arm
+    lo = np.array([JOINT_LIMITS_RAD[j][0] for j in JOINTS])
+    hi = np.array([JOINT_LIMITS_RAD[j][1] for j in JOINTS])
+    rows = np.where(rows > lo, rows, lo)
+    return np.where(rows < hi, rows, hi)
 
 
 def reach_swing_angle(params: DarwinOPParams, tip_clearance_m: float) -> float:
