@@ -55,6 +55,8 @@ def warm_up_enabled() -> bool:
 def start(runs: list[tuple[Any, Any]], engine: str | None = None) -> subprocess.Popen | None:
     """Start the warm-up of ``(experiment, config)`` pairs in a background process; None
     if there is nothing to warm up or background work is off."""
+    from cx_bodysize.engine.compiled import _background_child  # dies with us, niced
+
     requests = warm_up_runs(runs)
     if not requests or not warm_up_enabled():
         return None
@@ -67,7 +69,7 @@ def start(runs: list[tuple[Any, Any]], engine: str | None = None) -> subprocess.
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
-            preexec_fn=_child,
+            preexec_fn=_background_child,
         )
     except OSError:
         Path(path).unlink(missing_ok=True)
@@ -81,12 +83,6 @@ def stop(proc: subprocess.Popen | None) -> None:
     with contextlib.suppress(OSError):
         proc.kill()
     proc.wait()
-
-
-def _child() -> None:  # pragma: no cover - runs in the child
-    from cx_bodysize.engine.compiled import _background_child
-
-    _background_child()  # dies with its parent, at a lower priority
 
 
 def main(argv: list[str]) -> int:  # pragma: no cover - runs in the child
