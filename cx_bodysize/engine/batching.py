@@ -25,9 +25,9 @@ __all__ = [
 
 #: Batch sizes with a compiled build. A batch is run in chunks of these sizes. The largest
 #: is cache-sized: 256 estimates of the 90-neuron network (46,000 neurons, their state and
-#: synapses about 2 MB) stay in a core's cache through the whole window, and were 1.6x
-#: faster an estimate than chunks of 4096 (73 against 117 us, the same machine and run,
-#: with the same decisions bit for bit); a chunk of 256 is also served (kept loaded).
+#: synapses about 2 MB) stay in a core's cache through the whole window, and were faster an
+#: estimate than chunks of 4096, with the same decisions bit for bit (``python
+#: benchmarks/chunks.py``; docs/performance.md, "Batches"); a chunk of 256 is also served.
 SIZES = (1, 16, 256)
 
 #: Fixed cost of one run of a binary (start, load, write results), in estimates' worth of
