@@ -3,7 +3,9 @@
     python benchmarks/chunks.py [SIZE ...]      # default: 256 4096
 
 For each size: the median wall time per estimate of one warm run of the decision network
-(PB + decision neuron) of that many estimates, served where the size is served. Then the
+(PB + decision neuron) of that many estimates, served where the size is served; and of one
+estimate alone over the whole window, as a batch's chunks run on a new machine before their
+size is built (`batching.BUILD_AFTER_ESTIMATES`), in the process. Then the
 decisions of 8,192 estimates at random V_th, in chunks of the built sizes against chunks of
 up to the largest size given: the same winners, decisions and first-spike times, or it says
 which differ. The figures behind `batching.SIZES` (docs/performance.md, "Batches").
@@ -27,6 +29,7 @@ def main(argv: list[str]) -> int:
     from cx_bodysize.model import BodySizeModel
 
     sizes = [int(a) for a in argv] or [256, 4096]
+    pb.BUILD_AFTER_ESTIMATES = 0  # every chunk size built (this measures the built ones)
     net = BodySizeModel(seed=0).network
     a, b, _ = accuracy_grid(AccuracyConfig(n=max(sizes)), seed=0)
     for size in sizes:
@@ -40,6 +43,15 @@ def main(argv: list[str]) -> int:
             times.append(time.perf_counter() - t0)
         how = "served" if runner.serving else "one-off"
         print(f"chunk of {size}: {np.median(times) / size * 1e6:.1f} us an estimate ({how})")
+    single = net._network(1)
+    cases = {"v_th": np.full(256, 2.0)}
+    net._as_singles(single, a, b, cases, 0, 16)  # warm: loaded in the process
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        net._as_singles(single, a, b, cases, 0, 256)
+        times.append((time.perf_counter() - t0) / 256)
+    print(f"one estimate alone (the whole window, in the process): {np.median(times) * 1e6:.1f} us")
     a, b, _ = accuracy_grid(AccuracyConfig(n=8192), seed=3)
     v = np.random.default_rng(0).uniform(0, 5, a.size)
     built = net.run_batch(a, b, v_th=v)

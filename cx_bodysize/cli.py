@@ -403,8 +403,10 @@ def _cmd_cache(args) -> int:
         )
         for b in info["builds"]:
             age_days = (time.time() - b["last_used"]) / 86400
+            parts = "".join(f" + {f.rsplit(':', 1)[-1]}" for f in b["parts"])
             print(
-                f"  {b['key']}  {b['builder'] or '?'}  batch {b['batch']}  {b['size_mb']:.1f} MB  "
+                f"  {b['key']}  {b['builder'] or '?'}{parts}  batch {b['batch']}  "
+                f"{b['size_mb']:.1f} MB  "
                 f"used {age_days:.1f} days ago{'' if b['valid'] else '  (damaged: rebuilt on use)'}"
             )
     return 0

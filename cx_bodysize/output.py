@@ -116,6 +116,8 @@ class DecisionNeuron:
 
     #: The decision group's per-run variables.
     input_variables = ("V_th",)
+    #: Neurons per estimate (one).
+    size = 1
 
     def __init__(self, params: DecisionParams | None = None) -> None:
         self.params = DecisionParams() if params is None else params

@@ -28,9 +28,11 @@ See ``docs/model.md`` for how the paper's relative weights map onto currents, an
 from __future__ import annotations
 
 import importlib
+import json
 import logging
 import math
-from collections import OrderedDict
+import threading
+from collections import Counter, OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -38,7 +40,12 @@ import brian2 as b2
 import numpy as np
 
 from cx_bodysize import engine as _engine
-from cx_bodysize.engine.batching import SIZES, equal_chunks, parallel_map, plan_chunks
+from cx_bodysize.engine.batching import (
+    BUILD_AFTER_ESTIMATES,
+    equal_chunks,
+    parallel_map,
+    plan_chunks,
+)
 from cx_bodysize.engine.network import Built
 from cx_bodysize.geometry import parallax_ratio, validate_angles
 from cx_bodysize.neurons import IzhikevichParams, class_2, make_izhikevich_group
@@ -476,6 +483,12 @@ def _first_spikes(indices: np.ndarray, times_ms: np.ndarray, n: int, batch: int)
     return winner, t_win, n_win
 
 
+#: Estimates asked of each network (by its single-estimate spec) in chunks, in this
+#: process: what decides when a chunk size is worth building (`ParallaxNetwork._chunk_runners`).
+_DEMAND: Counter = Counter()
+_DEMAND_LOCK = threading.Lock()
+
+
 class ParallaxNetwork:
     """The PB parallax distance network (Eq. 1, 2) as a Brian2 network.
 
@@ -499,7 +512,9 @@ class ParallaxNetwork:
         ``group``'s per-run variables), ``inputs(**inputs)`` giving their values (in SI
         base units), and ``collect_spikes(i, t_ms, batch) -> dict`` of per-estimate arrays.
         A readout with ``to_spec()`` (and the class method ``from_spec``) can be compiled;
-        another runs on the runtime.
+        another runs on the runtime. One that also gives ``size`` (its neurons per
+        estimate, copy ``b``'s numbered ``b * size ...``) lets a new machine's first
+        batches run as single estimates while their chunk sizes build.
     stop_early : bool
         The default of :meth:`estimate`'s ``stop_early``: with a readout, end a run in the
         time step in which the readout first fires (True, the default, as in
@@ -562,10 +577,6 @@ class ParallaxNetwork:
         if runner is None:
             runner = _engine.runner(BUILDER, self._spec(batch), self.engine)
             self._runners[batch] = runner
-            if batch == 1:
-                # A first single estimate: build the small batch sizes in the background
-                # (a new machine's builds then overlap with the first runs).
-                _engine.prefetch(BUILDER, [self._spec(s) for s in SIZES[1:]], self.engine)
             while len(self._runners) > self._CACHE_SIZE:
                 self._runners.popitem(last=False)
         else:
@@ -731,14 +742,22 @@ class ParallaxNetwork:
                     return None
                 return np.concatenate([x[lo:hi], np.repeat(x[lo : lo + 1], pad, axis=0)])
 
-            spikes = runners[size].run(
-                self._inputs(chunk(a), chunk(b), {k: chunk(v) for k, v in per_case.items()}, size)
-            )
+            runner = runners[size] or self._built_chunks(size)
+            if runner is None:  # not built (yet): the cases one by one
+                spikes = self._as_singles(single, a, b, per_case, lo, hi)
+            else:
+                spikes = runner.run(
+                    self._inputs(
+                        chunk(a), chunk(b), {k: chunk(v) for k, v in per_case.items()}, size
+                    )
+                )
             w, t, m = _first_spikes(*spikes["pb_spikes2"], n, size)
             out = {key: np.asarray(v)[: hi - lo] for key, v in self._collect(spikes, size).items()}
             return w[: hi - lo], t[: hi - lo], m[: hi - lo], out
 
-        runners = {size: self._network(size) for size in sorted(set(sizes))}  # before any thread
+        # Before any thread: a runner per chunk size, or None for a size not built yet whose
+        # chunks run one estimate at a time on `single` (`_chunk_runners`).
+        runners, single = self._chunk_runners(sizes)
         if self.engine == "standalone" and len(bounds) > 1:
             results = parallel_map(one, bounds)
         else:
@@ -755,6 +774,86 @@ class ParallaxNetwork:
             winner_time_ms=np.concatenate([r[1] for r in results]),
             readout={key: np.concatenate(v) for key, v in collected.items()},
         )
+
+    def _chunk_runners(self, sizes: list[int]):
+        """The runner of each chunk size of a batch, and the single-estimate runner that
+        runs the chunks of the sizes not built yet (None where every size has a runner).
+
+        On a new machine, a chunk size is built only once this process has asked for
+        :data:`~cx_bodysize.engine.batching.BUILD_AFTER_ESTIMATES` estimates of this
+        network in chunks; until then its chunks run as single estimates (the
+        single-estimate network is built instead, if it is not yet), and then while the
+        size builds in the background. A small first batch does not wait for builds it
+        hardly needs, and a large one waits for none. A case run alone gives the same spikes
+        as in a chunk (every copy of the network is simulated on its own;
+        ``tests/test_prefetch.py`` compares them bit for bit), so this changes how long a
+        first batch takes, never what it returns. It needs the compiled engine and, with a
+        readout, a readout that gives its ``size`` (neurons per estimate, copy ``b``'s
+        numbered ``b * size ...``); otherwise every size is built when it is first needed.
+        """
+        chunked = sorted({s for s in sizes if s > 1})
+        singles_ok = (
+            self.engine == "standalone"
+            and bool(chunked)
+            and (self.readout is None or isinstance(getattr(self.readout, "size", None), int))
+        )
+        runners: dict[int, object] = {}
+        if singles_ok:
+            runners = {s: self._built_chunks(s) for s in chunked}
+            singles_ok = any(r is None for r in runners.values())
+        if not singles_ok:
+            return {s: self._network(s) for s in sorted(set(sizes))}, None
+        key = json.dumps(self._spec(1), sort_keys=True, default=str)
+        with _DEMAND_LOCK:
+            _DEMAND[key] += sum(s for s in sizes if s > 1)
+            demand = _DEMAND[key]
+        if demand >= BUILD_AFTER_ESTIMATES:
+            if _engine.built_runner(BUILDER, self._spec(1), self.engine) is None:
+                # Nothing to run single estimates on: build what the batch needs, now.
+                return {s: self._network(s) for s in sorted(set(sizes))}, None
+            missing = [s for s, r in runners.items() if r is None]
+            _engine.prefetch(BUILDER, [self._spec(s) for s in missing], self.engine)
+            for s in missing:  # a failed background build is built now, and says why
+                if not _engine.building(BUILDER, self._spec(s), self.engine):
+                    runners[s] = self._built_chunks(s) or self._network(s)
+        single = self._network(1)
+        runners[1] = single
+        return runners, (single if any(r is None for r in runners.values()) else None)
+
+    def _built_chunks(self, size: int):
+        """The runner of chunks of ``size`` if it is built by now, else None."""
+        return _engine.built_runner(BUILDER, self._spec(size), self.engine)
+
+    def _as_singles(self, single, a, b, per_case: dict, lo: int, hi: int) -> dict:
+        """The spikes of one chunk of cases ``lo:hi``, run one case at a time on ``single``
+        (the whole window, as a chunk runs), renumbered as the chunk's copies (copy ``j``'s
+        neurons after those of copies ``0 .. j-1``)."""
+        n = self.params.n
+        m = 0 if self.readout is None else int(self.readout.size)
+        keys = ("pb_spikes2",) if self.readout is None else ("pb_spikes2", "readout")
+        parts: dict[str, list] = {key: [] for key in keys}
+        for j, c in enumerate(range(lo, hi)):
+            one = slice(c, c + 1)
+            spikes = single.run(
+                self._inputs(
+                    None if a is None else a[one],
+                    None if b is None else b[one],
+                    {k: v[one] for k, v in per_case.items()},
+                    1,
+                ),
+                stop_early=False,
+            )
+            for key, width in (("pb_spikes2", n), ("readout", m)):
+                if key in parts:
+                    i, t = spikes[key]
+                    parts[key].append((np.asarray(i) + j * width, np.asarray(t)))
+        return {
+            key: (
+                np.concatenate([i for i, _ in got]).astype(int),
+                np.concatenate([t for _, t in got]).astype(float),
+            )
+            for key, got in parts.items()
+        }
 
     def estimate_batch(self, alphas: Sequence[float], betas: Sequence[float]) -> np.ndarray:
         """Decoded k for many angle pairs (NaN where out of range), shape (n,).

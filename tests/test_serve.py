@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cx_bodysize import pb
 from cx_bodysize.engine import compiled, inprocess, select, serve
 from cx_bodysize.output import DecisionNeuron
 from cx_bodysize.pb import ParallaxNetwork, ParallaxParams
@@ -88,6 +89,7 @@ def test_served_runs_give_the_spikes_of_one_off_runs(cache, monkeypatch, stop_ea
 
 
 def test_served_batches_give_the_winners_of_one_off_batches(cache, monkeypatch):
+    monkeypatch.setattr(pb, "BUILD_AFTER_ESTIMATES", 0)  # in chunks of 16, built now
     net = _net()
     a, b = np.array(GRID * 4).T  # 48 estimates: three chunks of 16, two at a time on threads
     monkeypatch.setenv("CX_BODYSIZE_SERVE", "1")
@@ -383,3 +385,26 @@ def test_a_library_is_set_up_once_per_process(cache, monkeypatch):
     assert _same_runs(_all_runs(again, monkeypatch, "in_process", 0.0), reference)
     assert again._network(1)._library is first
     assert _same_runs(_all_runs(net, monkeypatch, "in_process", 0.0), reference)
+
+
+def test_a_library_rebuilt_in_place_is_loaded_anew(cache, monkeypatch, tmp_path):
+    """A build rebuilt in the same folder (here: a damaged one) has a new library file under
+    the old name. The dynamic loader would give back the library already loaded under that
+    name, set up and with the old build's state; each file is loaded by a name of its own."""
+    net = _net()
+    reference = _all_runs(net, monkeypatch, "in_process", 1.0)
+    runner = net._network(1)
+    old = runner._library
+    assert isinstance(old, inprocess.Library)
+    copy = tmp_path / "cx_lib.so"  # the same library, as another file at another path
+    copy.write_bytes((runner.path / runner.manifest["library"]).read_bytes())
+    names = {inprocess._unique_name(runner.path / "cx_lib.so"), inprocess._unique_name(copy)}
+    assert len(names) == 2 and all(n.resolve().is_file() for n in names)
+    compiled.CompiledRunner.close_all()
+    next((runner.path / "static_arrays").iterdir()).unlink()  # damaged: rebuilt at its next run
+    before = compiled.builds_made()
+    monkeypatch.setattr(compiled.CompiledRunner, "_loaded", {})
+    again = _net()
+    assert _same_runs(_all_runs(again, monkeypatch, "in_process", 1.0), reference)
+    assert compiled.builds_made() == before + 1
+    assert again._network(1).path == runner.path and again._network(1)._library is not old

@@ -64,7 +64,9 @@ def test_the_warm_up_child_fills_the_build_cache_and_leaves_no_files(monkeypatch
         time.sleep(0.2)
     assert proc.returncode == 0
     builds = compiled.cache_info()["builds"]  # the same cache folder as the child's
-    assert [b["batch"] for b in builds] == [16]  # the 3 estimates' chunk, built ahead
+    # The 3 estimates run one by one on the single-estimate build (a first run builds
+    # no chunk size for them: batching.BUILD_AFTER_ESTIMATES), built ahead.
+    assert [b["batch"] for b in builds] == [1]
     assert os.listdir(tmp) == []  # the request is read and removed, the run's folder too
     warmup.stop(proc)  # ending one that has ended is fine
 

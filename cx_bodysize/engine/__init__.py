@@ -56,6 +56,8 @@ __all__ = [
     "run_network",
     "runner",
     "prefetch",
+    "built_runner",
+    "building",
     "runtime_engine",
     "source_digest",
 ]
@@ -102,6 +104,30 @@ def prefetch(builder: str, specs, engine: str | None = None) -> int:
     from cx_bodysize.engine.compiled import CompiledRunner
 
     return sum(CompiledRunner.prefetch(builder, dict(spec)) for spec in specs)
+
+
+def built_runner(builder: str, spec: Mapping, engine: str | None = None):
+    """The runner of :func:`runner` if it needs no build now, else None.
+
+    On the compiled engine: the build if it is loaded or complete in the cache (None while
+    it is not built yet); on every other engine the runner itself (nothing to compile).
+    """
+    if resolve_engine(engine) == "standalone":
+        from cx_bodysize.engine.compiled import CompiledRunner, is_plain
+
+        if is_plain(spec):
+            return CompiledRunner.cached(builder, dict(spec))
+    return runner(builder, spec, engine)
+
+
+def building(builder: str, spec: Mapping, engine: str | None = None) -> bool:
+    """Whether this process is building ``builder``'s network for ``spec`` in the background
+    (started by :func:`prefetch`; False once it is built, or if the build failed)."""
+    if resolve_engine(engine) != "standalone":
+        return False
+    from cx_bodysize.engine.compiled import CompiledRunner, is_plain
+
+    return is_plain(spec) and CompiledRunner.building(builder, dict(spec))
 
 
 def register_engine(name: str, make_runner) -> None:

@@ -17,6 +17,7 @@ import numpy as np
 __all__ = [
     "SIZES",
     "RUN_OVERHEAD_ESTIMATES",
+    "BUILD_AFTER_ESTIMATES",
     "chunk_cost",
     "plan_chunks",
     "equal_chunks",
@@ -34,6 +35,16 @@ SIZES = (1, 16, 256)
 #: simulation, as measured for one-off runs when the planner was written (a served run
 #: costs less; the plans were kept).
 RUN_OVERHEAD_ESTIMATES = 32
+
+
+#: On a new machine, the estimates one process asks of a network in chunks before a chunk
+#: size is built for it; until then its chunks run one estimate at a time on the
+#: single-estimate build. A build takes some 10-15 s of a core; a single estimate costs
+#: about ten times as much as one in a chunk (``python benchmarks/chunks.py`` measures
+#: both), so 10,000 estimates one by one cost a few seconds, less than the build. Any
+#: later process on the machine uses the build once it is there. docs/performance.md,
+#: "The first run".
+BUILD_AFTER_ESTIMATES = 10_000
 
 
 def chunk_cost(plan: list[int]) -> int:

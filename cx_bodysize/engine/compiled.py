@@ -181,8 +181,9 @@ def cache_info() -> dict:
     Returns
     -------
     dict
-        ``folder``, ``builds`` (list of dicts with ``key``, ``builder``, ``batch``,
-        ``size_mb``, ``last_used`` (Unix time, s), ``valid``), ``total_mb`` and
+        ``folder``, ``builds`` (list of dicts with ``key``, ``builder``, ``parts`` (the
+        factories the spec names, such as a readout), ``batch``, ``size_mb``,
+        ``last_used`` (Unix time, s), ``valid``), ``total_mb`` and
         ``stale_build_folders``.
     """
     root = cache_dir()
@@ -192,10 +193,13 @@ def cache_info() -> dict:
         try:
             m = _read_manifest(b / _MANIFEST)
             entry.update(
-                builder=m["builder"], batch=m["spec"].get("batch"), valid=_problem(b, m) is None
+                builder=m["builder"],
+                parts=_factories(m["spec"], whole=True),
+                batch=m["spec"].get("batch"),
+                valid=_problem(b, m) is None,
             )
         except (ValueError, KeyError):
-            entry.update(builder=None, batch=None, valid=False)
+            entry.update(builder=None, parts=[], batch=None, valid=False)
         builds.append(entry)
     return {
         "folder": str(root),
@@ -258,18 +262,19 @@ def is_plain(value: Any) -> bool:
     return True
 
 
-def _factories(spec: Any) -> list[str]:
-    """Modules named by ``"factory": "pkg.module:Name"`` entries anywhere in a spec."""
+def _factories(spec: Any, whole: bool = False) -> list[str]:
+    """Modules named by ``"factory": "pkg.module:Name"`` entries anywhere in a spec (the
+    entries themselves with ``whole``)."""
     out = []
     if isinstance(spec, Mapping):
         for k, v in spec.items():
             if k == "factory" and isinstance(v, str) and ":" in v:
-                out.append(v.split(":")[0])
+                out.append(v if whole else v.split(":")[0])
             else:
-                out += _factories(v)
+                out += _factories(v, whole)
     elif isinstance(spec, list):
         for v in spec:
-            out += _factories(v)
+            out += _factories(v, whole)
     return out
 
 
@@ -480,9 +485,34 @@ class CompiledRunner:
         runner = cls._loaded.get(key)
         if runner is None:
             path, manifest = _ensure_built(key, {"builder": builder, "spec": spec, "env": env})
-            runner = cls(key, builder, spec, path, manifest)
-            cls._loaded[key] = runner
+            with _LOADING:
+                runner = cls._loaded.setdefault(key, cls(key, builder, spec, path, manifest))
         return runner
+
+    @classmethod
+    def cached(cls, builder: str, spec: dict) -> CompiledRunner | None:
+        """The build of ``builder`` for ``spec`` if it is loaded or complete in the cache;
+        None, without building anything, if it is not (yet)."""
+        if not is_plain(spec):
+            raise ValueError(f"a compiled build needs a spec of plain data, got {spec!r}")
+        key, _ = _key(builder, spec)
+        runner = cls._loaded.get(key)
+        if runner is None:
+            final = cache_dir() / key
+            manifest = _usable(final)
+            if manifest is None:
+                return None
+            _touch(final)
+            with _LOADING:
+                runner = cls._loaded.setdefault(key, cls(key, builder, spec, final, manifest))
+        return runner
+
+    @classmethod
+    def building(cls, builder: str, spec: dict) -> bool:
+        """Whether a background build of ``spec`` is under way in this process (started by
+        :meth:`prefetch`, not finished, not failed)."""
+        key, _ = _key(builder, spec)
+        return key in _PREFETCHING and key not in _PREFETCH_FAILED
 
     @classmethod
     def prefetch(cls, builder: str, spec: dict) -> bool:
@@ -490,7 +520,7 @@ class CompiledRunner:
         if not is_plain(spec) or not prefetch_enabled():
             return False
         key, env = _key(builder, spec)
-        if key in cls._loaded or key in _PREFETCHING:
+        if key in cls._loaded or key in _PREFETCHING or key in _PREFETCH_FAILED:
             return False
         _PREFETCHING.add(key)
         request = {"builder": builder, "spec": spec, "env": env}
@@ -763,13 +793,7 @@ def _ensure_built(
     manifest = final / _MANIFEST
 
     def usable() -> dict | None:
-        if not manifest.is_file():
-            return None
-        try:
-            m = _read_manifest(manifest)
-        except ValueError:
-            return None
-        return m if _problem(final, m) is None else None
+        return _usable(final)
 
     if not rebuild:
         m = usable()
@@ -833,8 +857,24 @@ def _ensure_built(
     return final, _read_manifest(manifest)
 
 
+def _usable(final: Path) -> dict | None:
+    """The manifest of the build folder ``final`` if it is a complete, usable build."""
+    manifest = final / _MANIFEST
+    if not manifest.is_file():
+        return None
+    try:
+        m = _read_manifest(manifest)
+    except ValueError:
+        return None
+    return m if _problem(final, m) is None else None
+
+
 _SERVED: collections.OrderedDict[str, CompiledRunner] = collections.OrderedDict()
 _PREFETCHING: set[str] = set()
+#: Keys whose background build failed in this process (the foreground then builds them
+#: itself, and reports the failure).
+_PREFETCH_FAILED: set[str] = set()
+_LOADING = threading.Lock()
 _PREFETCH_THREADS: list[threading.Thread] = []
 
 
@@ -850,6 +890,7 @@ def _prefetch_one(key: str, request: dict) -> None:
         _ensure_built(key, request, background=True)
     except Exception as exc:  # noqa: BLE001 - the foreground's own build will say it
         _log.info("background build of %s failed: %s", request["builder"], exc)
+        _PREFETCH_FAILED.add(key)
     finally:
         _PREFETCHING.discard(key)
 

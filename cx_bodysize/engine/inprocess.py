@@ -31,9 +31,12 @@ released while it runs.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import os
 import re
+import shutil
+import tempfile
 import threading
 from pathlib import Path
 
@@ -287,6 +290,33 @@ _LIBRARIES: dict[tuple[int, int], Library] = {}
 _LOADING = threading.Lock()
 
 
+_LINKS: list[str] = []  # this process's folder of unique names (made when first needed)
+_LINKING = threading.Lock()
+
+
+def _unique_name(path: Path) -> Path:
+    """A name of its own for the library file at ``path``, to ``dlopen`` it by.
+
+    The dynamic loader gives back an object already loaded under the same name, without
+    looking at the file. A build that is rebuilt in place (a damaged one) has a new library
+    file under the old name, and loading it by that name would return the old library, whose
+    state is already set up: wrong spikes, silently. A symbolic link named after the file's
+    identity (device, inode, modification time, size), in a folder of this process's own,
+    is a new name for every new file; the old library stays mapped, so its inode is not
+    reused while this process lives.
+    """
+    st = os.stat(path)
+    with _LINKING:
+        if not _LINKS:
+            folder = tempfile.mkdtemp(prefix="cx_lib_")
+            atexit.register(shutil.rmtree, folder, True)
+            _LINKS.append(folder)
+        link = Path(_LINKS[0]) / f"{st.st_dev}-{st.st_ino}-{st.st_mtime_ns}-{st.st_size}.so"
+        if not link.is_symlink():
+            link.symlink_to(Path(path).resolve())
+    return link
+
+
 class Library:
     """A loaded build: :meth:`run` sets the inputs, runs, and returns the monitors' arrays.
 
@@ -315,7 +345,7 @@ class Library:
 
     def __init__(self, path: Path, build: Path, inputs: list[tuple[str, int]], outputs: list[str]):
         self.path = Path(path)
-        self._dll = ctypes.CDLL(str(path), mode=os.RTLD_LOCAL | os.RTLD_NOW)
+        self._dll = ctypes.CDLL(str(_unique_name(self.path)), mode=os.RTLD_LOCAL | os.RTLD_NOW)
         self._dll.cx_lib_setup.argtypes = [ctypes.c_char_p]
         self._dll.cx_lib_setup.restype = ctypes.c_int
         self._dll.cx_lib_input.argtypes = [ctypes.c_int]
