@@ -767,10 +767,19 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child
 
 
 def _background_child() -> None:  # pragma: no cover - runs in the child
-    """A background build's child: dies with its parent, yields the cores to the foreground."""
+    """A background child (the warm-up): dies with its parent, yields the cores to the
+    foreground."""
     _die_with_parent()
     with contextlib.suppress(OSError):
         os.nice(10)
+
+
+def _background_build_child() -> None:  # pragma: no cover - runs in the child
+    """A background build's child: dies with its parent, at the lowest priority, below the
+    foreground and below the warm-up (whose compiles the next experiment waits for)."""
+    _die_with_parent()
+    with contextlib.suppress(OSError):
+        os.nice(19)
 
 
 def _notify(message: str) -> None:
@@ -831,9 +840,12 @@ def _ensure_built(
                 ],
                 capture_output=True,
                 text=True,
-                preexec_fn=(_background_child if background else _die_with_parent)
+                preexec_fn=(_background_build_child if background else _die_with_parent)
                 if os.name == "posix"
                 else None,
+                # A background build compiles one file at a time: it takes what the
+                # foreground leaves of one core, not every core (make's -j).
+                env=dict(os.environ, **({_BUILD_JOBS: "1"} if background else {})),
             )
             if proc.returncode != 0 or not (work / _MANIFEST).is_file():
                 raise RuntimeError(
@@ -870,6 +882,8 @@ def _usable(final: Path) -> dict | None:
 
 
 _SERVED: collections.OrderedDict[str, CompiledRunner] = collections.OrderedDict()
+#: The environment variable giving a build child make's number of parallel jobs.
+_BUILD_JOBS = "CX_BODYSIZE_BUILD_JOBS"
 _PREFETCHING: set[str] = set()
 #: Keys whose background build failed in this process (the foreground then builds them
 #: itself, and reports the failure).
@@ -967,6 +981,9 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
     request = json.loads(Path(request_path).read_text())
     b2.set_device("cpp_standalone", directory=directory, build_on_run=False)
     b2.prefs.devices.cpp_standalone.openmp_threads = 0
+    jobs = os.environ.get(_BUILD_JOBS, "").strip()
+    if jobs.isdigit() and int(jobs) > 0:  # make's parallel jobs (not the binary: not in the key)
+        b2.prefs.devices.cpp_standalone.extra_make_args_unix = [f"-j{int(jobs)}"]
     # Single-precision state: the step is bound by memory traffic, and float32 made it 1.35x
     # faster with the same decisions as the float64 runtime (docs/performance.md).
     b2.prefs.core.default_float_dtype = np.dtype(FLOAT).type
