@@ -134,13 +134,17 @@ def bench_single(engine: str, repeats: int, plain: bool = False) -> dict:
 
 def bench_batch(engine: str, sizes: list[int]) -> dict:
     """Throughput of decisions (PB + decision neuron) per batch size, warm."""
+    from cx_bodysize.engine.batching import SIZES
     from cx_bodysize.model import BodySizeModel
 
     out = {}
     model = BodySizeModel(seed=0, engine=engine)
     alphas, betas, k = _grid(max(sizes))
+    if engine == "standalone":  # warm: every chunk size built (a new machine builds them
+        for s in SIZES:  # only once a process asks for enough: batching.BUILD_AFTER_ESTIMATES)
+            model.network._network(s)
     for size in sorted(sizes):
-        model.fires_batch(alphas[:size], betas[:size])  # builds every chunk size it needs
+        model.fires_batch(alphas[:size], betas[:size])  # warm: loaded, servers started
         t0 = time.perf_counter()
         r = model.network.run_batch(alphas[:size], betas[:size], v_th=V_TH)
         wall = time.perf_counter() - t0
