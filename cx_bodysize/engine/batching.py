@@ -39,11 +39,11 @@ RUN_OVERHEAD_ESTIMATES = 32
 
 #: On a new machine, the estimates one process asks of a network in chunks before a chunk
 #: size is built for it; until then its chunks run one estimate at a time on the
-#: single-estimate build. A build takes some 10-15 s of a core; a single estimate costs
-#: about ten times as much as one in a chunk (``python benchmarks/chunks.py`` measures
-#: both), so 10,000 estimates one by one cost a few seconds, less than the build. Any
-#: later process on the machine uses the build once it is there. docs/performance.md,
-#: "The first run".
+#: single-estimate build. A build takes some 10-15 s of a core; a single estimate costs a
+#: few times as much as one in a chunk (``python benchmarks/chunks.py`` measures both), so
+#: 10,000 estimates one by one cost less than the build, and every later process on the
+#: machine uses the build once it is there. docs/performance.md, "Chunk sizes built when
+#: they pay", gives the figures.
 BUILD_AFTER_ESTIMATES = 10_000
 
 
