@@ -408,3 +408,15 @@ def test_a_library_rebuilt_in_place_is_loaded_anew(cache, monkeypatch, tmp_path)
     assert _same_runs(_all_runs(again, monkeypatch, "in_process", 1.0), reference)
     assert compiled.builds_made() == before + 1
     assert again._network(1).path == runner.path and again._network(1)._library is not old
+
+
+def test_a_forked_process_names_its_libraries_in_a_folder_of_its_own(tmp_path, monkeypatch):
+    lib = tmp_path / "cx_lib.so"
+    lib.write_bytes(b"not loaded here")
+    mine = inprocess._unique_name(lib)
+    monkeypatch.setattr(inprocess.os, "getpid", lambda: -12345)  # as a forked child sees it
+    theirs = inprocess._unique_name(lib)
+    assert theirs.parent != mine.parent and theirs.name == mine.name
+    assert theirs.resolve() == lib.resolve() == mine.resolve()
+    inprocess._remove_links(-12345)  # its exit removes only its own folder
+    assert not theirs.parent.exists() and mine.parent.is_dir()

@@ -290,7 +290,7 @@ _LIBRARIES: dict[tuple[int, int], Library] = {}
 _LOADING = threading.Lock()
 
 
-_LINKS: list[str] = []  # this process's folder of unique names (made when first needed)
+_LINKS: dict[int, str] = {}  # by process id: its folder of unique names (made when needed)
 _LINKING = threading.Lock()
 
 
@@ -307,14 +307,20 @@ def _unique_name(path: Path) -> Path:
     """
     st = os.stat(path)
     with _LINKING:
-        if not _LINKS:
-            folder = tempfile.mkdtemp(prefix="cx_lib_")
-            atexit.register(shutil.rmtree, folder, True)
-            _LINKS.append(folder)
-        link = Path(_LINKS[0]) / f"{st.st_dev}-{st.st_ino}-{st.st_mtime_ns}-{st.st_size}.so"
+        folder = _LINKS.get(os.getpid())  # a forked child makes its own
+        if folder is None:
+            folder = _LINKS[os.getpid()] = tempfile.mkdtemp(prefix="cx_lib_")
+            atexit.register(_remove_links, os.getpid())
+        link = Path(folder) / f"{st.st_dev}-{st.st_ino}-{st.st_mtime_ns}-{st.st_size}.so"
         if not link.is_symlink():
             link.symlink_to(Path(path).resolve())
     return link
+
+
+def _remove_links(pid: int) -> None:
+    """At exit: remove process ``pid``'s folder of names, if this is that process."""
+    if pid == os.getpid() and pid in _LINKS:
+        shutil.rmtree(_LINKS.pop(pid), ignore_errors=True)
 
 
 class Library:
