@@ -742,7 +742,9 @@ class ParallaxNetwork:
                     return None
                 return np.concatenate([x[lo:hi], np.repeat(x[lo : lo + 1], pad, axis=0)])
 
-            runner = runners[size] or self._built_chunks(size)
+            runner = runners[size]
+            if runner is None and size in building:  # built in the background by now?
+                runner = self._built_chunks(size)
             if runner is None:  # not built (yet): the cases one by one
                 spikes = self._as_singles(single, a, b, per_case, lo, hi)
             else:
@@ -756,8 +758,9 @@ class ParallaxNetwork:
             return w[: hi - lo], t[: hi - lo], m[: hi - lo], out
 
         # Before any thread: a runner per chunk size, or None for a size not built yet whose
-        # chunks run one estimate at a time on `single` (`_chunk_runners`).
-        runners, single = self._chunk_runners(sizes)
+        # chunks run one estimate at a time on `single`; `building`: the sizes building in
+        # the background, looked for again at each of their chunks (`_chunk_runners`).
+        runners, single, building = self._chunk_runners(sizes)
         if self.engine == "standalone" and len(bounds) > 1:
             results = parallel_map(one, bounds)
         else:
@@ -776,8 +779,9 @@ class ParallaxNetwork:
         )
 
     def _chunk_runners(self, sizes: list[int]):
-        """The runner of each chunk size of a batch, and the single-estimate runner that
-        runs the chunks of the sizes not built yet (None where every size has a runner).
+        """The runner of each chunk size of a batch, the single-estimate runner that runs
+        the chunks of the sizes not built yet (None where every size has a runner), and the
+        sizes among those that are building in the background.
 
         On a new machine, a chunk size is built only once this process has asked for
         :data:`~cx_bodysize.engine.batching.BUILD_AFTER_ESTIMATES` estimates of this
@@ -802,15 +806,16 @@ class ParallaxNetwork:
             runners = {s: self._built_chunks(s) for s in chunked}
             singles_ok = any(r is None for r in runners.values())
         if not singles_ok:
-            return {s: self._network(s) for s in sorted(set(sizes))}, None
+            return {s: self._network(s) for s in sorted(set(sizes))}, None, set()
         key = json.dumps(self._spec(1), sort_keys=True, default=str)
         with _DEMAND_LOCK:
             _DEMAND[key] += sum(s for s in sizes if s > 1)
             demand = _DEMAND[key]
-        if demand >= BUILD_AFTER_ESTIMATES:
+        demand_met = demand >= BUILD_AFTER_ESTIMATES
+        if demand_met:
             if _engine.built_runner(BUILDER, self._spec(1), self.engine) is None:
                 # Nothing to run single estimates on: build what the batch needs, now.
-                return {s: self._network(s) for s in sorted(set(sizes))}, None
+                return {s: self._network(s) for s in sorted(set(sizes))}, None, set()
             missing = [s for s, r in runners.items() if r is None]
             _engine.prefetch(BUILDER, [self._spec(s) for s in missing], self.engine)
             for s in missing:  # a failed background build is built now, and says why
@@ -818,7 +823,8 @@ class ParallaxNetwork:
                     runners[s] = self._built_chunks(s) or self._network(s)
         single = self._network(1)
         runners[1] = single
-        return runners, (single if any(r is None for r in runners.values()) else None)
+        waiting = {s for s, r in runners.items() if r is None}
+        return runners, (single if waiting else None), (waiting if demand_met else set())
 
     def _built_chunks(self, size: int):
         """The runner of chunks of ``size`` if it is built by now, else None."""
