@@ -252,8 +252,9 @@ def test_only_the_most_recently_used_builds_keep_servers(cache, monkeypatch):
 
 # -- in the process ---------------------------------------------------------------------------
 def _all_runs(net, monkeypatch, mode: str, v_th: float):
+    # "in_process" is the default order: in the process, else a server, else one-off runs.
     monkeypatch.setenv("CX_BODYSIZE_IN_PROCESS", "1" if mode == "in_process" else "0")
-    monkeypatch.setenv("CX_BODYSIZE_SERVE", "1" if mode == "served" else "0")
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "0" if mode == "one_off" else "1")
     return [
         _spikes(est) + [est.readout] for est in (net.estimate(a, b, v_th=v_th) for a, b in GRID)
     ]
@@ -307,12 +308,12 @@ def test_a_library_that_cannot_be_loaded_falls_back_to_a_server(cache, monkeypat
     net = _net()
     reference = _all_runs(net, monkeypatch, "one_off", 0.0)
     runner = net._network(1)
+    runner.close()  # no server started by an earlier test
     monkeypatch.setitem(runner.manifest, "library", "not_there.so")
-    old, runner._library = runner._library, None
+    monkeypatch.setattr(runner, "_library", None)
     served = _all_runs(net, monkeypatch, "in_process", 0.0)  # asked for, not possible
     assert runner._library is False and runner._pool is not None and runner._pool.started >= 1
     assert _same_runs(served, reference)
-    runner._library = old
 
 
 def test_a_failing_in_process_run_falls_back_to_a_server(cache, monkeypatch):
@@ -326,11 +327,13 @@ def test_a_failing_in_process_run_falls_back_to_a_server(cache, monkeypatch):
     def broken(values):
         raise OSError("the run did not end")
 
+    runner.close()  # no server started by an earlier test
     monkeypatch.setattr(library, "run", broken)
+    monkeypatch.setattr(runner, "_library", library)  # put back when the test ends
     after = _all_runs(net, monkeypatch, "in_process", 2.0)
     assert runner._library is False  # and it stays off for this build
+    assert runner._pool is not None and runner._pool.started >= 1
     assert _same_runs(inside, reference) and _same_runs(after, reference)
-    runner._library = None
 
 
 def test_in_process_off_runs_in_a_server(cache, monkeypatch):
@@ -376,6 +379,7 @@ def test_a_library_that_cannot_read_its_static_arrays_fails_its_set_up(
 
 
 def test_a_library_is_set_up_once_per_process(cache, monkeypatch):
+    monkeypatch.setattr(compiled.CompiledRunner, "_loaded", {})  # not a runner of a test before
     net = _net()
     reference = _all_runs(net, monkeypatch, "in_process", 0.0)
     runner = net._network(1)
