@@ -19,3 +19,19 @@ def pb_net():
     from cx_bodysize.pb import ParallaxNetwork
 
     return ParallaxNetwork()
+
+
+@pytest.fixture(autouse=True)
+def _registries_as_they_were():
+    """Experiments and engines a test registers are gone after it: `reproduce` runs every
+    registered experiment, so one left by an earlier test would run in a later one."""
+    from cx_bodysize import experiment
+    from cx_bodysize.engine import select
+
+    experiment.experiments()  # the built-in ones and plug-ins first: they stay
+    experiments, engines = dict(experiment._REGISTRY), dict(select.CUSTOM)
+    yield
+    experiment._REGISTRY.clear()
+    experiment._REGISTRY.update(experiments)
+    select.CUSTOM.clear()
+    select.CUSTOM.update(engines)

@@ -54,7 +54,8 @@ class Tiny(Experiment):
 
 @pytest.fixture(scope="module")
 def tiny():
-    return experiment.register(Tiny(), replace=True)
+    yield experiment.register(Tiny(), replace=True)
+    experiment._REGISTRY.pop(Tiny.name, None)  # `reproduce` in a later test would run it
 
 
 def test_the_registry_holds_the_brain_and_the_body_experiments():

@@ -77,6 +77,7 @@ def plugin(tmp_path_factory):
         import flaky_sweep_plugin
 
         yield flaky_sweep_plugin
+    experiment._REGISTRY.pop("flaky_sweep_test", None)  # `reproduce` in a later test would run it
 
 
 @pytest.fixture(scope="module")
