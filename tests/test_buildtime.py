@@ -1,4 +1,5 @@
-"""The precompiled header of compiled builds (cx_bodysize.engine.buildtime)."""
+"""Shorter compiled builds (cx_bodysize.engine.buildtime): the precompiled header, and a
+makefile for a build made once."""
 
 from __future__ import annotations
 
@@ -62,6 +63,65 @@ def test_a_build_uses_the_header_and_does_not_keep_its_compiled_form(tmp_path, m
     reference = ParallaxNetwork(small, engine="numpy").run_batch([0.5, 0.9], [0.7, 1.2]).winner
     assert (winners == reference).all()
     (build,) = compiled._builds(compiled.cache_dir())
-    assert compiled._read_manifest(build / "manifest.json")["precompiled_header"] is True
+    manifest = compiled._read_manifest(build / "manifest.json")
+    assert manifest["precompiled_header"] is True and manifest["one_shot_makefile"] is True
     assert (build / "cx_pch.h").is_file() and not (build / "cx_pch.h.gch").exists()
+    assert (build / "make.deps").read_text() == ""  # no dependency scan
     compiled.CompiledRunner.close_all()
+
+
+#: The rules of Brian2 2.9's makefile that :func:`buildtime.one_shot_makefile` changes.
+BRIAN_RULES = """PROGRAM = main
+SRCS = code_objects/a.cpp main.cpp objects.cpp
+OBJS = ${SRCS:.cpp=.o}
+DEPS = make.deps
+
+all: $(PROGRAM)
+
+$(PROGRAM): $(OBJS) $(DEPS) makefile
+\t$(CXX) $(OBJS) -o $(PROGRAM) $(LFLAGS)
+
+make.deps: $(SRCS) $(H_SRCS)
+\t$(CXX) $(CXXFLAGS) -MM $(SRCS) > make.deps
+\t
+ifneq ($(wildcard $(DEPS)), )
+include $(DEPS)
+endif
+"""
+
+
+def _sources(folder, sizes):
+    (folder / "code_objects").mkdir()
+    for name, size in sizes.items():
+        (folder / name).write_text("x" * size)
+    (folder / "makefile").write_text(BRIAN_RULES)
+    return folder
+
+
+def test_a_one_shot_makefile_scans_no_dependencies_and_starts_the_largest_compiles_first(
+    tmp_path,
+):
+    folder = _sources(tmp_path, {"code_objects/a.cpp": 10, "main.cpp": 50, "objects.cpp": 900})
+    assert buildtime.one_shot_makefile(folder)
+    text = (folder / "makefile").read_text()
+    assert "-MM" not in text and "make.deps:\n\t: > make.deps\n" in text
+    assert "$(PROGRAM): objects.o main.o code_objects/a.o $(OBJS) $(DEPS) makefile\n" in text
+    assert "\t$(CXX) $(OBJS) -o $(PROGRAM) $(LFLAGS)\n" in text  # the link order is Brian2's
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        lambda t: t.replace("-MM", "-M"),
+        lambda t: t.replace("$(PROGRAM): $(OBJS)", "$(PROGRAM): $(OTHER)"),
+        lambda t: t.replace("SRCS = ", "SOURCES = "),
+        lambda t: t.replace("objects.cpp", "missing.cpp"),
+    ],
+    ids=["another dependency rule", "another program rule", "no SRCS", "a missing source"],
+)
+def test_a_makefile_of_another_shape_is_not_made_one_shot(tmp_path, change):
+    folder = _sources(tmp_path, {"code_objects/a.cpp": 10, "main.cpp": 50, "objects.cpp": 900})
+    (folder / "makefile").write_text(change(BRIAN_RULES))
+    before = (folder / "makefile").read_text()
+    assert not buildtime.one_shot_makefile(folder)
+    assert (folder / "makefile").read_text() == before

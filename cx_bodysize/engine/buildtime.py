@@ -11,6 +11,12 @@ otherwise. The precompiled form (tens of MB) is deleted once the build is compil
 (:func:`drop_precompiled_header`). ``benchmarks/bench.py`` measures a first build with
 and without it (``first_build_s``, ``first_build_no_pch_s``); ``CX_BODYSIZE_PCH=0``
 turns it off.
+
+A build is compiled once, in a new folder, and never again (a damaged one is built anew in
+another), so :func:`one_shot_makefile` drops what only an incremental build needs: the
+serial ``g++ -MM`` pass over every source that writes ``make.deps`` (some 2 s a build
+here). It also lists the longest compiles first, so that make's parallel jobs do not end
+on one of them. The commands that compile and link are Brian2's, unchanged.
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ import os
 import re
 from pathlib import Path
 
-__all__ = ["PCH", "precompiled_header", "drop_precompiled_header"]
+__all__ = ["PCH", "precompiled_header", "drop_precompiled_header", "one_shot_makefile"]
 
 #: The precompiled header's name in a build folder.
 PCH = "cx_pch.h"
@@ -69,3 +75,35 @@ def precompiled_header(directory: Path) -> bool:
 def drop_precompiled_header(directory: Path) -> None:
     """Delete the precompiled form of the header (only the compile needs it)."""
     (Path(directory) / f"{PCH}.gch").unlink(missing_ok=True)
+
+
+#: Brian2's rule that writes the header dependencies of every source, one file after another.
+_DEPS_RULE = "make.deps: $(SRCS) $(H_SRCS)\n\t$(CXX) $(CXXFLAGS) -MM $(SRCS) > make.deps\n"
+_PROGRAM_RULE = "$(PROGRAM): $(OBJS) $(DEPS) makefile\n"
+
+
+def one_shot_makefile(directory: Path) -> bool:
+    """Make the build in ``directory`` skip the dependency scan and compile its largest
+    sources first; False (untouched) if the makefile does not have Brian2's rules.
+
+    The program's link line still names ``$(OBJS)`` in Brian2's order; only the order in
+    which make starts the compiles changes, by the size of each source (``objects.cpp``,
+    which sets up every array, is the longest compile).
+    """
+    directory = Path(directory)
+    makefile = directory / "makefile"
+    if not makefile.is_file():
+        return False
+    text = makefile.read_text()
+    srcs = re.search(r"^SRCS = (.*)$", text, flags=re.M)
+    if _DEPS_RULE not in text or _PROGRAM_RULE not in text or srcs is None:
+        return False
+    sources = srcs.group(1).split()
+    if not sources or not all((directory / s).is_file() for s in sources):
+        return False
+    largest = sorted(sources, key=lambda s: -(directory / s).stat().st_size)[:4]
+    objects = " ".join(re.sub(r"\.cpp$|\.c$", ".o", s) for s in largest)
+    text = text.replace(_DEPS_RULE, "make.deps:\n\t: > make.deps\n", 1)
+    text = text.replace(_PROGRAM_RULE, f"$(PROGRAM): {objects} $(OBJS) $(DEPS) makefile\n", 1)
+    makefile.write_text(text)
+    return True

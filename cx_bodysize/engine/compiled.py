@@ -77,7 +77,11 @@ from typing import Any
 import numpy as np
 
 from cx_bodysize.engine import inprocess
-from cx_bodysize.engine.buildtime import drop_precompiled_header, precompiled_header
+from cx_bodysize.engine.buildtime import (
+    drop_precompiled_header,
+    one_shot_makefile,
+    precompiled_header,
+)
 from cx_bodysize.engine.network import source_digest
 from cx_bodysize.engine.serve import (
     OUTPUT_FILE,
@@ -1047,6 +1051,7 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
         with open(Path(directory) / "makefile", "a") as f:
             f.write(inprocess.link_rule())
     pch = precompiled_header(Path(directory))
+    one_shot = one_shot_makefile(Path(directory))
     b2.device.compile_source(directory, "gcc", debug=False, clean=False)
     if library:
         proc = subprocess.run(
@@ -1081,6 +1086,7 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
         "library_outputs": [[key, v] for key in monitors for v in ("i", "t")],
         "serves": serves,
         "precompiled_header": pch,
+        "one_shot_makefile": one_shot,
         "files": _files_of(Path(directory)),
         "built_at": time.time(),
     }
