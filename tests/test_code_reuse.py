@@ -74,3 +74,38 @@ def test_an_object_switched_on_after_a_run_gets_its_code_objects():
     with plain_brian2_runs():
         plain = _runs(switch)
     assert _runs(switch) == plain
+
+
+def test_cython_code_compiled_with_other_flags_is_another_module(tmp_path):
+    """Brian2 caches a Cython module under its code, not its compiler flags; the engine's
+    code objects put the flags in the code, so a module made with other flags (the EB and
+    FB's -O0, or -O3) is never loaded in their place."""
+    from cx_bodysize.engine import select
+    from cx_bodysize.engine.runtime import cython_code_object_class
+
+    if not select._cython_works():
+        import pytest
+
+        pytest.skip("no Cython target")
+    cls = cython_code_object_class()
+    assert select.codeobj_class("cython") is cls
+    prefs = b2.prefs
+    before = prefs["codegen.runtime.cython.cache_dir"], prefs["codegen.cpp.extra_compile_args_gcc"]
+
+    def modules_after_a_run(opt: str) -> set[str]:
+        flags = [a for a in before[1] if not a.startswith("-O")]
+        prefs["codegen.cpp.extra_compile_args_gcc"] = [*flags, opt]
+        group = b2.NeuronGroup(3, "dv/dt = -v / (10*ms) : 1", codeobj_class=cls, name="flagged")
+        group.v = 1.0
+        b2.Network(group).run(0.2 * b2.ms)
+        return {p.name for p in tmp_path.glob("*.so")}
+
+    prefs["codegen.runtime.cython.cache_dir"] = str(tmp_path)
+    try:
+        at_o0 = modules_after_a_run("-O0")
+        assert at_o0 and modules_after_a_run("-O0") == at_o0  # the same flags: the same modules
+        at_o1 = modules_after_a_run("-O1") - at_o0
+        assert len(at_o1) == len(at_o0)  # other flags: as many new modules
+    finally:
+        prefs["codegen.runtime.cython.cache_dir"] = before[0]
+        prefs["codegen.cpp.extra_compile_args_gcc"] = before[1]

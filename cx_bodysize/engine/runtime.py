@@ -17,7 +17,55 @@ import numpy as np
 
 from cx_bodysize.engine.network import Built, load_builder, run_network
 
-__all__ = ["RuntimeRunner", "spikes_of", "check_runtime_device"]
+__all__ = ["RuntimeRunner", "spikes_of", "check_runtime_device", "cython_code_object_class"]
+
+_CYTHON_CLASS: list[type] = []
+
+
+def cython_code_object_class() -> type:
+    """Brian2's Cython code object, cached under its compiler flags as well as its code.
+
+    Brian2 keeps a compiled Cython module under a digest of its code and of the Python,
+    Cython, NumPy and ``CC``/``CXX`` in use, but not of the compiler flags. A module
+    compiled once with other flags (``-O3``, or the ``-O0`` that :class:`RuntimeRunner`'s
+    ``quick_compile`` set before) was then loaded for every later run: on one machine the
+    EB and FB ran code compiled at ``-O3`` by an earlier version, on a new one at ``-O0``.
+    Under ``-ffast-math`` the two need not compute the same numbers, and they did not: the
+    arena's EB bearings, and so its trials, depended on which process had compiled the
+    module first. This class adds the flags to the code as a comment, so that code
+    compiled with other flags is another module. The compiled code is otherwise Brian2's.
+    """
+    if _CYTHON_CLASS:
+        return _CYTHON_CLASS[0]
+    from brian2.codegen.runtime.cython_rt import CythonCodeObject
+    from brian2.codegen.runtime.cython_rt.extension_manager import cython_extension_manager
+
+    class FlagKeyedCythonCodeObject(CythonCodeObject):
+        """Brian2's CythonCodeObject, its modules cached under their flags too."""
+
+        def compile_block(self, block):
+            code = getattr(self.code, block, "").strip()
+            if not code or "EMPTY_CODE_BLOCK" in code:
+                return None
+            # The same call as CythonCodeObject.compile_block (Brian2 2.9), with the flags
+            # in the code that Brian2 digests.
+            flags = " ".join(map(str, [self.compiler, *self.extra_compile_args]))
+            return cython_extension_manager.create_extension(
+                f"{code}\n# cx_bodysize: compiled with {flags}\n",
+                define_macros=self.define_macros,
+                libraries=self.libraries,
+                extra_compile_args=self.extra_compile_args,
+                extra_link_args=self.extra_link_args,
+                include_dirs=self.include_dirs,
+                library_dirs=self.library_dirs,
+                runtime_library_dirs=self.runtime_library_dirs,
+                compiler=self.compiler,
+                owner_name=f"{self.owner.name}_{self.template_name}",
+                sources=self.sources,
+            )
+
+    _CYTHON_CLASS.append(FlagKeyedCythonCodeObject)
+    return FlagKeyedCythonCodeObject
 
 
 def check_runtime_device() -> None:
@@ -61,12 +109,15 @@ class RuntimeRunner:
     codeobj_class : type
         Brian2's runtime code-object class (:func:`cx_bodysize.engine.codeobj_class`).
     quick_compile : bool
-        For a network stepped in many short runs from Python: its Cython code objects are
-        compiled without optimisation (``-O0`` in place of ``-O3``): a third of the compile
-        time, and as fast to run, since such runs are bound by Python's side, not by the
-        compiled loops; not for networks with long runs of many neurons, such as the PB
-        network's batches (``python benchmarks/quick_compile.py`` measures both). Brian2's
-        preferences are set only while this network's code is made, and restored after.
+        For a network stepped in many short runs from Python (the EB and FB): its Cython
+        code objects are compiled at ``-O1`` in place of ``-O3``. The arena's runs are as
+        fast as at ``-O3`` and the compile takes less time; at ``-O0`` it took less still,
+        but the runs were slower (``python benchmarks/arena_compile.py`` measures the
+        three; docs/performance.md gives the figures). Not for networks with long runs of
+        many neurons, such as the PB network's batches (``benchmarks/quick_compile.py``).
+        Brian2's preferences are set only while this network's code is made, and restored
+        after; the flags are part of the modules' cache key
+        (:func:`cython_code_object_class`).
 
     Attributes
     ----------
@@ -207,7 +258,7 @@ class RuntimeRunner:
             return
         pref = b2.prefs.codegen.cpp
         before = list(pref.extra_compile_args_gcc)
-        pref.extra_compile_args_gcc = [a for a in before if not a.startswith("-O")] + ["-O0"]
+        pref.extra_compile_args_gcc = [a for a in before if not a.startswith("-O")] + ["-O1"]
         try:
             yield
         finally:

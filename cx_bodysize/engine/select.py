@@ -194,7 +194,7 @@ def codeobj_class(engine: str | None = None) -> type:
     """
     name = runtime_engine(engine)
     if name == "cython":
-        from brian2.codegen.runtime.cython_rt import CythonCodeObject
+        from cx_bodysize.engine.runtime import cython_code_object_class
 
-        return CythonCodeObject
+        return cython_code_object_class()  # Brian2's, cached under its flags too
     return b2.NumpyCodeObject

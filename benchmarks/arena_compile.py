@@ -1,0 +1,68 @@
+"""What the optimisation level of the EB and FB's Cython code costs and saves in the arena.
+
+    python benchmarks/arena_compile.py [-O3 -O1 -O0]
+
+For each level, the arena of ``configs/arena.toml`` (``--no-figures``) twice, each in a new
+process: first with a new, empty Cython cache (every EB and FB code object is compiled),
+then again with that cache (warm). The level is set for every runtime network's code, as
+``RuntimeRunner(quick_compile=True)`` sets its own. Prints one JSON line per run, with the
+trials' digest: at another level the EB's numbers, and so the trials, may differ
+(``-ffast-math``), while the same level gives the same trials.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+_RUN = r"""
+import contextlib, hashlib, json, sys, tempfile, time
+import brian2 as b2
+opt, cache = sys.argv[1], sys.argv[2]
+b2.prefs.codegen.runtime.cython.cache_dir = cache
+from cx_bodysize.engine import runtime
+
+@contextlib.contextmanager
+def flags(self):
+    pref = b2.prefs.codegen.cpp
+    before = list(pref.extra_compile_args_gcc)
+    pref.extra_compile_args_gcc = [a for a in before if not a.startswith("-O")] + [opt]
+    try:
+        yield
+    finally:
+        pref.extra_compile_args_gcc = before
+
+runtime.RuntimeRunner._compile_flags = flags
+from cx_bodysize.cli import main
+out = tempfile.mkdtemp()
+t0 = time.perf_counter()
+assert main(["arena", "--config", sys.argv[3], "--out", out + "/a", "--no-figures"]) == 0
+wall = time.perf_counter() - t0
+summary = json.load(open(out + "/a/summary.json"))
+events = hashlib.sha256(open(out + "/a/events.csv", "rb").read()).hexdigest()[:12]
+print(json.dumps({"opt": opt, "wall_s": round(wall, 1), "trials": summary["trials"],
+                  "events_sha256": events}))
+"""
+
+
+def main(argv: list[str]) -> int:
+    config = Path(__file__).resolve().parents[1] / "configs" / "arena.toml"
+    for opt in argv or ["-O3", "-O1", "-O0"]:
+        with tempfile.TemporaryDirectory() as cache:
+            for run in ("new cache", "warm"):
+                out = subprocess.run(
+                    [sys.executable, "-c", _RUN, opt, cache, str(config)],
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                )
+                line = json.loads(out.stdout.strip().splitlines()[-1])
+                print(json.dumps({"run": run, **line}), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
