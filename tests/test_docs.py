@@ -415,6 +415,26 @@ def test_the_sweep_speed_figures_are_those_of_the_committed_benchmark():
         assert text in page, f"docs/performance.md does not say {text!r}"
 
 
+def test_the_note_on_the_first_run_ratio_is_of_the_committed_benchmark():
+    """The paragraph below docs/performance.md's generated table quotes that run's figures
+    by hand: a benchmark run that regenerates the table makes this fail until the
+    paragraph is read again."""
+    import json
+
+    fig = json.loads((ROOT / "benchmarks" / "results" / "bench.json").read_text())
+    page = (ROOT / "docs" / "performance.md").read_text(encoding="utf-8")
+    start = page.index("**Read the first-run ratio with care.**")
+    note = " ".join(page[start : page.index("\n\n", start)].split())
+    quoted = {
+        f"In the run above ({fig['bench_wall_s']:,.0f} s)",
+        f"`reproduce_s` ({fig['reproduce_s']:.0f} s)",
+        f"the floor {fig['batch_floor_decisions_per_s']:,.0f} against",
+        f"single decision {fig['baseline_single_decision_ms']:.0f} against",
+        f"the {fig['first_reproduce_s']:.0f} s first run",
+    }
+    assert all(q in note for q in quoted), [q for q in quoted if q not in note]
+
+
 def test_the_performance_table_is_the_committed_benchmark():
     """docs/performance.md's figures are benchmarks/results/bench.json, rendered by
     benchmarks/report.py (regenerate with `python benchmarks/report.py`)."""

@@ -15,8 +15,10 @@ turns it off.
 A build is compiled once, in a new folder, and never again (a damaged one is built anew in
 another), so :func:`one_shot_makefile` drops what only an incremental build needs: the
 serial ``g++ -MM`` pass over every source that writes ``make.deps`` (some 2 s a build
-here). It also lists the longest compiles first, so that make's parallel jobs do not end
-on one of them. The commands that compile and link are Brian2's, unchanged.
+here). It also lists the largest sources first, which changes the order of the compiles
+only where make's jobs are limited (``CX_BODYSIZE_BUILD_JOBS``; Brian2's own ``-j`` starts
+them all at once); no gain from that was measured. The commands that compile and link are
+Brian2's, unchanged.
 """
 
 from __future__ import annotations

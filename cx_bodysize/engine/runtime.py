@@ -9,6 +9,7 @@ state from one phase to the next (the EB's bump) runs with ``reset=False``.
 from __future__ import annotations
 
 import contextlib
+import functools
 from collections.abc import Mapping
 from typing import Any
 
@@ -19,9 +20,8 @@ from cx_bodysize.engine.network import Built, load_builder, run_network
 
 __all__ = ["RuntimeRunner", "spikes_of", "check_runtime_device", "cython_code_object_class"]
 
-_CYTHON_CLASS: list[type] = []
 
-
+@functools.cache
 def cython_code_object_class() -> type:
     """Brian2's Cython code object, cached under its compiler flags as well as its code.
 
@@ -35,8 +35,6 @@ def cython_code_object_class() -> type:
     module first. This class adds the flags to the code as a comment, so that code
     compiled with other flags is another module. The compiled code is otherwise Brian2's.
     """
-    if _CYTHON_CLASS:
-        return _CYTHON_CLASS[0]
     from brian2.codegen.runtime.cython_rt import CythonCodeObject
     from brian2.codegen.runtime.cython_rt.extension_manager import cython_extension_manager
 
@@ -64,7 +62,6 @@ def cython_code_object_class() -> type:
                 sources=self.sources,
             )
 
-    _CYTHON_CLASS.append(FlagKeyedCythonCodeObject)
     return FlagKeyedCythonCodeObject
 
 
@@ -110,9 +107,9 @@ class RuntimeRunner:
         Brian2's runtime code-object class (:func:`cx_bodysize.engine.codeobj_class`).
     quick_compile : bool
         For a network stepped in many short runs from Python (the EB and FB): its Cython
-        code objects are compiled at ``-O1`` in place of ``-O3``. The arena's runs are as
-        fast as at ``-O3`` and the compile takes less time; at ``-O0`` it took less still,
-        but the runs were slower (``python benchmarks/arena_compile.py`` measures the
+        code objects are compiled at ``-O1`` in place of ``-O3``. The arena's runs are about
+        as fast as at ``-O3`` and the compile takes less time; at ``-O0`` it took less
+        still, but the runs were slower (``python benchmarks/arena_compile.py`` measures the
         three; docs/performance.md gives the figures). Not for networks with long runs of
         many neurons, such as the PB network's batches (``benchmarks/quick_compile.py``).
         Brian2's preferences are set only while this network's code is made, and restored
