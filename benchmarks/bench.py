@@ -46,7 +46,9 @@ Figures
 ``first_reproduce_s``
     ``cx-bodysize reproduce`` as on a new machine: a new process whose home folder is new
     and empty, so that both the compiled builds and Brian2's Cython extensions are made
-    (full mode only). ``first_reproduce_ratio`` is it over ``reproduce_s``;
+    (full mode only). ``second_reproduce_s`` is the second run in that home folder, right
+    after it (warm, with the builds the first run made). ``first_reproduce_ratio`` is the
+    first run over the faster of ``reproduce_s`` and ``second_reproduce_s``;
     ``first_reproduce_no_warmup_s`` the same without reproduce's background warm-up
     (``CX_BODYSIZE_WARMUP=0``, as before it), in the same run.
 ``batch_floor_decisions_per_s``
@@ -211,13 +213,17 @@ def _env(**values):
                 os.environ[k] = v
 
 
-def bench_first_reproduce() -> float:
+def bench_first_reproduce(again: bool = False) -> tuple[float, float | None]:
     """``cx-bodysize reproduce`` as a new user runs it: a new, empty home folder (no build
-    cache, no Brian2 Cython cache), warm Python and OS file caches."""
+    cache, no Brian2 Cython cache), warm Python and OS file caches. With ``again``, also
+    the user's second run in that home folder (warm, with the builds the first one made);
+    else None in its place."""
     with tempfile.TemporaryDirectory() as home:
         env = dict(os.environ, HOME=home)
-        env.pop("CX_BODYSIZE_CACHE_DIR", None)
-        return _time_reproduce(env)
+        for name in ("CX_BODYSIZE_CACHE_DIR", "XDG_CACHE_HOME"):
+            env.pop(name, None)
+        first = _time_reproduce(env)
+        return first, _time_reproduce(env) if again else None
 
 
 def bench_floor(batch: int) -> float | None:
@@ -442,10 +448,12 @@ def main(argv: list[str] | None = None) -> int:
             bench_reproduce(fast, plain=False),
             bench_reproduce("numpy", plain=True),
         )
-        fig["first_reproduce_s"] = bench_first_reproduce()
-        fig["first_reproduce_ratio"] = fig["first_reproduce_s"] / fig["reproduce_s"]
+        fig["first_reproduce_s"], fig["second_reproduce_s"] = bench_first_reproduce(again=True)
+        # Over the faster warm run, so that one slow warm run cannot make the target look met.
+        warm = min(fig["reproduce_s"], fig["second_reproduce_s"])
+        fig["first_reproduce_ratio"] = fig["first_reproduce_s"] / warm
         with _env(CX_BODYSIZE_WARMUP="0"):
-            fig["first_reproduce_no_warmup_s"] = bench_first_reproduce()
+            fig["first_reproduce_no_warmup_s"] = bench_first_reproduce()[0]
 
     with tempfile.TemporaryDirectory() as empty:
         fresh = fresh_process(fast, cache_dir=empty)

@@ -37,6 +37,14 @@ def _yes(ok) -> str:
     return "-" if ok is None else ("**met**" if ok else "not met")
 
 
+def _warm_runs(g) -> str:
+    """The warm runs behind the first-run ratio, where the JSON has the second one."""
+    second = g("second_reproduce_s")
+    if second is None:  # a JSON from before the second run was measured
+        return ""
+    return f" (its home's second run {_n(second, 0)} s, `reproduce_s` {_n(g('reproduce_s'), 0)} s)"
+
+
 def render(fig: dict) -> str:
     """The generated block for the figures ``fig`` of ``bench.py --json``."""
     g = fig.get
@@ -61,11 +69,11 @@ def render(fig: dict) -> str:
     fr = g("first_reproduce_ratio")
     row(
         "`first_reproduce_s`, new home folder",
-        "<= 2x `reproduce_s`",
+        "<= 2x a warm run",
         f"{_n(first, 0)} s (warm-up in the background)",
         f"{_n(g('first_reproduce_no_warmup_s'), 0)} s (without)",
         "-",
-        f"{_n(fr, 2)}x `reproduce_s`",
+        f"{_n(fr, 2)}x the faster warm run" + _warm_runs(g),
         None if fr is None else fr <= 2.0,
     )
     c, c_base = g("catch_experiment_s"), g("baseline_catch_experiment_s")

@@ -109,3 +109,104 @@ def test_cython_code_compiled_with_other_flags_is_another_module(tmp_path):
     finally:
         prefs["codegen.runtime.cython.cache_dir"] = before[0]
         prefs["codegen.cpp.extra_compile_args_gcc"] = before[1]
+
+
+def _two_populations(cls, a: str, b: str):
+    """Two groups with the same equations, a synapse each way, and their spike monitors:
+    the spikes and the synapses' weights, as lists."""
+    eqs = "dv/dt = (I - v) / (10*ms) : 1\nI : 1"
+    g1 = b2.NeuronGroup(4, eqs, threshold="v > 0.8", reset="v = 0", codeobj_class=cls, name=a)
+    g2 = b2.NeuronGroup(4, eqs, threshold="v > 0.8", reset="v = 0", codeobj_class=cls, name=b)
+    g1.I = "0.9 + 0.1 * i"
+    g2.I = "0.85 + 0.05 * i"
+    s12 = b2.Synapses(g1, g2, "w : 1", on_pre="v_post += w", codeobj_class=cls, name=f"{a}_{b}")
+    s21 = b2.Synapses(g2, g1, "w : 1", on_pre="v_post += w", codeobj_class=cls, name=f"{b}_{a}")
+    s12.connect(i=[0, 1, 2, 3], j=[1, 2, 3, 0])
+    s21.connect(i=[0, 1, 2, 3], j=[2, 3, 0, 1])
+    s12.w = "0.05 * (i + 1)"
+    s21.w = "0.03 * (j + 1)"
+    m1 = b2.SpikeMonitor(g1, codeobj_class=cls)
+    m2 = b2.SpikeMonitor(g2, codeobj_class=cls)
+    b2.Network(g1, g2, s12, s21, m1, m2).run(30 * b2.ms)
+    return [m1.i[:].tolist(), list(m1.t_[:]), m2.i[:].tolist(), list(m2.t_[:]), list(s12.w[:])]
+
+
+def test_groups_that_differ_only_in_their_names_share_their_cython_modules(tmp_path):
+    """The engine's Cython code objects rename the owner's arrays, so groups with the same
+    equations compile one module per template, and compute what Brian2's own code objects
+    compute, bit for bit."""
+    from brian2.codegen.runtime.cython_rt import CythonCodeObject
+
+    from cx_bodysize.engine import select
+    from cx_bodysize.engine.runtime import cython_code_object_class
+
+    if not select._cython_works():
+        import pytest
+
+        pytest.skip("no Cython target")
+    before = b2.prefs["codegen.runtime.cython.cache_dir"]
+
+    def modules() -> set[str]:
+        return {p.name for p in tmp_path.glob("*/*.so")}
+
+    try:
+        b2.prefs["codegen.runtime.cython.cache_dir"] = str(tmp_path / "brian2")
+        theirs = _two_populations(CythonCodeObject, "left", "right")
+        brian2_modules = modules()
+        b2.prefs["codegen.runtime.cython.cache_dir"] = str(tmp_path / "engine")
+        ours = _two_populations(cython_code_object_class(), "left", "right")
+        engine_modules = modules() - brian2_modules
+        # other names: every module is there already
+        assert _two_populations(cython_code_object_class(), "north", "south") == ours
+        assert modules() - brian2_modules == engine_modules
+    finally:
+        b2.prefs["codegen.runtime.cython.cache_dir"] = before
+    assert ours == theirs
+    assert ours[0] and ours[2] and len(set(ours[4])) == 4  # both groups fired; weights set
+    # the second group's reset, threshold, state update, spike queue and monitor, and the
+    # second synapse's code, were compiled once for both
+    assert len(engine_modules) <= len(brian2_modules) - 6, (engine_modules, brian2_modules)
+
+
+def test_the_renaming_maps_only_namespace_arrays():
+    from cx_bodysize.engine.runtime import owner_free_names, rename
+
+    code = (
+        "_buf__array_g_v = _namespace['_array_g_v']\n"
+        "x = _num_array_g_v + len(_dynamic_array_s__synaptic_pre)\n"
+        "y = _array_other_thing\n"
+    )
+    keys = {"_array_g_v", "_dynamic_array_s__synaptic_pre", "t"}
+    mapping = owner_free_names(code, keys)
+    assert mapping == {"_array_g_v": "_cxarray0_", "_dynamic_array_s__synaptic_pre": "_cxarray1_"}
+    assert rename(code, mapping) == (
+        "_buf__cxarray0_ = _namespace['_cxarray0_']\n"
+        "x = _num_cxarray0_ + len(_cxarray1_)\n"
+        "y = _array_other_thing\n"
+    )
+    # a code that already uses a new name keeps its own names
+    assert owner_free_names(code + "_cxarray0_ = 1\n", keys) == {}
+
+
+def test_a_code_object_called_with_an_array_by_its_own_name_gets_it():
+    """Brian2's ``CodeObject.__call__(**kwds)`` puts values into the namespace by their
+    names; a renamed code object takes them under its new names, never leaving the code
+    to read the old value."""
+    from cx_bodysize.engine import select
+    from cx_bodysize.engine.runtime import cython_code_object_class
+
+    if not select._cython_works():
+        import pytest
+
+        pytest.skip("no Cython target")
+    group = b2.NeuronGroup(3, "dv/dt = -v / (10*ms) : 1", codeobj_class=cython_code_object_class())
+    group.v = 1.0
+    b2.Network(group).run(0.1 * b2.ms)
+    codeobj = group.state_updater.codeobj
+    name = next(k for k in codeobj._renamed if k.endswith("_v"))
+    new = codeobj._renamed[name]
+    assert name not in codeobj.namespace and new in codeobj.namespace
+    v_before, other = group.v[:].copy(), np.ones(3)
+    codeobj(**{name: other})  # one step on `other` in place of the group's v
+    assert codeobj.namespace[new] is other and name not in codeobj.namespace
+    assert np.all(other < 1.0) and np.array_equal(group.v[:], v_before)

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import contextlib
 import functools
-from collections.abc import Mapping
+import re
+from collections.abc import Collection, Mapping
 from typing import Any
 
 import brian2 as b2
@@ -21,30 +22,91 @@ from cx_bodysize.engine.network import Built, load_builder, run_network
 __all__ = ["RuntimeRunner", "spikes_of", "check_runtime_device", "cython_code_object_class"]
 
 
+#: A device array's name in generated code: ``_array_<owner>_<variable>`` or
+#: ``_dynamic_array_<owner>_<variable>``; the code's own names for it add a prefix
+#: (``_buf_``, ``_num``).
+_ARRAY_NAME = re.compile(r"(?:_dynamic)?_array_\w+")
+_BLOCKS = ("before_run", "run", "after_run")
+
+
+def owner_free_names(code: str, keys: Collection[str]) -> dict[str, str]:
+    """The renaming that takes the owner's name out of a code object's code.
+
+    Brian2 names a group's arrays after the group (``_array_eb_epg_v``), so two groups with
+    the same equations generate code that differs only in those names, and each is compiled
+    as its own Cython module. The renaming maps each array name of ``code`` that is a key of
+    the code object's namespace (``keys``) to ``_cxarray<i>_``, numbered in the order of
+    first appearance, so such code objects generate the same code and share one module.
+    Empty if a new name already occurs in ``code`` (the code is then compiled as it was).
+    """
+    mapping: dict[str, str] = {}
+    for name in _ARRAY_NAME.findall(code):
+        if name in keys and name not in mapping:
+            mapping[name] = f"_cxarray{len(mapping)}_"
+    if any(new in code for new in mapping.values()):
+        return {}
+    return mapping
+
+
+def rename(code: str, mapping: Mapping[str, str]) -> str:
+    """``code`` with the array names of ``mapping`` replaced (see :func:`owner_free_names`)."""
+    if not mapping:
+        return code
+    return _ARRAY_NAME.sub(lambda m: mapping.get(m.group(0), m.group(0)), code)
+
+
 @functools.cache
 def cython_code_object_class() -> type:
-    """Brian2's Cython code object, cached under its compiler flags as well as its code.
+    """Brian2's Cython code object, cached under its compiler flags as well as its code,
+    and compiled once for every group with the same code up to the group's name.
 
-    Brian2 keeps a compiled Cython module under a digest of its code and of the Python,
-    Cython, NumPy and ``CC``/``CXX`` in use, but not of the compiler flags. A module
+    **Flags.** Brian2 keeps a compiled Cython module under a digest of its code and of the
+    Python, Cython, NumPy and ``CC``/``CXX`` in use, but not of the compiler flags. A module
     compiled once with other flags (``-O3``, or the ``-O0`` that :class:`RuntimeRunner`'s
     ``quick_compile`` set before) was then loaded for every later run: on one machine the
     EB and FB ran code compiled at ``-O3`` by an earlier version, on a new one at ``-O0``.
     Under ``-ffast-math`` the two need not compute the same numbers, and they did not: the
     arena's EB bearings, and so its trials, depended on which process had compiled the
     module first. This class adds the flags to the code as a comment, so that code
-    compiled with other flags is another module. The compiled code is otherwise Brian2's.
+    compiled with other flags is another module.
+
+    **Names.** The EB's E-PG and P-EN groups, and the FB's three groups, generate the same
+    reset, threshold and spike-queue code apart from their names; so do their synapses.
+    Each was compiled on its own: 49 modules in the arena's first run, where 21 differ. The
+    code objects rename their arrays (:func:`owner_free_names`) in their code and in their
+    namespace, the same renaming for every block, so code that differed only in the names
+    is one module. The arithmetic is the same code; only identifiers differ.
     """
     from brian2.codegen.runtime.cython_rt import CythonCodeObject
     from brian2.codegen.runtime.cython_rt.extension_manager import cython_extension_manager
 
-    class FlagKeyedCythonCodeObject(CythonCodeObject):
-        """Brian2's CythonCodeObject, its modules cached under their flags too."""
+    class EngineCythonCodeObject(CythonCodeObject):
+        """Brian2's CythonCodeObject, its modules cached under their flags too, and
+        shared by code that differs only in its owner's name."""
+
+        def variables_to_namespace(self):
+            super().variables_to_namespace()
+            code = "\n".join(getattr(self.code, block, "") or "" for block in _BLOCKS)
+            self._renamed = owner_free_names(code, self.namespace.keys())
+            if self._renamed:
+                get = self._renamed.get
+                self.namespace = {get(k, k): v for k, v in self.namespace.items()}
+                self.nonconstant_values = [(get(k, k), f) for k, f in self.nonconstant_values]
+
+        def __call__(self, **kwds):
+            # CodeObject.__call__ of Brian2 2.9 (called every time step, so not wrapped),
+            # with the names of ``kwds`` renamed as the namespace's.
+            self.update_namespace()
+            if kwds:
+                get = self._renamed.get
+                self.namespace.update({get(k, k): v for k, v in kwds.items()})
+            return self.run()
 
         def compile_block(self, block):
             code = getattr(self.code, block, "").strip()
             if not code or "EMPTY_CODE_BLOCK" in code:
                 return None
+            code = rename(code, self._renamed)
             # The same call as CythonCodeObject.compile_block (Brian2 2.9), with the flags
             # in the code that Brian2 digests.
             flags = " ".join(map(str, [self.compiler, *self.extra_compile_args]))
@@ -62,7 +124,7 @@ def cython_code_object_class() -> type:
                 sources=self.sources,
             )
 
-    return FlagKeyedCythonCodeObject
+    return EngineCythonCodeObject
 
 
 def check_runtime_device() -> None:
