@@ -49,7 +49,7 @@ def owner_free_names(code: str, keys: Collection[str]) -> dict[str, str]:
 
 
 def rename(code: str, mapping: Mapping[str, str]) -> str:
-    """``code`` with the array names of ``mapping`` replaced (see :func:`owner_free_names`)."""
+    """``code`` with the array names of ``mapping`` replaced (see ``owner_free_names``)."""
     if not mapping:
         return code
     return _ARRAY_NAME.sub(lambda m: mapping.get(m.group(0), m.group(0)), code)
@@ -73,7 +73,7 @@ def cython_code_object_class() -> type:
     **Names.** The EB's E-PG and P-EN groups, and the FB's three groups, generate the same
     reset, threshold and spike-queue code apart from their names; so do their synapses.
     Each was compiled on its own: 49 modules in the arena's first run, where 21 differ. The
-    code objects rename their arrays (:func:`owner_free_names`) in their code and in their
+    code objects rename their arrays (``owner_free_names``) in their code and in their
     namespace, the same renaming for every block, so code that differed only in the names
     is one module. The arithmetic is the same code; only identifiers differ.
     """
