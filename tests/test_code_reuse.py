@@ -186,6 +186,37 @@ def test_the_renaming_maps_only_namespace_arrays():
     )
     # a code that already uses a new name keeps its own names
     assert owner_free_names(code + "_cxarray0_ = 1\n", keys) == {}
+    # so does a code whose module keeps state between calls; a function's namespace is set
+    # again at every call
+    assert owner_free_names(code + "    global _namespace_rand_buffer\n", keys) == mapping
+    assert owner_free_names(code + "    global _curbuf\n", keys) == {}
+
+
+def test_synapses_made_by_a_generator_keep_a_module_each(tmp_path):
+    """``synapses_create_generator`` keeps its pending synapses in a module-level buffer
+    that an error leaves filled: its code is not shared between groups."""
+    from cx_bodysize.engine import select
+    from cx_bodysize.engine.runtime import cython_code_object_class
+
+    if not select._cython_works():
+        import pytest
+
+        pytest.skip("no Cython target")
+    cls = cython_code_object_class()
+    before = b2.prefs["codegen.runtime.cython.cache_dir"]
+    b2.prefs["codegen.runtime.cython.cache_dir"] = str(tmp_path)
+    try:
+        group = b2.NeuronGroup(3, "v : 1", codeobj_class=cls)
+        made = []
+        for name in ("gen_a", "gen_b"):
+            syn = b2.Synapses(group, group, codeobj_class=cls, name=name)
+            syn.connect(j="i")
+            made.append(({p.name for p in tmp_path.glob("*.so")}, list(syn.j[:])))
+    finally:
+        b2.prefs["codegen.runtime.cython.cache_dir"] = before
+    (first, j_a), (both, j_b) = made
+    assert j_a == j_b == [0, 1, 2]
+    assert first and both - first  # the second group compiled its own module
 
 
 def test_a_code_object_called_with_an_array_by_its_own_name_gets_it():

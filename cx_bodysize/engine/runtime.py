@@ -27,6 +27,10 @@ __all__ = ["RuntimeRunner", "spikes_of", "check_runtime_device", "cython_code_ob
 #: (``_buf_``, ``_num``).
 _ARRAY_NAME = re.compile(r"(?:_dynamic)?_array_\w+")
 _BLOCKS = ("before_run", "run", "after_run")
+#: A module-level variable that a code object's calls change (``global _curbuf`` of
+#: Brian2's ``synapses_create_generator``); the function namespaces' own globals
+#: (``_namespace...``) are set again at every call.
+_MODULE_STATE = re.compile(r"^\s*global\s+(?!_namespace)\w+", re.MULTILINE)
 
 
 def owner_free_names(code: str, keys: Collection[str]) -> dict[str, str]:
@@ -37,8 +41,14 @@ def owner_free_names(code: str, keys: Collection[str]) -> dict[str, str]:
     as its own Cython module. The renaming maps each array name of ``code`` that is a key of
     the code object's namespace (``keys``) to ``_cxarray<i>_``, numbered in the order of
     first appearance, so such code objects generate the same code and share one module.
-    Empty if a new name already occurs in ``code`` (the code is then compiled as it was).
+    Empty if a new name already occurs in ``code``, or if the code keeps state in its
+    module between calls: Brian2's ``synapses_create_generator`` buffers its synapses in
+    a module-level ``_curbuf`` and resets it only when a call ends without an error, so a
+    shared module could hand one group's pending synapses to another. Such code is
+    compiled as it was, one module per group, as Brian2 does.
     """
+    if _MODULE_STATE.search(code):
+        return {}
     mapping: dict[str, str] = {}
     for name in _ARRAY_NAME.findall(code):
         if name in keys and name not in mapping:
@@ -72,10 +82,11 @@ def cython_code_object_class() -> type:
 
     **Names.** The EB's E-PG and P-EN groups, and the FB's three groups, generate the same
     reset, threshold and spike-queue code apart from their names; so do their synapses.
-    Each was compiled on its own: 49 modules in the arena's first run, where 21 differ. The
-    code objects rename their arrays (``owner_free_names``) in their code and in their
-    namespace, the same renaming for every block, so code that differed only in the names
-    is one module. The arithmetic is the same code; only identifiers differ.
+    Each was compiled on its own: 49 modules in the arena's first run (one of them Brian2's
+    test of the Cython target), 22 with this class. The code objects rename their arrays
+    (``owner_free_names``) in their code and in their namespace, the same renaming for every
+    block, so code that differed only in the names is one module. The arithmetic is the
+    same code; only identifiers differ.
     """
     from brian2.codegen.runtime.cython_rt import CythonCodeObject
     from brian2.codegen.runtime.cython_rt.extension_manager import cython_extension_manager
