@@ -30,7 +30,9 @@ Figures
     throughput, wall time and decode accuracy (within 0.1 of Eq. 1). The baseline is the
     plain loop of single decisions.
 ``catch_experiment_s``
-    ``run_catch`` with the tool, seed 0, 10 balls, no figures.
+    ``run_catch`` with the tool, seed 0, 10 balls, no figures: the median of three runs
+    in the benchmark's process (the first also loads the compiled network), and so for
+    its baseline and the Python steps.
 ``catch_experiment_python_steps_s``
     The same with the robot's physics stepped in Python (``CX_BODYSIZE_FAST_STEP=0``, as
     before the compiled stepper), in the same run.
@@ -54,7 +56,8 @@ Figures
 ``batch_floor_decisions_per_s``
     A minimal compiled loop of the same neurons and steps (``benchmarks/floor.c``, the
     compiler flags of the builds), one process per core, on the batch of the best
-    ``batch_decisions_per_s``; ``batch_fraction_of_floor`` is ours over it.
+    ``batch_decisions_per_s``, the best of three runs; ``batch_fraction_of_floor`` is ours
+    over it.
 ``first_build_s``
     A new process with an empty build cache, up to its first decision;
     ``first_build_no_pch_s`` the same without the precompiled header
@@ -182,12 +185,17 @@ def bench_agreement(engine: str, other: str = "runtime") -> dict:
     }
 
 
-def bench_catch(engine: str | None) -> float:
+def bench_catch(engine: str | None, runs: int = 3) -> float:
+    """The median of ``runs`` catch experiments in this process (the first also loads the
+    compiled network): one run alone swung the ratio to plain Brian2 between 4x and 8x."""
     from robot_bridge.experiments.catch import CatchConfig, run_catch
 
-    t0 = time.perf_counter()
-    run_catch(CatchConfig(tool_length_m=0.12), 0, engine=engine, figures=False)
-    return time.perf_counter() - t0
+    walls = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        run_catch(CatchConfig(tool_length_m=0.12), 0, engine=engine, figures=False)
+        walls.append(time.perf_counter() - t0)
+    return statistics.median(walls)
 
 
 def bench_arena(engine: str | None) -> float:
@@ -227,7 +235,8 @@ def bench_first_reproduce(again: bool = False) -> tuple[float, float | None]:
 
 
 def bench_floor(batch: int) -> float | None:
-    """Decisions a second of benchmarks/floor.c on ``batch`` estimates, a process per core."""
+    """Decisions a second of benchmarks/floor.c on ``batch`` estimates, a process per core,
+    the best of three runs."""
     import shutil
 
     from cx_bodysize.model import DEFAULT_PB_PARAMS
@@ -244,15 +253,19 @@ def bench_floor(batch: int) -> float | None:
         flags = ["-O3", "-ffast-math", "-fno-finite-math-only", "-march=native"]
         subprocess.run([cc, *flags, str(src), "-o", str(exe), "-lm"], check=True)
         share = -(-batch // cores)
-        t0 = time.perf_counter()
-        procs = [
-            subprocess.Popen([str(exe), str(share), str(p.n), str(steps)], stdout=subprocess.PIPE)
-            for _ in range(cores)
-        ]
-        for proc in procs:
-            proc.communicate()
-        wall = time.perf_counter() - t0
-    return share * cores / wall
+        walls = []
+        for _ in range(3):  # the best of three: the floor is what the machine can do
+            t0 = time.perf_counter()
+            procs = [
+                subprocess.Popen(
+                    [str(exe), str(share), str(p.n), str(steps)], stdout=subprocess.PIPE
+                )
+                for _ in range(cores)
+            ]
+            for proc in procs:
+                proc.communicate()
+            walls.append(time.perf_counter() - t0)
+    return share * cores / min(walls)
 
 
 def bench_gap(engine: str | None) -> float:

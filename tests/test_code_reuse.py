@@ -190,6 +190,8 @@ def test_the_renaming_maps_only_namespace_arrays():
     # again at every call
     assert owner_free_names(code + "    global _namespace_rand_buffer\n", keys) == mapping
     assert owner_free_names(code + "    global _curbuf\n", keys) == {}
+    assert owner_free_names(code + "    global _namespace_x, _curbuf\n", keys) == {}
+    assert owner_free_names(code + "    global _namespace_x\n    global _curbuf\n", keys) == {}
 
 
 def test_synapses_made_by_a_generator_keep_a_module_each(tmp_path):

@@ -30,7 +30,14 @@ _BLOCKS = ("before_run", "run", "after_run")
 #: A module-level variable that a code object's calls change (``global _curbuf`` of
 #: Brian2's ``synapses_create_generator``); the function namespaces' own globals
 #: (``_namespace...``) are set again at every call.
-_MODULE_STATE = re.compile(r"^\s*global\s+(?!_namespace)\w+", re.MULTILINE)
+_GLOBALS = re.compile(r"^[ \t]*global[ \t]+([\w \t,]+)$", re.MULTILINE)
+
+
+def _keeps_module_state(code: str) -> bool:
+    """True if ``code`` declares a module-level variable ``global`` that is not a
+    function namespace's."""
+    names = (n.strip() for line in _GLOBALS.findall(code) for n in line.split(","))
+    return any(not name.startswith("_namespace") for name in names)
 
 
 def owner_free_names(code: str, keys: Collection[str]) -> dict[str, str]:
@@ -47,7 +54,7 @@ def owner_free_names(code: str, keys: Collection[str]) -> dict[str, str]:
     shared module could hand one group's pending synapses to another. Such code is
     compiled as it was, one module per group, as Brian2 does.
     """
-    if _MODULE_STATE.search(code):
+    if _keeps_module_state(code):
         return {}
     mapping: dict[str, str] = {}
     for name in _ARRAY_NAME.findall(code):
