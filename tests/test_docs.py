@@ -427,10 +427,10 @@ def test_the_note_on_the_first_run_ratio_is_of_the_committed_benchmark():
     note = " ".join(page[start : page.index("\n\n", start)].split())
     quoted = {
         f"In the run above ({fig['bench_wall_s']:,.0f} s)",
-        f"`reproduce_s` ({fig['reproduce_s']:.0f} s)",
-        f"the floor {fig['batch_floor_decisions_per_s']:,.0f} against",
-        f"single decision {fig['baseline_single_decision_ms']:.0f} against",
-        f"the {fig['first_reproduce_s']:.0f} s first run",
+        f"the first run took {fig['first_reproduce_s']:.0f} s",
+        f"{fig['reproduce_s']:.0f} s (`reproduce_s`",
+        f"{fig['second_reproduce_s']:.0f} s (the new home folder's second run",
+        f"{fig['first_reproduce_ratio']:.2f}x",
     }
     assert all(q in note for q in quoted), [q for q in quoted if q not in note]
 
