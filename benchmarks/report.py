@@ -38,11 +38,15 @@ def _yes(ok) -> str:
 
 
 def _warm_runs(g) -> str:
-    """The warm runs behind the first-run ratio, where the JSON has the second one."""
+    """What the first-run ratio is over: the faster warm run, or ``reproduce_s`` alone in a
+    JSON from before the second run was measured."""
     second = g("second_reproduce_s")
-    if second is None:  # a JSON from before the second run was measured
-        return ""
-    return f" (its home's second run {_n(second, 0)} s, `reproduce_s` {_n(g('reproduce_s'), 0)} s)"
+    if second is None:
+        return "`reproduce_s`"
+    return (
+        f"the faster warm run (its home's second run {_n(second, 0)} s, "
+        f"`reproduce_s` {_n(g('reproduce_s'), 0)} s)"
+    )
 
 
 def render(fig: dict) -> str:
@@ -73,7 +77,7 @@ def render(fig: dict) -> str:
         f"{_n(first, 0)} s (warm-up in the background)",
         f"{_n(g('first_reproduce_no_warmup_s'), 0)} s (without)",
         "-",
-        f"{_n(fr, 2)}x the faster warm run" + _warm_runs(g),
+        f"{_n(fr, 2)}x {_warm_runs(g)}",
         None if fr is None else fr <= 2.0,
     )
     c, c_base = g("catch_experiment_s"), g("baseline_catch_experiment_s")
