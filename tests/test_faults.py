@@ -227,9 +227,11 @@ def test_without_a_c_compiler_the_runtime_is_numpy_not_a_failing_cython(monkeypa
         ),
     ],
 )
-def test_engine_problems_are_one_line_and_exit_2(argv, env, match):
+def test_engine_problems_are_one_line_and_exit_2(argv, env, match, tmp_path):
     cmd = [sys.executable, "-m", "cx_bodysize.cli", *argv]
-    full_env = {**os.environ, **env}
+    # A home folder of its own: Brian2 logs a line at import when the machine's Cython cache
+    # (~/.cython) is over its size limit (prefs.codegen.max_cache_dir_size, 1 GB).
+    full_env = {**os.environ, "HOME": str(tmp_path), **env}
     r = subprocess.run(cmd, capture_output=True, text=True, env=full_env, timeout=120, check=False)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
