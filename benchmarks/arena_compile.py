@@ -6,7 +6,8 @@ For each level, the arena of ``configs/arena.toml`` (``--no-figures``) twice, ea
 process: first with a new, empty Cython cache (every EB and FB code object is compiled),
 then again with that cache (warm). The level is set for every runtime network's code, as
 ``RuntimeRunner(quick_compile=True)`` sets its own. Prints one JSON line per run, with the
-trials' digest: at another level the EB's numbers, and so the trials, may differ
+trials' digest and the number of Cython modules in the cache after the run: at another
+level the EB's numbers, and so the trials, may differ
 (``-ffast-math``), while the same level gives the same trials.
 """
 
@@ -43,8 +44,9 @@ assert main(["arena", "--config", sys.argv[3], "--out", out + "/a", "--no-figure
 wall = time.perf_counter() - t0
 summary = json.load(open(out + "/a/summary.json"))
 events = hashlib.sha256(open(out + "/a/events.csv", "rb").read()).hexdigest()[:12]
+modules = len(list(__import__("pathlib").Path(cache).glob("*.so")))
 print(json.dumps({"opt": opt, "wall_s": round(wall, 1), "trials": summary["trials"],
-                  "events_sha256": events}))
+                  "events_sha256": events, "modules": modules}))
 """
 
 

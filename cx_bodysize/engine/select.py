@@ -196,5 +196,5 @@ def codeobj_class(engine: str | None = None) -> type:
     if name == "cython":
         from cx_bodysize.engine.runtime import cython_code_object_class
 
-        return cython_code_object_class()  # Brian2's, cached under its flags too
+        return cython_code_object_class()  # Brian2's, keyed by its flags, shared across names
     return b2.NumpyCodeObject
