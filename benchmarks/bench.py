@@ -262,10 +262,10 @@ def bench_floor(batch: int) -> float | None:
                 )
                 for _ in range(cores)
             ]
-            for proc in procs:
-                proc.communicate()
+            # each prints its seconds, its decision spikes and the estimates it simulated
+            simulated = sum(int(proc.communicate()[0].split()[2]) for proc in procs)
             walls.append(time.perf_counter() - t0)
-    return share * cores / min(walls)
+    return simulated / min(walls)
 
 
 def bench_gap(engine: str | None) -> float:
