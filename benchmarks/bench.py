@@ -234,6 +234,17 @@ def bench_first_reproduce(again: bool = False) -> tuple[float, float | None]:
         return first, _time_reproduce(env) if again else None
 
 
+#: The floor's compiler flags: those of the compiled builds.
+FLOOR_FLAGS = ("-O3", "-ffast-math", "-fno-finite-math-only", "-march=native")
+
+
+def build_floor(cc: str, exe: Path, flags: tuple[str, ...] = FLOOR_FLAGS) -> Path:
+    """benchmarks/floor.c compiled with ``cc`` and ``flags`` into ``exe``."""
+    src = Path(__file__).with_name("floor.c")
+    subprocess.run([cc, *flags, str(src), "-o", str(exe), "-lm"], check=True)
+    return exe
+
+
 def bench_floor(batch: int) -> float | None:
     """Decisions a second of benchmarks/floor.c on ``batch`` estimates, a process per core,
     the best of three runs."""
@@ -248,10 +259,7 @@ def bench_floor(batch: int) -> float | None:
     steps = int(round(p.window_ms / p.dt_ms))
     cores = os.cpu_count() or 1
     with tempfile.TemporaryDirectory() as tmp:
-        exe = Path(tmp) / "floor"
-        src = Path(__file__).with_name("floor.c")
-        flags = ["-O3", "-ffast-math", "-fno-finite-math-only", "-march=native"]
-        subprocess.run([cc, *flags, str(src), "-o", str(exe), "-lm"], check=True)
+        exe = build_floor(cc, Path(tmp) / "floor")
         share = -(-batch // cores)
         walls = []
         for _ in range(3):  # the best of three: the floor is what the machine can do
