@@ -1,13 +1,14 @@
 /* The floor of a batch of PB decisions: a minimal compiled loop of the same neurons and steps.
  *
  * Each estimate has layer 1 (N Izhikevich neurons with the two visual afferents of Eq. 2),
- * layer 2 (N Izhikevich neurons with a decaying synaptic current and the mutual inhibition
- * of neighbours) and the decision neuron, stepped with forward Euler for the whole window, as
- * the compiled PB network is; spikes are thresholded, reset and passed on (layer 1 -> layer 2,
- * one synapse each; layer 2 -> its two neighbours, in the next step; layer 2 -> the decision
- * neuron). Nothing
- * else: no monitors, no files, no general synapse machinery. This is what the machine can do
- * with these equations in single precision, for benchmarks/bench.py's
+ * layer 2 (N Izhikevich neurons with a decaying synaptic current) and the decision neuron,
+ * stepped with forward Euler for the whole window, as the compiled PB network is; spikes are
+ * thresholded, reset and passed on (layer 1 -> layer 2, one synapse each, and layer 2 -> the
+ * decision neuron). Nothing else: no monitors, no files, no general synapse machinery, and
+ * not layer 2's mutual inhibition of neighbours, which the network passes only when a neuron
+ * fires (rarely: one winner) and a dense loop here would pass at every step (clearly slower),
+ * so that the floor would no longer be a floor. This is what
+ * the machine can do with these equations in single precision, for benchmarks/bench.py's
  * `batch_floor_decisions_per_s` (the ratio says how far the Brian2 build is from it).
  *
  * The layout is batch-major: within a block of BLOCK estimates, neuron i of every estimate is
@@ -15,7 +16,7 @@
  * of vectors with no remainder, and a block's state stays in the cache for its whole window.
  * (An earlier floor kept each estimate's N neurons contiguous, as Brian2's groups do; its
  * innermost loop of N = 90 ended in a partial vector and scalar steps for every estimate and
- * step, and it was 3.5x slower on an AMD EPYC of this project, docs/performance.md.)
+ * step, and it was slower, docs/performance.md.)
  *
  * usage: floor BATCH N STEPS   -> prints the seconds of the simulation, the decision neurons'
  * spikes (a check that the loop did its work) and the estimates simulated (BATCH rounded up
@@ -64,14 +65,11 @@ int main(int argc, char **argv)
     const long blocks = (batch + BLOCK - 1) / BLOCK, m = blocks * BLOCK * n;
     const float dt = 0.2f, a = 0.2e-3f * 1e3f, b = 0.26f, c = -65.0f, d = 0.0f;
     const float p2 = 0.04f, p1 = 5.0f, p0 = 140.0f, v_peak = 30.0f;
-    const float bias1 = -0.25f, bias2 = -0.5f, decay = expf(-dt / 100.0f), w_lat = -1.0f;
+    const float bias1 = -0.25f, bias2 = -0.5f, decay = expf(-dt / 100.0f);
     float *v1 = floats(m, -64.0f), *u1 = floats(m, -16.64f);
     float *v2 = floats(m, -64.0f), *u2 = floats(m, -16.64f);
     float *ge = floats(m, 0.0f), *gi = floats(m, 0.6f), *isyn = floats(m, 0.0f);
     float *w = floats(m, 2.0f), *done1 = floats(m, 0.0f);
-    /* layer 2's spikes of the last step and of this one, per neuron of a block, with an empty
-       neuron at either end: its neighbours' inhibition is applied in the next step's pass */
-    float *spikes[2] = {floats(BLOCK * (n + 2), 0.0f), floats(BLOCK * (n + 2), 0.0f)};
     float *vd = floats(blocks * BLOCK, -64.0f), *ud = floats(blocks * BLOCK, -16.64f);
     float *id = floats(blocks * BLOCK, 0.0f);
     for (long j = 0; j < m; j++) { /* layer 1's gains rise along the layer (Eq. 2) */
@@ -93,12 +91,8 @@ int main(int argc, char **argv)
         float *restrict IS = isyn + o, *restrict W = w + o, *restrict D1 = done1 + o;
         float *restrict VD = vd + blk * BLOCK, *restrict UD = ud + blk * BLOCK;
         float *restrict ID = id + blk * BLOCK;
-        for (long k = 0; k < BLOCK * (n + 2); k++)
-            spikes[0][k] = spikes[1][k] = 0.0f;
         for (long s = 0; s < steps; s++) {
             const float on_inh = on_inh_of[s], on_exc = on_exc_of[s];
-            const float *restrict last = spikes[s & 1] + BLOCK; /* neuron 0's row */
-            float *restrict now_ = spikes[(s + 1) & 1] + BLOCK;
             float drive[BLOCK] __attribute__((aligned(64)));
             for (int k = 0; k < BLOCK; k++)
                 drive[k] = 0.0f;
@@ -107,8 +101,6 @@ int main(int argc, char **argv)
                 float *restrict v1_ = V1 + r, *restrict u1_ = U1 + r, *restrict v2_ = V2 + r;
                 float *restrict u2_ = U2 + r, *restrict ge_ = GE + r, *restrict gi_ = GI + r;
                 float *restrict is_ = IS + r, *restrict w_ = W + r, *restrict d1_ = D1 + r;
-                const float *restrict left = last + r - BLOCK, *restrict right = last + r + BLOCK;
-                float *restrict s2_ = now_ + r;
 #pragma GCC ivdep
                 for (int k = 0; k < BLOCK; k++) {
                     /* layer 1: Euler step, threshold, reset; its first spike drives layer 2 */
@@ -121,8 +113,8 @@ int main(int argc, char **argv)
                     u1_[k] = un + f1 * d;
                     const float first = f1 * (1.0f - d1_[k]);
                     d1_[k] = d1_[k] > f1 ? d1_[k] : f1;
-                    /* layer 2, with the inhibition of the neighbours that fired last step */
-                    const float isyn_ = is_[k] + w_lat * (left[k] + right[k]);
+                    /* layer 2 */
+                    const float isyn_ = is_[k];
                     v = v2_[k];
                     u = u2_[k];
                     vn = v + dt * (p2 * v * v + p1 * v + p0 - u + bias2 + isyn_);
@@ -131,7 +123,6 @@ int main(int argc, char **argv)
                     v2_[k] = f2 > 0.0f ? c : vn;
                     u2_[k] = un + f2 * d;
                     is_[k] = isyn_ * decay + first * w_[k];
-                    s2_[k] = f2;
                     drive[k] += f2;
                 }
             }
