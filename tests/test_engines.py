@@ -53,6 +53,30 @@ def test_engines_agree_on_the_accuracy_grid(runs, other):
     assert np.mean(ref.readout["fired"] == r.readout["fired"]) >= 0.99
 
 
+@needs_compiler
+def test_compiled_state_updates_compute_in_single_precision():
+    """The float32 builds' Euler steps are float arithmetic: ``dt``, namespace constants,
+    literals and integer powers in float (no promotion to double), while the scalar code
+    keeps ``t`` in double (compiled._single_precision_generator)."""
+    net = ParallaxNetwork(DEFAULT_PB_PARAMS, engine="standalone", readout=DecisionNeuron())
+    folder = net._network(1).path / "code_objects"
+
+    def vector_line(group, var):
+        code = (folder / f"{group}_stateupdater_codeobject.cpp").read_text()
+        loop = code[code.index("for(int _idx=0") :]
+        return code, next(x for x in loop.splitlines() if f"const float _{var} =" in x)
+
+    code, v2 = vector_line("pb_layer2", "v")
+    assert "((float)dt)" in v2 and "_brian_pow(v, 2.0f)" in v2, v2
+    code, v1 = vector_line("pb_layer1", "v")
+    assert "((float)input_scale)" in v1 and "(1.0f - spiked)" in v1, v1
+    assert "const double t = " in code  # the afferents' time courses stay in double
+    _, vd = vector_line("decision", "v")
+    assert "((float)g_A)" in vd, vd
+    for line in (v1, v2, vd):
+        assert "double" not in line and "(float)t)" not in line
+
+
 def test_decoding_is_accurate_on_every_engine(runs, grid):
     k = np.tile(grid[2], 3)
     for name, r in runs.items():
