@@ -114,15 +114,14 @@ int main(int argc, char **argv)
                     const float first = f1 * (1.0f - d1_[k]);
                     d1_[k] = d1_[k] > f1 ? d1_[k] : f1;
                     /* layer 2 */
-                    const float isyn_ = is_[k];
                     v = v2_[k];
                     u = u2_[k];
-                    vn = v + dt * (p2 * v * v + p1 * v + p0 - u + bias2 + isyn_);
+                    vn = v + dt * (p2 * v * v + p1 * v + p0 - u + bias2 + is_[k]);
                     un = u + dt * a * (b * v - u);
                     const float f2 = vn > v_peak ? 1.0f : 0.0f;
                     v2_[k] = f2 > 0.0f ? c : vn;
                     u2_[k] = un + f2 * d;
-                    is_[k] = isyn_ * decay + first * w_[k];
+                    is_[k] = is_[k] * decay + first * w_[k];
                     drive[k] += f2;
                 }
             }

@@ -41,9 +41,8 @@ def test_the_optimised_floor_fires_as_an_unoptimised_one(tmp_path):
     assert fired > 0 and fired % simulated == 0  # every estimate the same network and input
 
 
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc, as the benchmark does")
 def test_the_floor_refuses_bad_arguments(tmp_path):
-    if shutil.which("gcc") is None:
-        pytest.skip("needs gcc, as the benchmark does")
     exe = _bench().build_floor(shutil.which("gcc"), tmp_path / "floor", ("-O0",))
     out = subprocess.run([str(exe), "0", "90", "375"], capture_output=True, text=True)
     assert out.returncode == 2

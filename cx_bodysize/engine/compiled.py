@@ -1014,7 +1014,8 @@ def _single_precision_generator(base: type) -> type:
             value = node.value
             if isinstance(value, np.floating):
                 value = value.item()
-            if isinstance(value, float) and np.isfinite(value) and abs(value) < 1e38:
+            # only values that float32 holds (no overflow, no underflow to zero or denormals)
+            if isinstance(value, float) and (value == 0 or 1e-37 < abs(value) < 1e38):
                 return f"{value!r}f"
             return super().render_Constant(node)
 
