@@ -435,6 +435,25 @@ def test_the_note_on_the_first_run_ratio_is_of_the_committed_benchmark():
     assert all(q in note for q in quoted), [q for q in quoted if q not in note]
 
 
+def test_the_floor_paragraph_quotes_the_committed_benchmark():
+    """docs/performance.md's paragraph on the floor quotes the floor and our fraction of it
+    from the committed run by hand: a benchmark run that changes them makes this fail until
+    the paragraph is read again."""
+    import json
+
+    fig = json.loads((ROOT / "benchmarks" / "results" / "bench.json").read_text())
+    page = (ROOT / "docs" / "performance.md").read_text(encoding="utf-8")
+    start = page.index("**The floor** (`benchmarks/floor.c`")
+    text = " ".join(page[start : page.index("\n\n", start)].split())
+    quoted = {
+        f"this floor did {fig['batch_floor_decisions_per_s']:,.0f} decisions a second",
+        f"ours is at {fig['batch_fraction_of_floor']:.2f} of it",
+    }
+    assert all(q in text for q in quoted), [q for q in quoted if q not in text]
+    below = fig["batch_floor_decisions_per_s"] < 50_000
+    assert ("less than the target's 50,000" in text) == below
+
+
 def test_the_performance_table_is_the_committed_benchmark():
     """docs/performance.md's figures are benchmarks/results/bench.json, rendered by
     benchmarks/report.py (regenerate with `python benchmarks/report.py`)."""
