@@ -41,17 +41,20 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 import pymunk
 from pymunk._chipmunk import ffi, lib
 
+from cx_bodysize.engine import crashes
+
 __all__ = ["Stepper", "fast_step_enabled", "library"]
 
 _log = logging.getLogger(__name__)
 
-_SOURCE = r"""
+_STEP_SOURCE = r"""
 typedef struct { double x, y; } cx_vect;
 typedef struct {
     double (*body_angle)(const void *);
@@ -74,6 +77,7 @@ void cx_step(const cx_api *api, void *space, double dt, long n_steps, int n_serv
              double ball_ground_y, double ball_factor, void **shift, int n_shift,
              double shift_dx)
 {
+    CX_CALL_BEGIN;
     for (long i = 0; i < n_steps; i++) {
         for (int k = 0; k < n_shift; k++) {
             cx_vect p = api->body_position(shift[k]);
@@ -100,8 +104,18 @@ void cx_step(const cx_api *api, void *space, double dt, long n_steps, int n_serv
             }
         }
     }
+    CX_CALL_END;
+}
+
+/* Arm the crash handler (cx_bodysize.engine.crashes). */
+int cx_crash_report(const char *head, const char *tail, const char *record, const char *id)
+{
+    return cx_crash_install(head, tail, record, id);
 }
 """
+
+#: The library's source: the steps, and the crash handler (cx_bodysize.engine.crashes).
+_SOURCE = crashes.HANDLER_C + _STEP_SOURCE
 
 _API_FUNCTIONS = (
     "cpBodyGetAngle",
@@ -186,12 +200,36 @@ def _compile(compiler: str, flags: list[str], build: Path) -> bool:
                 (proc.stdout + proc.stderr).strip()[-500:],
             )
             return False
-        manifest = {"kind": _KIND, "size": out.stat().st_size, "sha256": _sha256(out)}
+        manifest = {
+            "kind": _KIND,
+            "size": out.stat().st_size,
+            "sha256": _sha256(out),
+            "built_at": time.time(),  # its identity in a crash record
+        }
         (work / _MANIFEST).write_text(json.dumps(manifest))
         os.rename(work, build)  # atomic: a reader sees the whole build or none
         return True
     finally:
         shutil.rmtree(work, ignore_errors=True)  # (gone if renamed)
+
+
+def _ident(build: Path) -> str:
+    """The stepper build's identity in a crash record (its manifest's ``built_at``)."""
+    try:
+        built_at = json.loads((build / _MANIFEST).read_text(encoding="utf-8")).get("built_at")
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+        built_at = None
+    return crashes.build_id(built_at)
+
+
+def _discard_or_say(build: Path) -> bool:
+    """:func:`_discard`; False, saying why, if the build cannot be moved aside."""
+    try:
+        _discard(build)
+    except OSError as exc:
+        _log.warning("cannot move the stepper %s aside (%s): the robot steps in Python", build, exc)
+        return False
+    return True
 
 
 def _discard(build: Path) -> None:
@@ -214,12 +252,13 @@ def _load(folder: str) -> tuple[ctypes.CDLL, _Api] | None:
         (_SOURCE + " ".join(flags) + compiler + pymunk.version).encode()
     ).hexdigest()[:20]
     build = Path(folder) / key
+    lock = Path(folder) / f"{key}.lock"
     # The library is checked before it is loaded (a damaged one crashed the process), once
     # per process: `_load` is cached, and a loaded library is not read again.
     problem = _problem(build) if build.exists() else "missing"
     if problem is not None:
         Path(folder).mkdir(parents=True, exist_ok=True)
-        with _locked(Path(folder) / f"{key}.lock"):
+        with _locked(lock):
             problem = _problem(build) if build.exists() else None  # built by another process?
             if problem is not None:
                 _notify(
@@ -228,17 +267,26 @@ def _load(folder: str) -> tuple[ctypes.CDLL, _Api] | None:
                     level=logging.WARNING,
                     logger=_log,
                 )
-                try:
-                    _discard(build)
-                except OSError as exc:
-                    _log.warning(
-                        "cannot move the damaged stepper %s aside (%s): the robot steps in Python",
-                        build,
-                        exc,
-                    )
+                if not _discard_or_say(build):
                     return None
             if not build.exists() and not _compile(compiler, flags, build):
                 return None
+    # A build that crashed a process (cx_bodysize.engine.crashes) is rebuilt once; one
+    # whose rebuild crashed too is not loaded.
+    what = f"the robot's stepper build {key}"
+    ident = _ident(build)
+    action, line = crashes.verdict(what, build, ident)
+    if action == "refuse":
+        _notify(f"{line}; the robot steps in Python", level=logging.WARNING, logger=_log)
+        return None
+    if action == "rebuild":
+        _notify(line, level=logging.WARNING, logger=_log)
+        with _locked(lock):
+            if _ident(build) == ident and not _discard_or_say(build):  # (else rebuilt since)
+                return None
+            if not build.exists() and not _compile(compiler, flags, build):
+                return None
+        ident = _ident(build)
     path = build / _LIBRARY
     try:
         dll = ctypes.CDLL(str(path))
@@ -246,6 +294,7 @@ def _load(folder: str) -> tuple[ctypes.CDLL, _Api] | None:
         _log.warning("cannot load %s (%s): removing it; the robot steps in Python", path, exc)
         shutil.rmtree(build, ignore_errors=True)
         return None
+    crashes.arm(dll, "cx_crash_report", what, build, ident)
     dll.cx_step.restype = None
     p, d = ctypes.c_void_p, ctypes.c_double
     dll.cx_step.argtypes = [

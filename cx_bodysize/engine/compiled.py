@@ -84,7 +84,7 @@ from typing import Any
 
 import numpy as np
 
-from cx_bodysize.engine import inprocess
+from cx_bodysize.engine import crashes, inprocess
 from cx_bodysize.engine.buildtime import (
     drop_precompiled_header,
     one_shot_makefile,
@@ -236,7 +236,21 @@ def clear_cache() -> int:
         with _locked(root / f"{stale.name.split('.')[0]}.lock", blocking=False) as got:
             if got:
                 shutil.rmtree(stale, ignore_errors=True)
+    _remove_crash_records(root, every=True)
     return len(builds)
+
+
+def _remove_crash_records(root: Path, every: bool = False) -> None:
+    """Remove the crash records (:mod:`cx_bodysize.engine.crashes`) of builds that are gone
+    (``every``: all), each under its key's lock (not one whose build is being made)."""
+    if not root.is_dir():
+        return
+    for record in root.glob(f"*{crashes.RECORD_SUFFIX}"):
+        key = record.name[: -len(crashes.RECORD_SUFFIX)]
+        if every or not (root / key).exists():
+            with _locked(root / f"{key}.lock", blocking=False) as got:
+                if got and (every or not (root / key).exists()):
+                    record.unlink(missing_ok=True)
 
 
 def prune_cache(max_age_days: float = MAX_AGE_DAYS, max_mb: float | None = None) -> int:
@@ -260,6 +274,7 @@ def prune_cache(max_age_days: float = MAX_AGE_DAYS, max_mb: float | None = None)
                 shutil.rmtree(b, ignore_errors=True)
                 total -= sizes[b]
                 removed += 1
+    _remove_crash_records(root)
     return removed
 
 
@@ -494,6 +509,11 @@ class _BrokenBuild(Exception):
     """A run showed that its build folder is damaged."""
 
 
+class _CrashedBuild(_BrokenBuild):
+    """The build's library crashed a process (its crash record says so): the one line
+    that says it."""
+
+
 # -- the runner ---------------------------------------------------------------------------------
 class CompiledRunner:
     """One compiled network: a builder's spec, built once per machine and run many times.
@@ -652,7 +672,9 @@ class CompiledRunner:
                         "the problem"
                     ) from None
                 _notify(
-                    f"compiled build {self.path} is damaged ({exc}): rebuilding it",
+                    str(exc)
+                    if isinstance(exc, _CrashedBuild)
+                    else f"compiled build {self.path} is damaged ({exc}): rebuilding it",
                     level=logging.WARNING,
                 )
                 self._library = None  # the rebuilt one is loaded at its first run
@@ -673,6 +695,16 @@ class CompiledRunner:
                 problem = _problem(self.path, self.manifest)
                 if problem is not None:
                     raise _BrokenBuild(problem)
+                # A library that crashed a process is rebuilt once; refused if its rebuild
+                # crashed too (cx_bodysize.engine.crashes).
+                what = f"the build {self.key}"
+                ident = crashes.build_id(self.manifest.get("built_at"))
+                action, line = crashes.verdict(what, self.path, ident)
+                if action == "rebuild":
+                    raise _CrashedBuild(line)
+                if action == "refuse":
+                    _notify(f"{line}; its runs go to a server", level=logging.WARNING)
+                    return None
                 specs = self.manifest["inputs"]
                 try:
                     self._library = inprocess.Library.load(
@@ -686,6 +718,7 @@ class CompiledRunner:
                             self.manifest["outputs"][key][v]["dtype"]
                             for key, v in self.manifest["library_outputs"]
                         ],
+                        crash=(what, ident),
                     )
                 except OSError as exc:
                     _log.warning(
