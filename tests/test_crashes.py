@@ -230,3 +230,64 @@ def test_the_cache_commands_remove_crash_records(tmp_path, monkeypatch):
     assert sorted(p.name for p in root.glob("*.crashes")) == ["live.crashes"]
     compiled.clear_cache()  # every record goes
     assert not list(root.glob("*.crashes"))
+
+
+# -- the compiled network's library -------------------------------------------------------------
+#: A process that makes one compiled decision of a small PB network (in the process: its
+#: build's cx_lib.so) and prints its spikes and winner.
+_DECIDE = """
+import json, math
+import numpy as np
+from cx_bodysize.output import DecisionNeuron
+from cx_bodysize.pb import ParallaxNetwork, ParallaxParams
+net = ParallaxNetwork(
+    ParallaxParams(n=8, gain_step=0.5), engine="standalone", readout=DecisionNeuron()
+)
+est = net.estimate(math.radians(25), math.radians(34))
+spikes = [np.asarray(x).tolist() for x in (*est.layer1_spikes, *est.layer2_spikes)]
+print(json.dumps({"spikes": spikes, "winner": est.winner}))
+"""
+_RUN_ENTRY = "CX_CALL_BEGIN;\n    int failed = cx_run();"
+
+
+@pytest.mark.slow
+@needs_compiler
+def test_a_compiled_library_that_crashes_says_so_and_is_rebuilt(tmp_path):
+    cache = tmp_path / "cache"
+    first = _python(_DECIDE, cache)
+    assert first.returncode == 0, first.stderr[-3000:]
+    reference = json.loads(first.stdout.splitlines()[-1])
+    (build,) = [p for p in (cache / "standalone").iterdir() if p.is_dir()]
+    # Its run crashes: a null store at the entry of cx_lib_run, compiled in, and the
+    # manifest's sizes and sha256 those of the new library (the content check passes).
+    source = build / "cx_lib.cpp"
+    text = source.read_text()
+    assert text.count(_RUN_ENTRY) == 1
+    source.write_text(
+        text.replace(_RUN_ENTRY, _RUN_ENTRY.replace(";", ";\n    *(volatile int *)0 = 0;", 1))
+    )
+    make = subprocess.run(["make", "cx_lib.so"], cwd=build, capture_output=True, text=True)
+    assert make.returncode == 0, make.stdout + make.stderr
+    manifest = compiled._read_manifest(build / compiled._MANIFEST)
+    compiled._write_manifest(build, manifest)
+    compiled._VERIFIED.clear()
+    assert compiled._problem(build, compiled._read_manifest(build / compiled._MANIFEST)) is None
+
+    crashed = _python(_DECIDE, cache)
+    assert crashed.returncode == -signal.SIGSEGV, crashed.stderr[-3000:]
+    (line,) = _lines(crashed.stderr)
+    pid = int(line.split(" in process ")[1].split(";")[0])
+    assert line == (
+        f"cx_bodysize: the build {build.name} at {build} crashed with SIGSEGV in process "
+        f"{pid}; its next use rebuilds it"
+    )
+
+    healed = _python(_DECIDE, cache)
+    assert healed.returncode == 0, healed.stderr[-3000:]
+    assert _lines(healed.stderr) == [
+        f"cx_bodysize: the build {build.name} at {build} crashed with SIGSEGV in process "
+        f"{pid}; rebuilding it"
+    ]
+    assert json.loads(healed.stdout.splitlines()[-1]) == reference
+    rebuilt = compiled._read_manifest(build / compiled._MANIFEST)
+    assert rebuilt["built_at"] != manifest["built_at"]
