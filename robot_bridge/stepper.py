@@ -24,7 +24,10 @@ no fused multiply-adds, so a scene steps to the same state bit for bit
 machine into the cache (``$CX_BODYSIZE_CACHE_DIR``, next to the compiled networks), with
 the library's sha256 in its manifest: a library is loaded only if it has that sha256
 (checked once per process, before it is loaded; a damaged one crashed the process), and a
-damaged one is moved aside and compiled again, saying so in one line. Where it cannot be
+damaged one is moved aside and compiled again, saying so in one line. A fatal signal
+during a step is said in one line and recorded by the library's crash handler; the next
+process compiles that build again, once, and steps in Python if the new one crashes too
+(:mod:`cx_bodysize.engine.crashes`). Where it cannot be
 compiled (no C compiler), or a scene has observers, a world of its own or a space with
 pending callbacks, the scene steps in Python as before. ``CX_BODYSIZE_FAST_STEP=0`` turns
 the compiled steps off.

@@ -40,7 +40,10 @@ The cache heals
     says anything (Brian2's binaries report errors on stdout or stderr and may still exit
     0), exits non-zero, or leaves results of the wrong size, marks the build broken: it is
     rebuilt once, and if the rebuilt one fails too the error names the folder and how to
-    clear the cache. Stale build folders of killed
+    clear the cache. A fatal signal in the library, loaded into the process, is said in
+    one line and recorded by the library's own handler (:mod:`cx_bodysize.engine.crashes`);
+    the next process rebuilds that build once, and refuses its library (runs go to a server)
+    if the rebuilt one crashes too. Stale build folders of killed
     builders are removed; builds unused for :data:`MAX_AGE_DAYS` days, or beyond
     :data:`MAX_CACHE_MB` in all, are pruned after each new build (``cx-bodysize cache``).
 Early stop

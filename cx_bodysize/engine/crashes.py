@@ -40,7 +40,15 @@ import ctypes
 import os
 from pathlib import Path
 
-__all__ = ["HANDLER_C", "RECORD_SUFFIX", "arm", "record_path", "read_record", "verdict"]
+__all__ = [
+    "HANDLER_C",
+    "RECORD_SUFFIX",
+    "arm",
+    "build_id",
+    "record_path",
+    "read_record",
+    "verdict",
+]
 
 #: A build's crash record is ``KEY`` + this, next to the build's folder.
 RECORD_SUFFIX = ".crashes"
