@@ -1,4 +1,5 @@
-"""robot_bridge: the body - pymunk side-view robots for cx_bodysize.
+"""robot_bridge: the body - pymunk robots for cx_bodysize, in the side view (humanoids) and
+the top view (a wheeled mobile manipulator, `mobile`).
 
 The robot faces +x on the ground y = 0, in SI units. A robot is data: `bodies` builds it
 from a description file (``darwin_op2``, the default, is one; `bodies.urdf` imports a
@@ -38,6 +39,9 @@ _LAZY = {
     "CatchLoop": "robot_bridge.loop",
     "LoopParams": "robot_bridge.loop",
     "CatchScene": "robot_bridge.scene",
+    "DriveByScene": "robot_bridge.mobile",
+    "DriveMotion": "robot_bridge.drive",
+    "MobileParams": "robot_bridge.drive",
     "ParallaxAcquisition": "robot_bridge.scene",
     "bench_attempt_catch": "robot_bridge.scene",
     "BallParams": "robot_bridge.world",

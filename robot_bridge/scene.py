@@ -26,7 +26,13 @@ from robot_bridge.kinematics import HumanoidParams
 from robot_bridge.stepper import Stepper
 from robot_bridge.world import BallParams, World
 
-__all__ = ["CatchScene", "ParallaxAcquisition", "RobotFellError", "bench_attempt_catch"]
+__all__ = [
+    "CatchScene",
+    "ParallaxAcquisition",
+    "RobotFellError",
+    "bench_attempt_catch",
+    "scene_class",
+]
 
 GRAVITY_M_S2 = 9.81  # m/s^2
 
@@ -169,8 +175,15 @@ class CatchScene:
         ``centroid_noise_px``, ``step_noise``, ``frames_per_look`` and ``body`` (a
         :class:`~robot_bridge.experiments.catch.CatchConfig` or any config with them).
         A :class:`numpy.random.SeedSequence` is copied first (the scene spawns from it), so
-        that two scenes of one seed sequence have the same noise.
+        that two scenes of one seed sequence have the same noise. A body of another kind
+        gets its own scene (:func:`scene_class`: a ``mobile_manipulator``'s is
+        `robot_bridge.mobile.DriveByScene`).
         """
+        body = load_body(getattr(config, "body", None) or DEFAULT_BODY)
+        if cls is CatchScene and body.kind != "sagittal_humanoid":
+            return scene_class(body).from_config(
+                config, ball_distance_m, seed, tool_length_m=tool_length_m
+            )
         if isinstance(seed, np.random.SeedSequence):
             seed = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key)
         return cls(
@@ -514,6 +527,17 @@ class CatchScene:
         when it fails, so a fallen robot never silently goes on; `reset` stands it up.
         """
         return self.robot.is_upright()
+
+
+def scene_class(body: Body | str | None = None) -> type:
+    """The scene of a body's kind: `CatchScene` for a ``sagittal_humanoid``,
+    `robot_bridge.mobile.DriveByScene` for a ``mobile_manipulator``."""
+    body = load_body(DEFAULT_BODY if body is None else body)
+    if body.kind == "mobile_manipulator":
+        from robot_bridge.mobile import DriveByScene
+
+        return DriveByScene
+    return CatchScene
 
 
 def _touches(

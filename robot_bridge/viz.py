@@ -19,7 +19,7 @@ from matplotlib.patches import Circle, Polygon
 if TYPE_CHECKING:  # pragma: no cover
     from robot_bridge.scene import CatchScene
 
-__all__ = ["draw", "animate"]
+__all__ = ["draw", "animate", "draw_top"]
 
 
 def draw(scene: CatchScene, ax: Axes | None = None, *, rays: bool = True) -> Axes:
@@ -41,6 +41,8 @@ def draw(scene: CatchScene, ax: Axes | None = None, *, rays: bool = True) -> Axe
     """
     if ax is None:
         _, ax = plt.subplots(figsize=(6.0, 3.6))
+    if getattr(scene, "body", None) is not None and scene.body.kind == "mobile_manipulator":
+        return draw_top(scene, ax, rays=rays)
     robot = scene.robot
     toe = robot.toe_x()
     ball = scene.world.ball_position()
@@ -134,6 +136,73 @@ def draw(scene: CatchScene, ax: Axes | None = None, *, rays: bool = True) -> Axe
         else "Darwin-OP side view at a gap",
         fontsize=9,
     )
+    return ax
+
+
+def draw_top(scene, ax: Axes | None = None, *, rays: bool = True) -> Axes:
+    """Draw a mobile manipulator's scene (`robot_bridge.mobile.DriveByScene`) from above,
+    in metres: the base, the arm as extended now, the ball, the camera and, with ``rays``,
+    the two views of the last parallax acquisition and the baseline E."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.0, 3.6))
+    p = scene.params
+    corners = [
+        scene._to_world(x, y)
+        for x, y in (
+            (p.base_front_m, p.base_half_width_m),
+            (-p.base_back_m, p.base_half_width_m),
+            (-p.base_back_m, -p.base_half_width_m),
+            (p.base_front_m, -p.base_half_width_m),
+        )
+    ]
+    ax.add_patch(Polygon(corners, closed=True, fc="0.55", ec="0.2", zorder=2))
+    root = scene._to_world(p.arm_x_m, p.arm_root_y_m - scene.extension_m)
+    tip = scene._to_world(p.arm_x_m, p.arm_root_y_m - scene.extension_m - p.gripper_length_m)
+    mast = scene._to_world(p.arm_x_m, -p.base_half_width_m + 0.04)
+    ax.plot(*zip(mast, root, strict=True), color="0.25", lw=3, zorder=3)
+    ax.plot(*zip(root, tip, strict=True), color="0.1", lw=2, zorder=3)
+    if p.tool_length_m > 0:
+        end = scene._to_world(
+            p.arm_x_m,
+            p.arm_root_y_m - scene.extension_m - p.gripper_length_m - p.tool_length_m,
+        )
+        ax.plot(*zip(tip, end, strict=True), color="tab:orange", lw=1.5, zorder=3)
+    ball = scene.world.ball_position()
+    ax.add_patch(Circle(tuple(ball), scene.world.radius_m, fc="red", ec="darkred", zorder=4))
+    cam = scene.camera_position()
+    ax.plot(*cam, "o", color="tab:blue", ms=4, zorder=5)
+    acq = scene.last_acquisition
+    if rays and acq is not None:
+        for q, label in ((acq.p1, "t1"), (acq.p2, "t2")):
+            ax.plot([q[0], acq.ball[0]], [q[1], acq.ball[1]], "--", color="tab:blue", lw=0.8)
+            ax.annotate(label, q, textcoords="offset points", xytext=(-4, 6), fontsize=7)
+        ax.plot([acq.p1[0], acq.p2[0]], [acq.p1[1], acq.p2[1]], color="tab:green", lw=1.5)
+        mid = 0.5 * (np.array(acq.p1) + np.array(acq.p2))
+        ax.annotate(
+            f"E = {acq.E_m * 100:.0f} cm",
+            mid,
+            textcoords="offset points",
+            xytext=(-20, 8),
+            fontsize=7,
+            color="tab:green",
+        )
+    elif rays:
+        ax.plot([cam[0], ball[0]], [cam[1], ball[1]], "--", color="tab:blue", lw=0.8)
+    ax.annotate(
+        f"ball {scene.ball_distance_m * 100:.1f} cm from the fingertips",
+        tuple(ball),
+        textcoords="offset points",
+        xytext=(-60, -14),
+        fontsize=7,
+    )
+    xs = [c[0] for c in corners] + [ball[0]]
+    ys = [c[1] for c in corners] + [ball[1], tip[1]]
+    ax.set_xlim(min(xs) - 0.2, max(xs) + 0.2)
+    ax.set_ylim(min(ys) - 0.15, max(ys) + 0.15)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m), the direction of travel")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"{scene.body.title} from above, tool {p.tool_length_m * 100:.0f} cm", fontsize=9)
     return ax
 
 

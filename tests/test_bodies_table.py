@@ -1,5 +1,6 @@
-"""docs/bodies.md's 20-seed table, held to the sweep table it quotes (docs/data/bodies.csv,
-written by ``cx-bodysize sweep --file sweeps/bodies.toml``), and the issue's criteria on it."""
+"""docs/bodies.md's 20-seed table, held to the sweep tables it quotes (docs/data/bodies.csv,
+written by ``cx-bodysize sweep --file sweeps/bodies.toml``, and docs/data/bodies_stretch.csv,
+by ``cx-bodysize sweep --file sweeps/bodies_stretch.toml``), and the issue's criteria on it."""
 
 from __future__ import annotations
 
@@ -8,7 +9,11 @@ from pathlib import Path
 import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
-TITLES = {"darwin_op2": "ROBOTIS Darwin-OP2", "robotis_op3": "ROBOTIS OP3"}
+TITLES = {
+    "darwin_op2": "ROBOTIS Darwin-OP2",
+    "robotis_op3": "ROBOTIS OP3",
+    "hello_robot_stretch": "Hello Robot Stretch",
+}
 
 
 def table_rows(t: pd.DataFrame) -> list[str]:
@@ -29,13 +34,23 @@ def table_rows(t: pd.DataFrame) -> list[str]:
 
 
 def _table() -> pd.DataFrame:
-    return pd.read_csv(ROOT / "docs" / "data" / "bodies.csv")
+    import tomllib
+
+    data = ROOT / "docs" / "data"
+    stretch = pd.read_csv(data / "bodies_stretch.csv")
+    # its sweep names the body in [base], not in the grid: the table has no body column
+    sweep = tomllib.loads((ROOT / "sweeps" / "bodies_stretch.toml").read_text(encoding="utf-8"))
+    stretch["body"] = sweep["base"]["body"]
+    t = pd.concat([pd.read_csv(data / "bodies.csv"), stretch])
+    assert set(t["body"]) == set(TITLES), sorted(set(t["body"]))
+    return t
 
 
 def test_the_pages_table_is_the_sweep():
     page = (ROOT / "docs" / "bodies.md").read_text(encoding="utf-8")
     t = _table()
-    assert sorted(set(t["seed"])) == list(range(200, 220))
+    for body, seeds in (("robotis_op3", range(200, 220)), ("hello_robot_stretch", range(400, 420))):
+        assert sorted(set(t[t["body"] == body]["seed"])) == list(seeds), body
     assert (t["status"] == "done").all()
     for row in table_rows(t):
         assert row in page, row

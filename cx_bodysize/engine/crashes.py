@@ -12,7 +12,7 @@ While a call is in it
     two stores, no system call, on the run's own path.
 A fatal signal in that thread during such a call
     The library's handler (installed when the library is armed, :func:`arm`, chained to
-    whatever handler was there before: Python's :mod:`faulthandler`, or the default) writes
+    whatever handler was there before: Python's ``faulthandler``, or the default) writes
     one line on stderr naming the build and the signal, ``cx_bodysize: the build KEY at
     PATH crashed with SIGSEGV in process PID; ...``, appends ``BUILD_ID PID SIGNAL`` to the
     build's crash record (``KEY.crashes`` next to the build's folder), and hands the signal

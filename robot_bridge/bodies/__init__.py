@@ -10,8 +10,10 @@ same network with the same Eq. 3 settings learns on every body.
 - :func:`check_programs` refuses a task a body cannot do, in one line, before any work.
 - :func:`robot_bridge.bodies.urdf.from_urdf` builds a description from a URDF.
 
-Only one kind of body exists today, ``sagittal_humanoid``: the two-legged side view of
-`robot_bridge.kinematics` (foot, shank, thigh, torso, head, upper arm, forearm).
+Two kinds of body exist: ``sagittal_humanoid``, the two-legged side view of
+`robot_bridge.kinematics` (foot, shank, thigh, torso, head, upper arm, forearm; its scene
+`robot_bridge.CatchScene`), and ``mobile_manipulator``, a wheeled base with a telescoping
+arm in the top view (`robot_bridge.drive`; its scene `robot_bridge.mobile.DriveByScene`).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ import tomllib
 
 from cx_bodysize.validation import ParamError, to_dict
 from robot_bridge.camera import CameraParams
+from robot_bridge.drive import DriveMotion, MobileParams
 from robot_bridge.kinematics import HumanoidParams, JointLimits, Leans, Postures
 from robot_bridge.motion import BehaviourParams
 
@@ -52,13 +55,14 @@ BODY_DIR = Path(__file__).resolve().parent
 #: The body every robot config has unless it names another.
 DEFAULT_BODY = "darwin_op2"
 #: The kinds of body the package can build.
-KINDS = ("sagittal_humanoid",)
+KINDS = ("sagittal_humanoid", "mobile_manipulator")
 #: The motor programs a body may have, and what each is (docs/bodies.md).
 PROGRAMS = {
     "stand": "stand up (the stand posture)",
     "parallax": "the move that gives the parallax baseline E (the crouch)",
     "reach": "the arm's sweep along the ground",
     "walk": "a step forward",
+    "drive": "a drive of the wheeled base (and the sidestep of an approach)",
     "step": "a stride across a gap",
     "pass": "a crouched pass under a lintel",
 }
@@ -108,6 +112,25 @@ _MOUNTS = {
     "camera": {"link": ("head",)},
     "end_effector": {"link": ("forearm",), "tool_attach": ("forearm_tip",)},
 }
+#: The sections of a ``mobile_manipulator`` description -> the `MobileParams` fields.
+_MOBILE_SECTIONS = {
+    "base": ("base_front_m", "base_back_m", "base_half_width_m", "base_mass_kg"),
+    "camera": ("camera_x_m", "camera_y_m", "camera_height_m"),
+    "arm": (
+        "arm_x_m",
+        "arm_root_y_m",
+        "arm_travel_m",
+        "arm_mass_kg",
+        "gripper_length_m",
+        "gripper_width_m",
+    ),
+    "end_effector": ("tool_radius_m",),
+    "joints": ("pan_limits_rad",),
+}
+_MOBILE_MOUNTS = {
+    "camera": {"link": ("head",)},
+    "end_effector": {"link": ("gripper",), "tool_attach": ("fingertips",)},
+}
 _TOP = ("name", "title", "kind", "sources", "programs")
 _CAMERA_FIELDS = tuple(f.name for f in dataclasses.fields(CameraParams))
 #: Largest description file read (a description is a few kB).
@@ -135,12 +158,12 @@ class Body:
         The motor programs it has (keys of `PROGRAMS`).
     sources : tuple of str
         Where its figures come from.
-    params : HumanoidParams
+    params : HumanoidParams or MobileParams
         Its geometry, masses, servos, limits and postures (no tool: a scene sets
-        ``tool_length_m``).
+        ``tool_length_m``); a `MobileParams` for a ``mobile_manipulator``.
     camera : CameraParams
         Its camera's resolution and field of view.
-    behaviour : BehaviourParams
+    behaviour : BehaviourParams or DriveMotion
         The timing and sizes of its motor programs (``[motion]``).
     source : str
         The file it was read from (``""`` if built in memory).
@@ -151,9 +174,9 @@ class Body:
     kind: str
     programs: tuple[str, ...]
     sources: tuple[str, ...]
-    params: HumanoidParams
+    params: HumanoidParams | MobileParams
     camera: CameraParams
-    behaviour: BehaviourParams
+    behaviour: BehaviourParams | DriveMotion
     source: str = ""
 
     def has(self, program: str) -> bool:
@@ -170,13 +193,18 @@ class Body:
             "sources": list(self.sources),
             "programs": list(self.programs),
         }
-        for section, keys in _SECTIONS.items():
-            mounts = {key: allowed[0] for key, allowed in _MOUNTS.get(section, {}).items()}
+        mobile = self.kind == "mobile_manipulator"
+        sections, all_mounts = (
+            (_MOBILE_SECTIONS, _MOBILE_MOUNTS) if mobile else (_SECTIONS, _MOUNTS)
+        )
+        for section, keys in sections.items():
+            mounts = {key: allowed[0] for key, allowed in all_mounts.get(section, {}).items()}
             doc[section] = mounts | {key: p[key] for key in keys}
         doc["camera"] |= to_dict(self.camera)
-        doc["joints"] = p["limits"]
         doc["motion"] = to_dict(self.behaviour)
-        doc["postures"] = p["postures"]
+        if not mobile:
+            doc["joints"] = p["limits"]
+            doc["postures"] = p["postures"]
         return doc
 
 
@@ -238,7 +266,10 @@ def from_document(doc: Mapping[str, Any], *, source: str = "") -> Body:
     where = source or "<body description>"
     if not isinstance(doc, Mapping):
         raise _fail(where, f"a body description is a table, got {type(doc).__name__}")
-    sections = (*_SECTIONS, "joints", "motion", "postures")
+    mobile = doc.get("kind") == "mobile_manipulator"
+    sections = (
+        (*_MOBILE_SECTIONS, "motion") if mobile else (*_SECTIONS, "joints", "motion", "postures")
+    )
     _keys(doc, (*_TOP, *sections), (*_TOP, *sections), where, "body")
     for key in ("name", "title", "kind"):
         if not isinstance(doc[key], str) or not doc[key]:
@@ -264,20 +295,9 @@ def from_document(doc: Mapping[str, Any], *, source: str = "") -> Body:
                 where,
                 f"programs must include {needed!r} ({PROGRAMS[needed]}), got {doc['programs']!r}",
             )
-    fields: dict[str, Any] = {}
-    for section, keys in _SECTIONS.items():
-        table = _table(doc, section, where)
-        mounts = _MOUNTS.get(section, {})
-        extra = _CAMERA_FIELDS if section == "camera" else ()
-        _keys(table, (*mounts, *keys, *extra), (*mounts, *keys), where, section)
-        for key, allowed in mounts.items():
-            if table[key] not in allowed:
-                raise _fail(
-                    where,
-                    f"{section}.{key} must be {' or '.join(map(repr, allowed))} for a "
-                    f"{doc['kind']} body, got {table[key]!r}",
-                )
-        fields.update({k: table[k] for k in keys})
+    if mobile:
+        return _mobile(doc, where, source)
+    fields = _sections(doc, _SECTIONS, _MOUNTS, doc["kind"], where)
     joints = _table(doc, "joints", where)
     _keys(
         joints,
@@ -316,6 +336,61 @@ def from_document(doc: Mapping[str, Any], *, source: str = "") -> Body:
     behaviour = _build(BehaviourParams, motion, where, "motion")
     return Body(
         name=name,
+        title=doc["title"],
+        kind=doc["kind"],
+        programs=tuple(doc["programs"]),
+        sources=tuple(doc["sources"]),
+        params=params,
+        camera=camera,
+        behaviour=behaviour,
+        source=source,
+    )
+
+
+def _sections(doc: Mapping, sections, all_mounts, kind: str, where: str) -> dict[str, Any]:
+    """The fields of ``sections`` (section -> field names), their mounts checked."""
+    fields: dict[str, Any] = {}
+    for section, keys in sections.items():
+        table = _table(doc, section, where)
+        mounts = all_mounts.get(section, {})
+        extra = _CAMERA_FIELDS if section == "camera" else ()
+        _keys(table, (*mounts, *keys, *extra), (*mounts, *keys), where, section)
+        for key, allowed in mounts.items():
+            if table[key] not in allowed:
+                raise _fail(
+                    where,
+                    f"{section}.{key} must be {' or '.join(map(repr, allowed))} for a "
+                    f"{kind} body, got {table[key]!r}",
+                )
+        fields.update({k: table[k] for k in keys})
+    return fields
+
+
+def _mobile(doc: Mapping, where: str, source: str) -> Body:
+    """The `Body` of a ``mobile_manipulator`` description (after the common checks)."""
+    fields = _sections(doc, _MOBILE_SECTIONS, _MOBILE_MOUNTS, doc["kind"], where)
+    if "pan_limits_rad" in fields and isinstance(fields["pan_limits_rad"], list):
+        fields["pan_limits_rad"] = tuple(fields["pan_limits_rad"])
+    camera_table = _table(doc, "camera", where)
+    camera = _build(
+        CameraParams,
+        {k: camera_table[k] for k in _CAMERA_FIELDS if k in camera_table},
+        where,
+        "camera",
+    )
+    try:
+        params = MobileParams(**fields)
+    except (ParamError, TypeError) as exc:
+        message = str(exc)
+        field = message.split(" ", 1)[0].partition(".")[2]
+        section = next((s for s, keys in _MOBILE_SECTIONS.items() if field in keys), None)
+        raise _fail(where, f"[{section}] {message}" if section else message) from None
+    motion = _table(doc, "motion", where)
+    names = [f.name for f in dataclasses.fields(DriveMotion)]
+    _keys(motion, names, names, where, "motion")
+    behaviour = _build(DriveMotion, motion, where, "motion")
+    return Body(
+        name=doc["name"],
         title=doc["title"],
         kind=doc["kind"],
         programs=tuple(doc["programs"]),
@@ -429,8 +504,12 @@ def check_programs(body: Body, task: str, needs) -> None:
     BodyError: gap crossing needs a step program; body hello_robot_stretch has none
     """
     for program in needs:
-        if not body.has(program):
-            raise BodyError(f"{task} needs a {program} program; body {body.name} has none")
+        # "walk|drive": one of them (an approach)
+        options = program.split("|")
+        if not any(body.has(p) for p in options):
+            raise BodyError(
+                f"{task} needs a {' or '.join(options)} program; body {body.name} has none"
+            )
 
 
 def __getattr__(name: str) -> Body:

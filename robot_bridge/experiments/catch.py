@@ -48,7 +48,7 @@ from robot_bridge.experiments.common import (
     tool_override,
 )
 from robot_bridge.loop import TRIAL_COLUMNS, catch_row
-from robot_bridge.scene import CatchScene
+from robot_bridge.scene import CatchScene, scene_class
 from robot_bridge.tasks.base import network_angles, run_episode
 from robot_bridge.tasks.catch import CatchConfig, CatchEnv, ball_sequence, catch_streams
 
@@ -74,7 +74,7 @@ def _k_curve(
     """The distance grid, the network's angles and Eq. 1's k measured through a noise-free
     camera at each distance: the body's own k(d), from its geometry only."""
     grid = np.arange(lo_m, hi_m + 1e-9, step_m)
-    scene = CatchScene(tool_length_m, float(grid[0]), seed=0, step_noise=0.0, body=body)
+    scene = scene_class(body)(tool_length_m, float(grid[0]), seed=0, step_noise=0.0, body=body)
     angles, k_measured = [], np.full(grid.size, np.nan)
     for i, d in enumerate(grid):
         scene.place_ball(float(d))
@@ -536,8 +536,8 @@ class CatchExperiment(RecordsBody, Experiment):
         lines = [
             "## The same brain on every body (docs/bodies.md)",
             "",
-            "One seed each, the same Eq. 3 settings; `sweeps/bodies.toml` runs 20 seeds "
-            "(docs/bodies.md). Sorted by the true reach.",
+            "One seed each, the same Eq. 3 settings; `sweeps/bodies.toml` (the humanoids) and "
+            "`sweeps/bodies_stretch.toml` run 20 seeds (docs/bodies.md). Sorted by the true reach.",
             "",
             "| body | tool | true reach (m) | learned reach (m) | error | V_th (mV) | attempts |",
             "| --- | --- | --- | --- | --- | --- | --- |",

@@ -147,7 +147,7 @@ class RobotConfig(HasBody, Validated):
     loop: LoopParams = field(default_factory=LoopParams)
 
     task = "the catch"
-    needs = ("stand", "parallax", "reach", "walk")
+    needs = ("stand", "parallax", "reach", "walk|drive")
 
     @property
     def label(self) -> str:
