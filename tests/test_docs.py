@@ -597,3 +597,25 @@ def test_the_performance_table_is_the_committed_benchmark():
     assert page == report.write(figures), (
         "docs/performance.md differs from `python benchmarks/report.py`: regenerate it"
     )
+
+
+def test_the_fly_pages_protocol_is_the_configs():
+    """docs/fly.md's typed prose quotes the test protocol (gaps, flies, approaches) and the
+    network's k range; they are the defaults of ``GapConfig`` and ``DEFAULT_PB_PARAMS``. A
+    changed default that the page still quotes (or a figure typed wrong) fails here."""
+    import numpy as np
+
+    from cx_bodysize.fly import GapConfig
+    from cx_bodysize.model import DEFAULT_PB_PARAMS as pb
+
+    c = GapConfig()
+    steps = np.round(np.diff(c.gaps_mm), 9)
+    assert len(set(steps)) == 1, "the gaps are no longer evenly spaced: reword docs/fly.md"
+    page = " ".join((DOCS / "fly.md").read_text(encoding="utf-8").split())
+    for quoted in (
+        f"Gaps of {c.gaps_mm[0]:.1f}-{c.gaps_mm[-1]:.1f} mm in {steps[0]:g} mm steps",
+        f"{c.flies} flies per condition",
+        f"{c.test_trials} approaches per fly and gap",
+        f"the network's k range ({pb.gains[0]:g}-{pb.k_max:g})",
+    ):
+        assert quoted in page, f"docs/fly.md does not say {quoted!r}"
