@@ -16,6 +16,16 @@ The elevation of the ball is the head pitch plus the angle of the blob's centre 
 centre row is the row whose ray bisects the two edge rays; for a sphere that is exactly
 the ray to its centre (the two tangent rays are symmetric about it), so the measured angle
 has no perspective bias.
+
+With ``CameraParams.quantise`` the detector sees the pixel grid instead: the ball is
+rasterised on the full ``width_px`` x ``height_px`` image (a pixel is lit when the ray
+through its centre meets the ball; the ball lies on the camera's midline plane, so its image
+is centred on the principal point, column ``width_px / 2``), and the detection's centre row
+and size are those of the lit pixels: the centre is their centroid (sub-pixel from the
+blob's shape, as a blob detector gives; the area centroid, so with the small perspective
+bias of an off-axis sphere's image), the size the number of rows they span (an integer).
+The centroid noise is added after. The image column `render` returns is then the lit
+pixels of the column at the principal point.
 """
 
 from __future__ import annotations
@@ -51,6 +61,11 @@ class CameraParams(Validated):
         Vertical field of view (46).
     min_chroma : float, in (0, 1)
         A row belongs to the blob if its red coverage exceeds this fraction.
+    quantise : bool
+        False (the default): the ideal detector, the ball's edges to sub-pixel precision
+        from each row's coverage. True: the pixel grid, a pixel lit or not (its centre ray
+        meets the ball or not); centre row and size (px) are those of the lit pixels of the
+        whole image (see the module docstring).
     """
 
     width_px: int = param(320, ge=1)  # px
@@ -58,6 +73,12 @@ class CameraParams(Validated):
     hfov_deg: float = param(58.0, gt=0, lt=180)  # deg
     vfov_deg: float = param(46.0, gt=0, lt=180)  # deg
     min_chroma: float = param(1e-3, gt=0, lt=1)
+    quantise: bool = False
+
+    @property
+    def focal_x_px(self) -> float:
+        """Horizontal focal length, px."""
+        return (self.width_px / 2) / math.tan(math.radians(self.hfov_deg) / 2)
 
     @property
     def focal_px(self) -> float:
@@ -166,7 +187,12 @@ class PinholeCamera:
         img = np.repeat(grey[:, None], 3, axis=1)
         if ball_xy is None:
             return img
-        cover = self._ball_coverage(cam, pitch_rad, np.asarray(ball_xy, dtype=float), ball_radius_m)
+        ball = np.asarray(ball_xy, dtype=float)
+        if self.params.quantise:
+            lit = self._lit_columns(cam, pitch_rad, ball, ball_radius_m)
+            cover = (lit[1] > 0).astype(float)  # the column at the principal point
+        else:
+            cover = self._ball_coverage(cam, pitch_rad, ball, ball_radius_m)
         return img * (1.0 - cover[:, None]) + _RED[None, :] * cover[:, None]
 
     def _ball_coverage(
@@ -188,6 +214,63 @@ class PinholeCamera:
         bottom = float(self.angle_to_row(max(lo, -limit)))
         edges = self._edges_px
         return np.clip(np.minimum(edges[1:], bottom) - np.maximum(edges[:-1], top), 0.0, 1.0)
+
+    def _lit_columns(
+        self, cam: np.ndarray, pitch: float, ball: np.ndarray, radius: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The rasterised ball: per row, how many pixels of the whole image are lit (a
+        pixel is lit when the ray through its centre meets the ball), and whether the
+        column at the principal point (``width_px // 2``) is lit there (0 or 1)."""
+        p = self.params
+        h, w = p.height_px, p.width_px
+        rel = ball - cam
+        dist = float(np.hypot(*rel))
+        if dist <= radius:
+            return np.full(h, w), np.ones(h)  # the camera is inside the ball: all red
+        centre = math.atan2(rel[1], rel[0]) - pitch
+        cos_half = math.sqrt(1.0 - (radius / dist) ** 2)
+        # The ray through a pixel centre, (x, y, 1) in units of the focal lengths (x to
+        # the side, y up), meets the ball iff its angle to the ball's direction
+        # (0, sin c, cos c) is at most asin(radius / dist):
+        # y sin c + cos c >= cos_half * sqrt(x^2 + y^2 + 1).
+        y = (self._cy - self._row_centres) / self._f
+        a = y * math.sin(centre) + math.cos(centre)
+        x2 = np.where(a > 0, (a / cos_half) ** 2 - 1.0 - y**2, -1.0)
+        half_px = np.sqrt(np.clip(x2, 0.0, None)) * p.focal_x_px  # half-chord, px
+        half_px = np.where(x2 >= 0, half_px, -1.0)
+        # Columns j (centres j + 0.5) with |j + 0.5 - w/2| <= half_px, inside the image.
+        cx = w / 2
+        first = np.clip(np.ceil(cx - 0.5 - half_px), 0, w)
+        last = np.clip(np.floor(cx - 0.5 + half_px), -1, w - 1)
+        count = np.where(half_px >= 0, np.clip(last - first + 1, 0, None), 0)
+        mid = w // 2
+        on_axis = ((first <= mid) & (mid <= last) & (count > 0)).astype(float)
+        return count, on_axis
+
+    def _detect_quantised(
+        self, cam: np.ndarray, pitch: float, ball: np.ndarray | None, radius: float
+    ) -> Detection:
+        """The detection of the lit pixels (``CameraParams.quantise``)."""
+        if ball is None:
+            return Detection.not_visible()
+        count = self._lit_columns(cam, pitch, np.asarray(ball, dtype=float), radius)[0]
+        rows = np.flatnonzero(count > 0)
+        if rows.size == 0:
+            return Detection.not_visible()
+        # The ball's image is convex: its lit rows are one run.
+        a, b = int(rows[0]), int(rows[-1])
+        n = count[a : b + 1]
+        centre = float(np.dot(n, self._row_centres[a : b + 1]) / n.sum())
+        size = float(b - a + 1)
+        clipped = a == 0 or b == self.params.height_px - 1
+        return self._detection(centre, size, pitch, bool(clipped))
+
+    def _detection(self, centre: float, size: float, pitch: float, clipped: bool) -> Detection:
+        """The detection of a blob centred on row ``centre`` (px), noise added."""
+        if self.centroid_noise_px > 0:
+            centre += float(self.rng.normal(0.0, self.centroid_noise_px))
+        elevation = pitch + float(self.row_to_angle(centre))
+        return Detection(True, centre, size, elevation, clipped)
 
     # --- detection -------------------------------------------------------------------------
     def detect(self, image: np.ndarray, pitch_rad: float) -> Detection:
@@ -227,10 +310,7 @@ class PinholeCamera:
         clipped = a == 0 or b == self.params.height_px - 1
         psi = 0.5 * (float(self.row_to_angle(top)) + float(self.row_to_angle(bottom)))
         centre = float(self.angle_to_row(psi))
-        if self.centroid_noise_px > 0:
-            centre += float(self.rng.normal(0.0, self.centroid_noise_px))
-        elevation = pitch_rad + float(self.row_to_angle(centre))
-        return Detection(True, centre, size, elevation, bool(clipped))
+        return self._detection(centre, size, pitch_rad, bool(clipped))
 
     def look(
         self,
@@ -242,5 +322,10 @@ class PinholeCamera:
         """Render and detect in one call; see `render` and `detect`.
 
         ``camera_xy`` and ``ball_xy`` are in m, ``pitch_rad`` in rad, ``ball_radius_m`` in m.
+        With ``CameraParams.quantise`` the detection is of the lit pixels of the whole
+        image, not of the column `render` returns.
         """
+        if self.params.quantise:
+            cam = np.asarray(camera_xy, dtype=float)
+            return self._detect_quantised(cam, pitch_rad, ball_xy, ball_radius_m)
         return self.detect(self.render(camera_xy, pitch_rad, ball_xy, ball_radius_m), pitch_rad)

@@ -1,5 +1,6 @@
 """Tests of robot_bridge.camera: projection, rendering, red-blob detection."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -106,3 +107,84 @@ def test_bad_camera_parameters_name_the_field(field, value):
 def test_negative_noise_is_rejected():
     with pytest.raises(ValueError, match="centroid_noise_px"):
         PinholeCamera(centroid_noise_px=-1.0)
+
+
+# -- pixel quantisation (CameraParams.quantise) ------------------------------------------------
+QUANTISED = CameraParams(quantise=True)
+
+
+def _on_axis(distance_m, psi):
+    return distance_m * np.array([math.cos(psi), math.sin(psi)])
+
+
+@pytest.mark.parametrize("distance_m", [8.0, 12.0])
+def test_a_quantised_tiny_disc_has_a_half_pixel_centroid_and_a_whole_pixel_size(distance_m):
+    """A disc of 1-3 px lights two columns of the same rows (it is centred on the principal
+    point), so the lit pixels' centroid is a row centre or half-way between two, and the
+    size a whole number of rows. Catches a detector that still reads sub-pixel coverage."""
+    cam = PinholeCamera(QUANTISED)
+    centres = set()
+    for psi in np.linspace(-0.01, 0.01, 41):  # sub-pixel phases over about 6 px
+        det = cam.look(np.zeros(2), 0.0, _on_axis(distance_m, psi), R)
+        assert det.visible
+        assert (2 * det.centroid_px) % 1 == 0, det.centroid_px
+        assert det.size_px == int(det.size_px) >= 1
+        centres.add(det.centroid_px)
+    ideal = PinholeCamera().look(np.zeros(2), 0.0, _on_axis(distance_m, 0.004), R)
+    assert ideal.centroid_px % 0.5 != 0  # the ideal detector is sub-pixel there
+    assert len(centres) < 41  # the phases collapse onto the grid
+
+
+def test_quantisation_converges_to_the_unquantised_detection_for_a_large_disc():
+    """The lit pixels' centroid and size approach the ideal detector's as the disc grows:
+    on the axis within 0.12 px and one row; off the axis the centroid approaches the centre
+    of the ball's elliptical image (the midpoint of its edges; the area centroid a blob
+    detector reports, whose perspective bias the ideal detector's edge-ray bisector has
+    not). Catches a rasteriser off by a pixel or half a pixel."""
+    quantised, ideal = PinholeCamera(QUANTISED), PinholeCamera()
+    worst = {}
+    for distance_m in (0.25, 3.0):
+        on_axis, off_axis, size = [], [], []
+        for psi in np.linspace(-0.003, 0.003, 13):
+            q = quantised.look(np.zeros(2), 0.0, _on_axis(distance_m, psi), R)
+            u = ideal.look(np.zeros(2), 0.0, _on_axis(distance_m, psi), R)
+            on_axis.append(abs(q.centroid_px - u.centroid_px))
+            size.append(abs(q.size_px - u.size_px) / u.size_px)
+        for psi in np.linspace(-0.2, 0.2, 21):
+            q = quantised.look(np.zeros(2), 0.0, _on_axis(distance_m, psi), R)
+            half = math.asin(R / distance_m)
+            middle = 0.5 * (quantised.angle_to_row(psi + half) + quantised.angle_to_row(psi - half))
+            off_axis.append(abs(q.centroid_px - middle))
+        worst[distance_m] = (max(on_axis), max(off_axis), max(size))
+    big, small = worst[0.25], worst[3.0]
+    assert big[0] < 0.12 and big[1] < 0.12 and big[2] < 1 / 80  # an 83 px disc
+    assert small[2] > 5 * big[2]  # a 7 px disc: its size is off by up to a row in 7
+
+
+def test_quantisation_is_off_by_default_and_set_by_a_body_description(tmp_path):
+    """The shipped bodies keep the ideal detector (the committed results are of it); a
+    description with ``[camera] quantise = true`` gives a scene, and a catch config, whose
+    camera quantises. Catches a loader that drops the field."""
+    import tomli_w
+
+    from robot_bridge.bodies import load_body
+    from robot_bridge.scene import CatchScene
+    from robot_bridge.tasks.catch import CatchConfig
+
+    assert not load_body("darwin_op2").camera.quantise
+    assert not load_body("robotis_op3").camera.quantise
+    doc = load_body("darwin_op2").document()
+    doc["camera"]["quantise"] = True
+    path = tmp_path / "quantised.toml"
+    path.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    assert load_body(path).camera == dataclasses.replace(
+        load_body("darwin_op2").camera, quantise=True
+    )
+    config = CatchConfig(body=str(path), centroid_noise_px=0.0)
+    scene = CatchScene.from_config(config, 0.5, seed=0)
+    assert scene.camera.params.quantise
+    scene.stand()
+    det = scene.detect()
+    assert det.visible and det.size_px == int(det.size_px)
+    ideal = CatchScene(0.0, 0.5, seed=0).detect()
+    assert ideal.size_px != int(ideal.size_px)
