@@ -1,0 +1,171 @@
+"""The learned reach with and without the camera's pixel quantisation (``CameraParams.quantise``).
+
+    python benchmarks/camera_quantise.py [--out sweeps/camera_quantise] [--seeds 300-319]
+
+Writes the Darwin-OP2 description with ``[camera] quantise = true`` (the shipped
+``darwin_op2`` otherwise) to ``OUT/darwin_op2_quantised.toml`` and runs, one worker,
+
+    cx-bodysize sweep catch --seeds 300-319 --grid tool_length_m=0,0.12
+        --grid body=darwin_op2,OUT/darwin_op2_quantised.toml --set centroid_noise_px=0.5
+        --workers 1 --out OUT/sweep
+
+on seeds no setting was tuned on or looked at before (the tuning seeds are 0-9, the reach
+table's 100-119, the bodies' 200-219). The per-run table goes to
+``docs/data/camera_quantise.csv``; docs/robot.md's camera section quotes `table` of it
+(``tests/test_camera.py`` checks the page against the file).
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "docs" / "data" / "camera_quantise.csv"
+PAGE = ROOT / "docs" / "robot.md"
+START, END = "<!-- camera_quantise:start -->", "<!-- camera_quantise:end -->"
+SEEDS = "300-319"
+TOOLS_M = (0.0, 0.12)
+NOISE_PX = 0.5
+COLUMNS = (
+    "seed",
+    "tool_length_m",
+    "quantise",
+    "centroid_noise_px",
+    "trials",
+    "v_th_final",
+    "learned_reach_m",
+    "true_reach_m",
+    "learned_reach_error",
+    "test_accuracy",
+)
+
+
+def quantised_body(path: Path) -> Path:
+    """Write the shipped ``darwin_op2`` with a quantising camera to ``path``."""
+    import tomli_w
+
+    from robot_bridge.bodies import load_body
+
+    doc = load_body("darwin_op2").document()
+    doc["name"] = "darwin_op2_quantised"
+    doc["title"] += ", pixel-quantised camera"
+    doc["camera"]["quantise"] = True
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    return path
+
+
+def measure(out: Path, seeds: str = SEEDS) -> pd.DataFrame:
+    """Run the sweep into ``out`` and return its table, one row per run."""
+    body = quantised_body(out / "darwin_op2_quantised.toml")
+    cmd = [
+        sys.executable,
+        "-m",
+        "cx_bodysize.cli",
+        "sweep",
+        "catch",
+        "--seeds",
+        seeds,
+        "--grid",
+        "tool_length_m=" + ",".join(f"{t:g}" for t in TOOLS_M),
+        "--grid",
+        f"body=darwin_op2,{body}",
+        "--set",
+        f"centroid_noise_px={NOISE_PX}",
+        "--workers",
+        "1",
+        "--out",
+        str(out / "sweep"),
+    ]
+    if (out / "sweep").is_dir():
+        cmd.append("--resume")
+    subprocess.run(cmd, check=True, cwd=ROOT)
+    t = pd.read_csv(out / "sweep" / "results.csv")
+    t = t[t["status"] == "done"].copy()
+    t["quantise"] = t["body"].astype(str) != "darwin_op2"
+    t["centroid_noise_px"] = NOISE_PX
+    return t[list(COLUMNS)].sort_values(["quantise", "tool_length_m", "seed"])
+
+
+def cells(t: pd.DataFrame) -> list[dict]:
+    """Per (tool, quantise): the seeds, the median |learned reach error|, the fraction of
+    seeds within 10% of the true reach, how many lie within one point of that edge (9-11%),
+    how many distinct learned reaches the seeds give, and the median test accuracy."""
+    out = []
+    for (tool, quantise), g in t.groupby(["tool_length_m", "quantise"], sort=True):
+        err = np.abs(g["learned_reach_error"].astype(float))
+        out.append(
+            {
+                "tool_m": float(tool),
+                "quantise": bool(quantise),
+                "seeds": len(g),
+                "median": float(np.median(err)),
+                "within": float(np.mean(err <= 0.10)),
+                "at_edge": int(np.sum((err > 0.09) & (err <= 0.11))),
+                "reaches": int(g["learned_reach_m"].round(6).nunique()),
+                "accuracy": float(np.median(g["test_accuracy"].astype(float))),
+            }
+        )
+    return out
+
+
+def table(t: pd.DataFrame) -> list[str]:
+    """The Markdown table docs/robot.md quotes."""
+    lines = [
+        "| tool | camera | seeds | median abs(learned reach error) | within 10% | seeds at 9-11% "
+        "| distinct learned reaches | median test accuracy |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for c in cells(t):
+        camera = "quantised" if c["quantise"] else "ideal (sub-pixel edges)"
+        lines.append(
+            f"| {100 * c['tool_m']:.0f} cm | {camera} | {c['seeds']} | "
+            f"{100 * c['median']:.1f}% | {100 * c['within']:.0f}% | {c['at_edge']} | "
+            f"{c['reaches']} | {c['accuracy']:.3f} |"
+        )
+    return lines
+
+
+def block(t: pd.DataFrame) -> list[str]:
+    """The generated part of docs/robot.md."""
+    return [START, *table(t), END]
+
+
+def page_block(page: str) -> list[str]:
+    """The generated part of ``page`` (the text of docs/robot.md), as lines."""
+    start, end = page.index(START), page.index(END) + len(END)
+    return page[start:end].split("\n")
+
+
+def write(lines: list[str], page: Path = PAGE) -> None:
+    text = page.read_text(encoding="utf-8")
+    start, end = text.index(START), text.index(END) + len(END)
+    page.write_text(text[:start] + "\n".join(lines) + text[end:], encoding="utf-8")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=ROOT / "sweeps" / "camera_quantise")
+    ap.add_argument("--seeds", default=SEEDS)
+    ap.add_argument("--page-only", action="store_true", help="rewrite the page from the file")
+    args = ap.parse_args(argv)
+    if args.page_only:
+        t = pd.read_csv(DATA)
+    else:
+        t = measure(args.out, args.seeds)
+        t.to_csv(DATA, index=False)
+        print(f"wrote {DATA.relative_to(ROOT)}")
+    write(block(t))
+    print("\n".join(table(t)))
+    print(f"wrote {PAGE.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,83 @@
+"""docs/robot.md's table of the camera's pixel quantisation (``benchmarks/camera_quantise.py``).
+
+It catches a page that drifts from its evidence (``docs/data/camera_quantise.csv``, a
+20-seed sweep), and, under ``-m slow``, evidence that drifts from the model: a change to
+the camera, the loop or learning that moves a run's learned reach.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location(
+        "camera_quantise", ROOT / "benchmarks" / "camera_quantise.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_page_quotes_the_committed_sweep():
+    """The table in docs/robot.md's camera section is `block` of the committed file, whose
+    four cells hold the seeds the page names, both cameras, with and without the tool."""
+    bench = _bench()
+    t = pd.read_csv(bench.DATA)
+    page = bench.PAGE.read_text(encoding="utf-8")
+    assert bench.page_block(page) == bench.block(t), (
+        "docs/robot.md's quantisation table differs from docs/data/camera_quantise.csv: run "
+        "`python benchmarks/camera_quantise.py --page-only`"
+    )
+    lo, hi = (int(s) for s in bench.SEEDS.split("-"))
+    for (tool, quantise), g in t.groupby(["tool_length_m", "quantise"]):
+        assert sorted(g["seed"]) == list(range(lo, hi + 1)), (tool, quantise)
+    assert set(t["tool_length_m"]) == set(bench.TOOLS_M)
+    assert set(t["quantise"]) == {True, False}
+    assert set(t["centroid_noise_px"]) == {bench.NOISE_PX}
+    assert "python benchmarks/camera_quantise.py" in page
+    from robot_bridge.tasks.catch import CatchConfig
+
+    assert CatchConfig().centroid_noise_px == bench.NOISE_PX
+    assert f"at the default {bench.NOISE_PX:g} px of noise" in " ".join(page.split())
+
+
+def test_the_pages_reading_of_the_table_holds():
+    """docs/robot.md says quantisation lowers the test accuracy with and without the tool,
+    and that a run's learned reach is one of a few values: both from the committed file."""
+    bench = _bench()
+    page = " ".join(bench.PAGE.read_text(encoding="utf-8").split())
+    assert (
+        "With quantisation the frozen model's test accuracy is lower with and without the tool"
+        in page
+    )
+    cells = {(c["tool_m"], c["quantise"]): c for c in bench.cells(pd.read_csv(bench.DATA))}
+    for tool in bench.TOOLS_M:
+        assert cells[(tool, True)]["accuracy"] < cells[(tool, False)]["accuracy"], tool
+    assert all(c["reaches"] <= c["seeds"] // 4 for c in cells.values())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("quantise", [False, True])
+def test_a_fresh_run_gives_the_committed_row(quantise, tmp_path):
+    """Seed 300 with the 12 cm tool, run now, learns the reach the committed file records
+    (the sweep runs the same ``run_catch``; a task takes about 10 s)."""
+    from robot_bridge.experiments.catch import CatchConfig, run_catch
+
+    bench = _bench()
+    t = pd.read_csv(bench.DATA)
+    row = t[(t["seed"] == 300) & (t["tool_length_m"] == 0.12) & (t["quantise"] == quantise)]
+    assert len(row) == 1
+    body = bench.quantised_body(tmp_path / "q.toml") if quantise else "darwin_op2"
+    config = CatchConfig(tool_length_m=0.12, centroid_noise_px=bench.NOISE_PX, body=str(body))
+    summary = run_catch(config, 300, figures=False)
+    assert summary["trials"] == int(row["trials"].iloc[0])
+    assert summary["learned_reach_error"] == pytest.approx(
+        float(row["learned_reach_error"].iloc[0]), abs=1e-12
+    )
