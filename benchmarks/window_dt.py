@@ -1,6 +1,6 @@
 """How the decision's time step and window were chosen: accuracy against dt and window.
 
-    python benchmarks/window_dt.py [--json FILE]
+    python benchmarks/window_dt.py [--json FILE] [--write]
 
 For each Euler step dt it runs the PB network with the decision neuron over the accuracy
 grid of ``cx_bodysize.accuracy`` (three alpha draws) at thresholds V_th from 0 to 6 mV, with a
@@ -12,7 +12,9 @@ long window (200 ms), and reports:
 - ``latest_decision_ms``: the latest first spike of the decision neuron, which bounds the
   window: a decision whose neuron has not fired by then never fires.
 
-The table in docs/performance.md ("Time step and window") comes from here.
+``--write`` puts `block` (the table of docs/performance.md's "Time step and window" and its
+sentences) between ``<!-- window_dt:start -->`` and ``<!-- window_dt:end -->`` there;
+``tests/test_window_dt.py`` compares that part with a fresh run.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 
@@ -31,12 +34,16 @@ from cx_bodysize.pb import ParallaxNetwork
 DTS = (0.05, 0.1, 0.2, 0.25)
 V_TH = np.round(np.arange(0.0, 6.01, 0.25), 2)
 WINDOW_MS = 200.0
+SEEDS = (0, 1, 2)
+GRID_N = 240
+PAGE = Path(__file__).resolve().parents[1] / "docs" / "performance.md"
+START, END = "<!-- window_dt:start -->", "<!-- window_dt:end -->"
 
 
 def run(dt_ms: float, engine: str | None = None) -> dict:
     params = dataclasses.replace(DEFAULT_PB_PARAMS, dt_ms=dt_ms, window_ms=WINDOW_MS)
     net = ParallaxNetwork(params, engine=engine, readout=DecisionNeuron(), max_chunk=4000)
-    grids = [accuracy_grid(AccuracyConfig(n=240), seed=s) for s in (0, 1, 2)]
+    grids = [accuracy_grid(AccuracyConfig(n=GRID_N), seed=s) for s in SEEDS]
     a = np.concatenate([g[0] for g in grids])
     b = np.concatenate([g[1] for g in grids])
     k = np.concatenate([g[2] for g in grids])
@@ -54,47 +61,112 @@ def run(dt_ms: float, engine: str | None = None) -> dict:
     }
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--json", help="also write the table as JSON")
-    args = ap.parse_args()
-    results = {dt: run(dt) for dt in DTS}
-    ref = results[DTS[0]]
+def summarise(results: dict[float, dict]) -> list[dict]:
+    """One row per dt of `run`'s results (keyed by dt): agreement is with ``DTS[0]``, or
+    with the first dt given if ``DTS[0]`` is not among them."""
+    ref = results.get(DTS[0], next(iter(results.values())))
     rows = []
-    print(
-        "| dt (ms) | accuracy | one winner | k agrees with 0.05 ms | decision agrees | "
-        "latest winner (ms) | latest decision spike (ms) |"
-    )
-    print("| --- | --- | --- | --- | --- | --- | --- |")
     for dt, r in results.items():
         err = np.abs(r["k"] - r["k_true"])
-        row = {
-            "dt_ms": dt,
-            "accuracy": float(np.mean(err <= 0.1)),
-            "one_winner": float(np.mean(r["n_winners"] == 1)),
-            "k_agree": float(np.mean(r["winner"] == ref["winner"])),
-            "k_within_one": float(np.mean(np.abs(r["winner"] - ref["winner"]) <= 1)),
-            "fired_agree": float(np.mean(r["fired"] == ref["fired"])),
-            "latest_winner_ms": float(np.nanmax(r["t_win"])),
-            "latest_decision_ms": float(np.nanmax(r["first_ms"])),
-        }
-        rows.append(row)
-        print(
-            f"| {dt} | {row['accuracy']:.4f} | {row['one_winner']:.4f} | {row['k_agree']:.4f} | "
-            f"{row['fired_agree']:.4f} | {row['latest_winner_ms']:.1f} | {row['latest_decision_ms']:.1f} |"
+        rows.append(
+            {
+                "dt_ms": dt,
+                "accuracy": float(np.mean(err <= 0.1)),
+                "one_winner": float(np.mean(r["n_winners"] == 1)),
+                "k_agree": float(np.mean(r["winner"] == ref["winner"])),
+                "k_within_one": float(np.mean(np.abs(r["winner"] - ref["winner"]) <= 1)),
+                "fired_agree": float(np.mean(r["fired"] == ref["fired"])),
+                "latest_winner_ms": float(np.nanmax(r["t_win"])),
+                "latest_decision_ms": float(np.nanmax(r["first_ms"])),
+                "latest_latency_ms": float(np.nanmax(r["first_ms"] - r["t_win"])),
+            }
         )
-    # The latency of the decision neuron after the winner, per V_th, at the chosen dt.
-    for dt, r in results.items():
-        lat = r["first_ms"] - r["t_win"]
-        print(
-            f"dt {dt}: latest decision spike after its winner {np.nanmax(lat):.1f} ms; "
-            f"latest decision spike at the 100 ms window's cases {np.nanmax(np.where(r['first_ms'] <= 100, r['first_ms'], np.nan)):.1f} ms; "
-            f"decisions firing after 100 ms: {int(np.sum(r['first_ms'] > 100))}"
-        )
+    return rows
+
+
+def row_line(row: dict) -> str:
+    """One row of the page's table (the default dt in bold)."""
+    dt = row["dt_ms"]
+    shown = f"**{dt:g}**" if dt == DEFAULT_PB_PARAMS.dt_ms else f"{dt:g}"
+    return (
+        f"| {shown} | {row['accuracy']:.4f} | {row['one_winner']:.4f} | {row['k_agree']:.4f} | "
+        f"{row['fired_agree']:.4f} | {row['latest_winner_ms']:.1f} | {row['latest_decision_ms']:.1f} |"
+    )
+
+
+def block(rows: list[dict]) -> list[str]:
+    """The generated part of docs/performance.md."""
+    from cx_bodysize.pb import ParallaxParams
+
+    d = DEFAULT_PB_PARAMS
+    row = next(r for r in rows if r["dt_ms"] == d.dt_ms)
+    cases = len(SEEDS) * GRID_N
+    k_ok = (
+        "every decoded k stays"
+        if row["accuracy"] == 1
+        else f"{100 * row['accuracy']:.2f}% of the decoded k stay"
+    )
+    neighbours = (
+        "the winners that differ are neighbours"
+        if row["k_within_one"] == 1
+        else f"{100 * row['k_within_one']:.2f}% of the winners within one neuron"
+    )
+    latest = row["latest_decision_ms"]
+    lat = [r["latest_latency_ms"] for r in rows]
+    bare = ParallaxParams()
+    return [
+        START,
+        f"`python benchmarks/window_dt.py` runs the decision network (PB + decision neuron) over "
+        f"the accuracy grid ({len(SEEDS)} alpha draws, {cases} cases) at {V_TH.size} thresholds "
+        f"from {V_TH[0]:g} to {V_TH[-1]:g} mV, {cases * V_TH.size:,} decisions, in a "
+        f'{WINDOW_MS:g} ms window, for each dt. "Agrees" compares with dt = {DTS[0]:g} ms '
+        "(written here by `python benchmarks/window_dt.py --write`).",
+        "",
+        "| dt (ms) | decoded k within 0.1 | one winner | same winner | same decision | "
+        "latest winner (ms) | latest decision spike (ms) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+        *(row_line(r) for r in rows),
+        "",
+        f"So the decision network (`cx_bodysize.model.DEFAULT_PB_PARAMS`) runs at dt = "
+        f"{d.dt_ms:g} ms for {d.window_ms:g} ms: {k_ok} within 0.1 of Eq. 1, "
+        f"{100 * row['fired_agree']:.2f}% of decisions are those of dt = {DTS[0]:g} ms "
+        f"({neighbours}), and no decision neuron fired after {latest:.1f} ms at that dt in a "
+        f"window of {WINDOW_MS:g} ms, so {d.window_ms:g} ms leaves {d.window_ms - latest:.1f} ms "
+        f"of margin. The decision neuron fires at most {min(lat):.1f} to {max(lat):.1f} ms after "
+        f"the winner (over the dts). The bare PB network (`ParallaxParams()`, used by the "
+        f"accuracy sweep) keeps its {bare.window_ms:g} ms window at dt = {bare.dt_ms:g} ms.",
+        END,
+    ]
+
+
+def page_block(page: str) -> list[str]:
+    """The generated part of ``page`` (the text of docs/performance.md), as lines."""
+    start, end = page.index(START), page.index(END) + len(END)
+    return page[start:end].split("\n")
+
+
+def write(lines: list[str], page: Path = PAGE) -> None:
+    text = page.read_text(encoding="utf-8")
+    start, end = text.index(START), text.index(END) + len(END)
+    page.write_text(text[:start] + "\n".join(lines) + text[end:], encoding="utf-8")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", help="also write the table as JSON")
+    ap.add_argument("--write", action="store_true", help="write the table into the page")
+    args = ap.parse_args(argv)
+    rows = summarise({dt: run(dt) for dt in DTS})
+    lines = block(rows)
+    print("\n".join(lines))
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)
+    if args.write:
+        write(lines)
+        print(f"wrote {PAGE}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
