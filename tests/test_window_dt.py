@@ -46,6 +46,17 @@ def test_the_default_dt_row_is_a_fresh_run():
             "run `python benchmarks/window_dt.py --write`"
         )
     assert bench.block([row])[1] in page  # what was run
+    # docs/model.md's parameter table quotes the same run, rounded
+    model = " ".join((ROOT / "docs" / "model.md").read_text(encoding="utf-8").split())
+    quoted = (
+        f"| window, dt | {DEFAULT_PB_PARAMS.window_ms:g} ms, {dt:g} ms |",
+        f"over the accuracy grid at {bench.V_TH.size} thresholds, the latest winner fires at "
+        f"{row['latest_winner_ms']:.0f} ms and the latest decision spike at "
+        f"{row['latest_decision_ms']:.0f} ms (none after, in a {bench.WINDOW_MS:g} ms window)",
+        f"of {len(bench.SEEDS) * bench.GRID_N * bench.V_TH.size:,} cases",
+    )
+    for q in quoted:
+        assert q in model, f"docs/model.md does not say {q!r}"
 
 
 @pytest.mark.slow
@@ -53,6 +64,11 @@ def test_the_whole_section_is_a_fresh_run():
     """The generated part of docs/performance.md equals a fresh run at every dt."""
     bench = _bench()
     rows = bench.summarise({dt: bench.run(dt) for dt in bench.DTS})
+    from cx_bodysize.model import DEFAULT_PB_PARAMS
+
+    row = next(r for r in rows if r["dt_ms"] == DEFAULT_PB_PARAMS.dt_ms)
+    same = f"gives the same decisions as {bench.DTS[0]:g} ms in {100 * row['fired_agree']:.2f}%"
+    assert same in " ".join((ROOT / "docs" / "model.md").read_text(encoding="utf-8").split()), same
     assert bench.page_block(PAGE.read_text(encoding="utf-8")) == bench.block(rows), (
         "docs/performance.md's time-step table differs from `python benchmarks/window_dt.py`: "
         "run it with --write"
