@@ -619,3 +619,29 @@ def test_the_fly_pages_protocol_is_the_configs():
         f"the network's k range ({pb.gains[0]:g}-{pb.k_max:g})",
     ):
         assert quoted in page, f"docs/fly.md does not say {quoted!r}"
+
+
+def test_the_closed_loops_typed_settings_are_the_codes():
+    """docs/model.md's "Closed loop" and exploration prose quote the loop's settings by hand
+    (steps, their length in cm, frames per look, the exploration probability); they are the
+    defaults of ``LoopParams``, ``CatchConfig`` and the default body's step length. A changed
+    default that the page still quotes fails here."""
+    from robot_bridge.bodies import default_body
+    from robot_bridge.tasks.catch import CatchConfig, LoopParams
+
+    words = {1: "one", 2: "two", 3: "three", 4: "four", 5: "five", 6: "six", 7: "seven"}
+    loop, config = LoopParams(), CatchConfig()
+    step_cm = 100 * default_body().behaviour.step_length_m
+    page = " ".join((DOCS / "model.md").read_text(encoding="utf-8").split())
+    for quoted in (
+        f"image is smaller than {loop.min_ball_px:g} px",
+        f"it approaches {words[loop.far_approach_steps]} steps without a decision",
+        f"approach {words[loop.give_up_steps]} steps ({loop.give_up_steps * step_cm:g} cm) while "
+        "the ball looks far",
+        f"{words[loop.near_give_up_steps]} step ({loop.near_give_up_steps * step_cm:g} cm) while "
+        "it looks near",
+        f"the robot decides every {loop.near_give_up_steps * step_cm:g} cm",
+        f"the mean of {config.frames_per_look} camera frames",
+        f"`explore_prob` = {config.explore_prob:g}",
+    ):
+        assert quoted in page, f"docs/model.md does not say {quoted!r}"
