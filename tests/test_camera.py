@@ -188,3 +188,23 @@ def test_quantisation_is_off_by_default_and_set_by_a_body_description(tmp_path):
     assert det.visible and det.size_px == int(det.size_px)
     ideal = CatchScene(0.0, 0.5, seed=0).detect()
     assert ideal.size_px != int(ideal.size_px)
+
+
+def test_the_camera_section_quotes_the_bodys_camera():
+    """docs/robot.md's camera section types the resolution, field of view and focal length;
+    they are the default body's camera (a changed camera the page still quotes fails)."""
+    from pathlib import Path
+
+    from robot_bridge.bodies import default_body
+
+    c = default_body().camera
+    page = (Path(__file__).resolve().parents[1] / "docs" / "robot.md").read_text(encoding="utf-8")
+    page = " ".join(page.split())
+    cy = c.height_px / 2
+    for quoted in (
+        f"Pinhole, {c.width_px} x {c.height_px} px, {c.hfov_deg:g} x {c.vfov_deg:g} degrees",
+        f"one column of {c.height_px} px, focal length f = {cy:g} / tan({c.vfov_deg / 2:g} deg) = "
+        f"{c.focal_px:.1f} px",
+        f"`{cy:g} - f tan(psi)`",
+    ):
+        assert quoted in page, f"docs/robot.md does not say {quoted!r}"
