@@ -25,6 +25,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import marked  # noqa: E402 - benchmarks/marked.py, beside this script
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "data" / "camera_quantise.csv"
 PAGE = ROOT / "docs" / "robot.md"
@@ -139,14 +142,11 @@ def block(t: pd.DataFrame) -> list[str]:
 
 def page_block(page: str) -> list[str]:
     """The generated part of ``page`` (the text of docs/robot.md), as lines."""
-    start, end = page.index(START), page.index(END) + len(END)
-    return page[start:end].split("\n")
+    return marked.page_block(page, START, END)
 
 
 def write(lines: list[str], page: Path = PAGE) -> None:
-    text = page.read_text(encoding="utf-8")
-    start, end = text.index(START), text.index(END) + len(END)
-    page.write_text(text[:start] + "\n".join(lines) + text[end:], encoding="utf-8")
+    marked.write_block(lines, page, START, END)
 
 
 def main(argv: list[str] | None = None) -> int:

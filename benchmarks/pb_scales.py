@@ -16,12 +16,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from cx_bodysize.accuracy import AccuracyConfig, accuracy_grid
 from cx_bodysize.pb import ParallaxNetwork, ParallaxParams
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import marked  # noqa: E402 - benchmarks/marked.py, beside this script
 
 DEFAULT = ParallaxParams()
 CANDIDATES = {
@@ -109,14 +113,11 @@ def block(table: list[tuple[str, float, dict]]) -> list[str]:
 
 def page_block(page: str) -> list[str]:
     """The generated part of ``page`` (the text of docs/model.md), as lines."""
-    start, end = page.index(START), page.index(END) + len(END)
-    return page[start:end].split("\n")
+    return marked.page_block(page, START, END)
 
 
 def write(lines: list[str], page: Path = PAGE) -> None:
-    text = page.read_text(encoding="utf-8")
-    start, end = text.index(START), text.index(END) + len(END)
-    page.write_text(text[:start] + "\n".join(lines) + text[end:], encoding="utf-8")
+    marked.write_block(lines, page, START, END)
 
 
 def main(argv: list[str] | None = None) -> int:

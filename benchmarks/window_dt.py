@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +31,9 @@ from cx_bodysize.accuracy import AccuracyConfig, accuracy_grid
 from cx_bodysize.model import DEFAULT_PB_PARAMS
 from cx_bodysize.output import DecisionNeuron
 from cx_bodysize.pb import ParallaxNetwork
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import marked  # noqa: E402 - benchmarks/marked.py, beside this script
 
 DTS = (0.05, 0.1, 0.2, 0.25)
 V_TH = np.round(np.arange(0.0, 6.01, 0.25), 2)
@@ -141,14 +145,11 @@ def block(rows: list[dict]) -> list[str]:
 
 def page_block(page: str) -> list[str]:
     """The generated part of ``page`` (the text of docs/performance.md), as lines."""
-    start, end = page.index(START), page.index(END) + len(END)
-    return page[start:end].split("\n")
+    return marked.page_block(page, START, END)
 
 
 def write(lines: list[str], page: Path = PAGE) -> None:
-    text = page.read_text(encoding="utf-8")
-    start, end = text.index(START), text.index(END) + len(END)
-    page.write_text(text[:start] + "\n".join(lines) + text[end:], encoding="utf-8")
+    marked.write_block(lines, page, START, END)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -33,6 +33,8 @@ from cx_bodysize.validation import check_int, check_number
 from robot_bridge.bodies import Body, load_body
 from robot_bridge.camera import CameraParams, Detection, PinholeCamera
 from robot_bridge.drive import DriveMotion, MobileParams
+from robot_bridge.ground_truth import farthest_boundary
+from robot_bridge.scene import CatchScene
 from robot_bridge.world import BallParams
 
 __all__ = ["DriveByScene"]
@@ -126,20 +128,8 @@ class DriveByScene:
         self.last_size_px = float("nan")
         self.reset()
 
-    @classmethod
-    def from_config(cls, config, ball_distance_m, seed=None, *, tool_length_m=None):
-        """The scene of a robot experiment's config (as `CatchScene.from_config`)."""
-        if isinstance(seed, np.random.SeedSequence):
-            seed = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key)
-        return cls(
-            config.tool_length_m if tool_length_m is None else tool_length_m,
-            float(ball_distance_m),
-            seed=seed,
-            centroid_noise_px=config.centroid_noise_px,
-            step_noise=config.step_noise,
-            frames_per_look=config.frames_per_look,
-            body=getattr(config, "body", None),
-        )
+    #: The scene of a robot experiment's config (as `CatchScene.from_config`).
+    from_config = classmethod(CatchScene.from_config.__func__)
 
     def _check_ball_distance(self, d) -> float:
         r = self.ball_params.radius_m
@@ -388,16 +378,7 @@ class DriveByScene:
             self._servo_to_bearing(self.behaviour.acquire_bearing_rad)
         self.posture_name = "stand"
 
-    def _averaged(self, first: Detection) -> Detection:
-        if not first.visible or self.frames_per_look == 1:
-            return first
-        frames = [first] + [self.detect() for _ in range(self.frames_per_look - 1)]
-        if not all(f.visible for f in frames):
-            return first
-        return first._replace(
-            centroid_px=float(np.mean([f.centroid_px for f in frames])),
-            elevation_rad=float(np.mean([f.elevation_rad for f in frames])),
-        )
+    _averaged = CatchScene._averaged
 
     def acquire_parallax(self) -> tuple[float, float, float]:
         """The first view at the stance, a drive of E past the ball, the second view: the
@@ -519,15 +500,6 @@ def _touches(body, params, ball_params, motion, dt_s, d) -> bool:
 @functools.lru_cache(maxsize=64)
 def _true_reach(body, params, ball_params, motion, dt_s) -> float:
     grid = np.arange(ball_params.radius_m, params.arm_length_m + 0.3, 0.02)
-    touched = [_touches(body, params, ball_params, motion, dt_s, float(d)) for d in grid]
-    if not any(touched):
-        return float("nan")
-    i = max(j for j, t in enumerate(touched) if t)
-    lo, hi = float(grid[i]), float(grid[i]) + 0.02
-    while hi - lo > 5e-4:
-        mid = 0.5 * (lo + hi)
-        if _touches(body, params, ball_params, motion, dt_s, mid):
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+    return farthest_boundary(
+        lambda d: _touches(body, params, ball_params, motion, dt_s, d), grid, 0.02
+    )

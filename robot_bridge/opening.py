@@ -38,6 +38,7 @@ from cx_bodysize.validation import check_number
 from robot_bridge import behaviours
 from robot_bridge.behaviours import _check_upright
 from robot_bridge.darwin import DarwinOP, RobotFellError
+from robot_bridge.ground_truth import bisect_boundary
 from robot_bridge.kinematics import Posture
 from robot_bridge.scene import CatchScene
 from robot_bridge.world import GROUND_CATEGORY
@@ -302,16 +303,7 @@ def _touches(params, behaviour, helmet: float, dt_s: float, option: str, h: floa
 
 @functools.lru_cache(maxsize=32)
 def _true_clearance(params, behaviour, helmet: float, dt_s: float, option: str) -> float:
-    lo, hi = 0.1, 0.9
-    if not _touches(params, behaviour, helmet, dt_s, option, lo):
-        return float("nan")
-    while hi - lo > 5e-4:
-        mid = 0.5 * (lo + hi)
-        if _touches(params, behaviour, helmet, dt_s, option, mid):
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+    return bisect_boundary(lambda h: _touches(params, behaviour, helmet, dt_s, option, h), 0.1, 0.9)
 
 
 def true_clearance_m(scene: OpeningScene, option: str) -> float:

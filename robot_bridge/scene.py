@@ -22,6 +22,7 @@ from robot_bridge.behaviours import BehaviourParams
 from robot_bridge.bodies import DEFAULT_BODY, Body, load_body
 from robot_bridge.camera import CameraParams, Detection, PinholeCamera
 from robot_bridge.darwin import DarwinOP, RobotFellError
+from robot_bridge.ground_truth import farthest_boundary
 from robot_bridge.kinematics import HumanoidParams
 from robot_bridge.stepper import Stepper
 from robot_bridge.world import BallParams, World
@@ -573,18 +574,9 @@ def _true_reach(
     # A coarse sweep finds the farthest touched ball (the zone right at the toes may be out
     # of reach for a long tool), then bisection refines the boundary beyond it.
     grid = np.arange(max(ball_params.radius_m, 0.04), params.arm_length_m + 0.3, 0.02)
-    touched = [_touches(params, ball_params, behaviour, dt_s, float(d)) for d in grid]
-    if not any(touched):
-        return float("nan")
-    i = max(j for j, t in enumerate(touched) if t)
-    lo, hi = float(grid[i]), float(grid[i]) + 0.02
-    while hi - lo > 5e-4:
-        mid = 0.5 * (lo + hi)
-        if _touches(params, ball_params, behaviour, dt_s, mid):
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+    return farthest_boundary(
+        lambda d: _touches(params, ball_params, behaviour, dt_s, d), grid, 0.02
+    )
 
 
 def bench_attempt_catch(n: int = 20, tool_length_m: float = 0.0, seed: int = 0) -> dict[str, float]:

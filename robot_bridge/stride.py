@@ -48,6 +48,7 @@ from cx_bodysize.validation import Validated, check_number, param
 from robot_bridge import behaviours
 from robot_bridge.behaviours import _check_upright, _steps, motor_program
 from robot_bridge.darwin import DarwinOP, RobotFellError, _Servo, add_limb
+from robot_bridge.ground_truth import bisect_boundary
 from robot_bridge.kinematics import Posture, body_specs, forward_kinematics
 from robot_bridge.scene import CatchScene
 from robot_bridge.world import GROUND_CATEGORY
@@ -535,16 +536,9 @@ def _crosses(params, behaviour, stride_params, mark, dt_s: float, gap_m: float) 
 
 @functools.lru_cache(maxsize=16)
 def _true_stride(params, behaviour, stride_params, mark, dt_s: float) -> float:
-    lo, hi = 0.0, 0.4
-    if not _crosses(params, behaviour, stride_params, mark, dt_s, lo):
-        return float("nan")
-    while hi - lo > 5e-4:
-        mid = 0.5 * (lo + hi)
-        if _crosses(params, behaviour, stride_params, mark, dt_s, mid):
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+    return bisect_boundary(
+        lambda w: _crosses(params, behaviour, stride_params, mark, dt_s, w), 0.0, 0.4
+    )
 
 
 def true_stride_m(scene: GapScene) -> float:

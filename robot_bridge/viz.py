@@ -81,27 +81,7 @@ def draw(scene: CatchScene, ax: Axes | None = None, *, rays: bool = True) -> Axe
     acq = scene.last_acquisition
     if rays:
         if acq is not None:
-            for p, label in ((acq.p1, "t1 (stand)"), (acq.p2, "t2 (crouch)")):
-                ax.plot(
-                    [p[0], acq.ball[0]],
-                    [p[1], acq.ball[1]],
-                    "--",
-                    color="tab:blue",
-                    lw=0.8,
-                    zorder=1,
-                )
-                ax.plot(*p, "o", mfc="none", color="tab:blue", ms=5)
-                ax.annotate(label, p, textcoords="offset points", xytext=(-55, 4), fontsize=7)
-            ax.plot([acq.p1[0], acq.p2[0]], [acq.p1[1], acq.p2[1]], color="tab:green", lw=1.5)
-            mid = 0.5 * (np.array(acq.p1) + np.array(acq.p2))
-            ax.annotate(
-                f"E = {acq.E_m * 100:.1f} cm",
-                mid,
-                textcoords="offset points",
-                xytext=(-62, 0),
-                fontsize=7,
-                color="tab:green",
-            )
+            _acquisition(ax, acq, ("t1 (stand)", "t2 (crouch)"), (-55, 4), (-62, 0), ".1f")
         else:
             ax.plot([cam[0], ball[0]], [cam[1], ball[1]], "--", color="tab:blue", lw=0.8)
         pitch = robot.head_pitch()
@@ -173,19 +153,7 @@ def draw_top(scene, ax: Axes | None = None, *, rays: bool = True) -> Axes:
     ax.plot(*cam, "o", color="tab:blue", ms=4, zorder=5)
     acq = scene.last_acquisition
     if rays and acq is not None:
-        for q, label in ((acq.p1, "t1"), (acq.p2, "t2")):
-            ax.plot([q[0], acq.ball[0]], [q[1], acq.ball[1]], "--", color="tab:blue", lw=0.8)
-            ax.annotate(label, q, textcoords="offset points", xytext=(-4, 6), fontsize=7)
-        ax.plot([acq.p1[0], acq.p2[0]], [acq.p1[1], acq.p2[1]], color="tab:green", lw=1.5)
-        mid = 0.5 * (np.array(acq.p1) + np.array(acq.p2))
-        ax.annotate(
-            f"E = {acq.E_m * 100:.0f} cm",
-            mid,
-            textcoords="offset points",
-            xytext=(-20, 8),
-            fontsize=7,
-            color="tab:green",
-        )
+        _acquisition(ax, acq, ("t1", "t2"), (-4, 6), (-20, 8), ".0f")
     elif rays:
         ax.plot([cam[0], ball[0]], [cam[1], ball[1]], "--", color="tab:blue", lw=0.8)
     ax.annotate(
@@ -204,6 +172,25 @@ def draw_top(scene, ax: Axes | None = None, *, rays: bool = True) -> Axes:
     ax.set_ylabel("y (m)")
     ax.set_title(f"{scene.body.title} from above, tool {p.tool_length_m * 100:.0f} cm", fontsize=9)
     return ax
+
+
+def _acquisition(ax: Axes, acq, labels, label_at, e_at, e_format: str) -> None:
+    """The rays of a parallax acquisition from both camera positions to the ball, and the
+    baseline E between them."""
+    for p, label in zip((acq.p1, acq.p2), labels, strict=True):
+        ax.plot([p[0], acq.ball[0]], [p[1], acq.ball[1]], "--", color="tab:blue", lw=0.8, zorder=1)
+        ax.plot(*p, "o", mfc="none", color="tab:blue", ms=5)
+        ax.annotate(label, p, textcoords="offset points", xytext=label_at, fontsize=7)
+    ax.plot([acq.p1[0], acq.p2[0]], [acq.p1[1], acq.p2[1]], color="tab:green", lw=1.5)
+    mid = 0.5 * (np.array(acq.p1) + np.array(acq.p2))
+    ax.annotate(
+        f"E = {acq.E_m * 100:{e_format}} cm",
+        mid,
+        textcoords="offset points",
+        xytext=e_at,
+        fontsize=7,
+        color="tab:green",
+    )
 
 
 def _points_per_metre(ax: Axes) -> float:

@@ -200,7 +200,12 @@ class Body:
         for section, keys in sections.items():
             mounts = {key: allowed[0] for key, allowed in all_mounts.get(section, {}).items()}
             doc[section] = mounts | {key: p[key] for key in keys}
-        doc["camera"] |= to_dict(self.camera)
+        camera = to_dict(self.camera)
+        if not camera.get("quantise", False):
+            # off, the default: left out, so that a description reads as it did before the
+            # setting existed (a run's recorded [body] is then the same)
+            camera.pop("quantise", None)
+        doc["camera"] |= camera
         doc["motion"] = to_dict(self.behaviour)
         if not mobile:
             doc["joints"] = p["limits"]
@@ -316,13 +321,7 @@ def from_document(doc: Mapping[str, Any], *, source: str = "") -> Body:
         table = _table(postures_doc, pname, where)
         _keys(table, leans_keys, leans_keys[:-1], where, f"postures.{pname}")
         postures[pname] = _build(Leans, table, where, f"postures.{pname}")
-    camera_table = _table(doc, "camera", where)
-    camera = _build(
-        CameraParams,
-        {k: camera_table[k] for k in _CAMERA_FIELDS if k in camera_table},
-        where,
-        "camera",
-    )
+    camera = _camera(doc, where)
     try:
         params = HumanoidParams(**fields, limits=limits, postures=Postures(**postures))
     except (ParamError, TypeError) as exc:
@@ -334,17 +333,7 @@ def from_document(doc: Mapping[str, Any], *, source: str = "") -> Body:
     names = [f.name for f in dataclasses.fields(BehaviourParams)]
     _keys(motion, names, names, where, "motion")
     behaviour = _build(BehaviourParams, motion, where, "motion")
-    return Body(
-        name=name,
-        title=doc["title"],
-        kind=doc["kind"],
-        programs=tuple(doc["programs"]),
-        sources=tuple(doc["sources"]),
-        params=params,
-        camera=camera,
-        behaviour=behaviour,
-        source=source,
-    )
+    return _body(doc, params, camera, behaviour, source)
 
 
 def _sections(doc: Mapping, sections, all_mounts, kind: str, where: str) -> dict[str, Any]:
@@ -366,29 +355,14 @@ def _sections(doc: Mapping, sections, all_mounts, kind: str, where: str) -> dict
     return fields
 
 
-def _mobile(doc: Mapping, where: str, source: str) -> Body:
-    """The `Body` of a ``mobile_manipulator`` description (after the common checks)."""
-    fields = _sections(doc, _MOBILE_SECTIONS, _MOBILE_MOUNTS, doc["kind"], where)
-    if "pan_limits_rad" in fields and isinstance(fields["pan_limits_rad"], list):
-        fields["pan_limits_rad"] = tuple(fields["pan_limits_rad"])
-    camera_table = _table(doc, "camera", where)
-    camera = _build(
-        CameraParams,
-        {k: camera_table[k] for k in _CAMERA_FIELDS if k in camera_table},
-        where,
-        "camera",
+def _camera(doc: Mapping, where: str) -> CameraParams:
+    table = _table(doc, "camera", where)
+    return _build(
+        CameraParams, {k: table[k] for k in _CAMERA_FIELDS if k in table}, where, "camera"
     )
-    try:
-        params = MobileParams(**fields)
-    except (ParamError, TypeError) as exc:
-        message = str(exc)
-        field = message.split(" ", 1)[0].partition(".")[2]
-        section = next((s for s, keys in _MOBILE_SECTIONS.items() if field in keys), None)
-        raise _fail(where, f"[{section}] {message}" if section else message) from None
-    motion = _table(doc, "motion", where)
-    names = [f.name for f in dataclasses.fields(DriveMotion)]
-    _keys(motion, names, names, where, "motion")
-    behaviour = _build(DriveMotion, motion, where, "motion")
+
+
+def _body(doc: Mapping, params, camera: CameraParams, behaviour, source: str) -> Body:
     return Body(
         name=doc["name"],
         title=doc["title"],
@@ -400,6 +374,26 @@ def _mobile(doc: Mapping, where: str, source: str) -> Body:
         behaviour=behaviour,
         source=source,
     )
+
+
+def _mobile(doc: Mapping, where: str, source: str) -> Body:
+    """The `Body` of a ``mobile_manipulator`` description (after the common checks)."""
+    fields = _sections(doc, _MOBILE_SECTIONS, _MOBILE_MOUNTS, doc["kind"], where)
+    if "pan_limits_rad" in fields and isinstance(fields["pan_limits_rad"], list):
+        fields["pan_limits_rad"] = tuple(fields["pan_limits_rad"])
+    camera = _camera(doc, where)
+    try:
+        params = MobileParams(**fields)
+    except (ParamError, TypeError) as exc:
+        message = str(exc)
+        field = message.split(" ", 1)[0].partition(".")[2]
+        section = next((s for s, keys in _MOBILE_SECTIONS.items() if field in keys), None)
+        raise _fail(where, f"[{section}] {message}" if section else message) from None
+    motion = _table(doc, "motion", where)
+    names = [f.name for f in dataclasses.fields(DriveMotion)]
+    _keys(motion, names, names, where, "motion")
+    behaviour = _build(DriveMotion, motion, where, "motion")
+    return _body(doc, params, camera, behaviour, source)
 
 
 def _check_camera(params: HumanoidParams, camera: CameraParams, where: str) -> None:
