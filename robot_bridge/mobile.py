@@ -447,6 +447,8 @@ class DriveByScene:
         det = self.look()
         if not det.visible:
             return False
+        # The head tilts until the ball is centred on the image's other axis: the tilt a
+        # visual servo on that axis settles at (not stepped through frame by frame).
         self._tilt = math.atan2(p.camera_height_m, self.camera_to_ball_m())
         before = self._image_point()
         self.reach()
