@@ -34,7 +34,7 @@ from robot_bridge.bodies import Body, load_body
 from robot_bridge.camera import CameraParams, Detection, PinholeCamera
 from robot_bridge.drive import DriveMotion, MobileParams
 from robot_bridge.ground_truth import farthest_boundary
-from robot_bridge.scene import CatchScene
+from robot_bridge.scene_base import SceneBase
 from robot_bridge.world import BallParams
 
 __all__ = ["DriveByScene"]
@@ -51,7 +51,7 @@ class _Acquisition(SimpleNamespace):
     """The last parallax acquisition (as `robot_bridge.scene.ParallaxAcquisition`)."""
 
 
-class DriveByScene:
+class DriveByScene(SceneBase):
     """A mobile manipulator driving past a red ball, in the top view (see the module).
 
     Parameters
@@ -127,9 +127,6 @@ class DriveByScene:
         self.last_acquisition = None
         self.last_size_px = float("nan")
         self.reset()
-
-    #: The scene of a robot experiment's config (as `CatchScene.from_config`).
-    from_config = classmethod(CatchScene.from_config.__func__)
 
     def _check_ball_distance(self, d) -> float:
         r = self.ball_params.radius_m
@@ -377,8 +374,6 @@ class DriveByScene:
         if self.posture_name != "stand":
             self._servo_to_bearing(self.behaviour.acquire_bearing_rad)
         self.posture_name = "stand"
-
-    _averaged = CatchScene._averaged
 
     def acquire_parallax(self) -> tuple[float, float, float]:
         """The first view at the stance, a drive of E past the ball, the second view: the

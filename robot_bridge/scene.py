@@ -24,6 +24,7 @@ from robot_bridge.camera import CameraParams, Detection, PinholeCamera
 from robot_bridge.darwin import DarwinOP, RobotFellError
 from robot_bridge.ground_truth import farthest_boundary
 from robot_bridge.kinematics import HumanoidParams
+from robot_bridge.scene_base import SceneBase
 from robot_bridge.stepper import Stepper
 from robot_bridge.world import BallParams, World
 
@@ -71,7 +72,7 @@ class ParallaxAcquisition:
         return math.dist(self.p2, self.ball)
 
 
-class CatchScene:
+class CatchScene(SceneBase):
     """A Darwin-OP facing a red ball, with the catch-trial procedure of the paper.
 
     Parameters
@@ -170,32 +171,15 @@ class CatchScene:
         *,
         tool_length_m: float | None = None,
     ) -> CatchScene:
-        """The scene of a robot experiment's config: the one place a scene is built from one.
-
-        ``config`` gives ``tool_length_m`` (unless ``tool_length_m`` is given),
-        ``centroid_noise_px``, ``step_noise``, ``frames_per_look`` and ``body`` (a
-        :class:`~robot_bridge.experiments.catch.CatchConfig` or any config with them).
-        A :class:`numpy.random.SeedSequence` is copied first (the scene spawns from it), so
-        that two scenes of one seed sequence have the same noise. A body of another kind
-        gets its own scene (:func:`scene_class`: a ``mobile_manipulator``'s is
-        `robot_bridge.mobile.DriveByScene`).
-        """
+        """The scene of a robot experiment's config (`SceneBase.from_config`); a body of
+        another kind gets its own scene (:func:`scene_class`: a ``mobile_manipulator``'s is
+        `robot_bridge.mobile.DriveByScene`)."""
         body = load_body(getattr(config, "body", None) or DEFAULT_BODY)
         if cls is CatchScene and body.kind != "sagittal_humanoid":
             return scene_class(body).from_config(
                 config, ball_distance_m, seed, tool_length_m=tool_length_m
             )
-        if isinstance(seed, np.random.SeedSequence):
-            seed = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key)
-        return cls(
-            config.tool_length_m if tool_length_m is None else tool_length_m,
-            float(ball_distance_m),
-            seed=seed,
-            centroid_noise_px=config.centroid_noise_px,
-            step_noise=config.step_noise,
-            frames_per_look=config.frames_per_look,
-            body=getattr(config, "body", None),
-        )
+        return super().from_config(config, ball_distance_m, seed, tool_length_m=tool_length_m)
 
     def _check_ball_distance(self, d: float) -> float:
         r = self.ball_params.radius_m
@@ -462,18 +446,6 @@ class CatchScene:
         # observes of it without taking another image (which would draw camera noise).
         self.last_size_px = d2.size_px if d2.visible else nan
         return alpha, beta, E
-
-    def _averaged(self, first: Detection) -> Detection:
-        """``first`` and ``frames_per_look - 1`` more frames, their elevations averaged."""
-        if not first.visible or self.frames_per_look == 1:
-            return first
-        frames = [first] + [self.detect() for _ in range(self.frames_per_look - 1)]
-        if not all(f.visible for f in frames):
-            return first
-        return first._replace(
-            centroid_px=float(np.mean([f.centroid_px for f in frames])),
-            elevation_rad=float(np.mean([f.elevation_rad for f in frames])),
-        )
 
     def attempt_catch(self) -> bool:
         """Reach for the ball and tell from the camera whether it was touched.

@@ -1,0 +1,59 @@
+"""What every catch scene shares, whatever its body's kind (`robot_bridge.CatchScene` for a
+humanoid, `robot_bridge.mobile.DriveByScene` for a mobile manipulator): the construction
+from a robot experiment's config, and the averaging of a view's camera frames."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robot_bridge.camera import Detection
+
+__all__ = ["SceneBase"]
+
+
+class SceneBase:
+    """The mixin of a catch scene: ``from_config`` and the frame averaging of its views
+    (a subclass has ``frames_per_look`` and ``detect()``)."""
+
+    frames_per_look: int
+
+    @classmethod
+    def from_config(
+        cls,
+        config,
+        ball_distance_m: float,
+        seed: int | np.random.SeedSequence | None = None,
+        *,
+        tool_length_m: float | None = None,
+    ):
+        """The scene of a robot experiment's config: the one place a scene is built from one.
+
+        ``config`` gives ``tool_length_m`` (unless ``tool_length_m`` is given),
+        ``centroid_noise_px``, ``step_noise``, ``frames_per_look`` and ``body`` (a
+        :class:`~robot_bridge.experiments.catch.CatchConfig` or any config with them).
+        A :class:`numpy.random.SeedSequence` is copied first (the scene spawns from it), so
+        that two scenes of one seed sequence have the same noise.
+        """
+        if isinstance(seed, np.random.SeedSequence):
+            seed = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key)
+        return cls(
+            config.tool_length_m if tool_length_m is None else tool_length_m,
+            float(ball_distance_m),
+            seed=seed,
+            centroid_noise_px=config.centroid_noise_px,
+            step_noise=config.step_noise,
+            frames_per_look=config.frames_per_look,
+            body=getattr(config, "body", None),
+        )
+
+    def _averaged(self, first: Detection) -> Detection:
+        """``first`` and ``frames_per_look - 1`` more frames, their elevations averaged."""
+        if not first.visible or self.frames_per_look == 1:
+            return first
+        frames = [first] + [self.detect() for _ in range(self.frames_per_look - 1)]
+        if not all(f.visible for f in frames):
+            return first
+        return first._replace(
+            centroid_px=float(np.mean([f.centroid_px for f in frames])),
+            elevation_rad=float(np.mean([f.elevation_rad for f in frames])),
+        )
