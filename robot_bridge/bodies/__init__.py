@@ -206,9 +206,10 @@ class Body:
             # setting existed (a run's recorded [body] is then the same)
             camera.pop("quantise", None)
         doc["camera"] |= camera
-        doc["motion"] = to_dict(self.behaviour)
         if not mobile:
             doc["joints"] = p["limits"]
+        doc["motion"] = to_dict(self.behaviour)
+        if not mobile:
             doc["postures"] = p["postures"]
         return doc
 
