@@ -34,7 +34,7 @@ from robot_bridge.bodies import Body, load_body
 from robot_bridge.camera import CameraParams, Detection, PinholeCamera
 from robot_bridge.drive import DriveMotion, MobileParams
 from robot_bridge.ground_truth import farthest_boundary
-from robot_bridge.scene_base import SceneBase
+from robot_bridge.scene_base import ParallaxAcquisition, SceneBase
 from robot_bridge.world import BallParams
 
 __all__ = ["DriveByScene"]
@@ -45,10 +45,6 @@ MAX_SERVO_M = 10.0
 
 def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
-class _Acquisition(SimpleNamespace):
-    """The last parallax acquisition (as `robot_bridge.scene.ParallaxAcquisition`)."""
 
 
 class DriveByScene(SceneBase):
@@ -396,13 +392,15 @@ class DriveByScene(SceneBase):
         nan = float("nan")
         alpha = _wrap(d1.elevation_rad - direction) if d1.visible else nan
         beta = _wrap(d2.elevation_rad - direction) if d2.visible else nan
-        self.last_acquisition = _Acquisition(
-            alpha=alpha,
-            beta=beta,
-            E_m=E,
-            p1=tuple(map(float, p1)),
-            p2=tuple(map(float, p2)),
-            ball=tuple(map(float, self.world.ball_position())),
+        self.last_acquisition = ParallaxAcquisition(
+            alpha,
+            beta,
+            E,
+            (float(p1[0]), float(p1[1])),
+            (float(p2[0]), float(p2[1])),
+            d1.elevation_rad,  # the ball's direction in the top view at each view
+            d2.elevation_rad,
+            tuple(float(v) for v in self.world.ball_position()),
         )
         self.last_size_px = d2.size_px if d2.visible else nan
         return alpha, beta, E

@@ -24,7 +24,7 @@ from robot_bridge.camera import CameraParams, Detection, PinholeCamera
 from robot_bridge.darwin import DarwinOP, RobotFellError
 from robot_bridge.ground_truth import farthest_boundary
 from robot_bridge.kinematics import HumanoidParams
-from robot_bridge.scene_base import SceneBase
+from robot_bridge.scene_base import ParallaxAcquisition, SceneBase
 from robot_bridge.stepper import Stepper
 from robot_bridge.world import BallParams, World
 
@@ -37,39 +37,6 @@ __all__ = [
 ]
 
 GRAVITY_M_S2 = 9.81  # m/s^2
-
-
-@dataclasses.dataclass(frozen=True)
-class ParallaxAcquisition:
-    """The record of one `CatchScene.acquire_parallax` (positions for evaluation and drawing).
-
-    Attributes
-    ----------
-    alpha, beta : float, rad
-        Angles from the displacement direction at t1 (standing) and t2 (crouched).
-    E_m : float, m
-        Camera displacement, measured from the simulated camera positions.
-    p1, p2 : tuple of float, m
-        Camera positions standing and crouched.
-    elevation1, elevation2 : float, rad
-        The camera's elevation angles of the ball.
-    ball : tuple of float, m
-        Ball centre at t2 (ground truth, for evaluation).
-    """
-
-    alpha: float
-    beta: float
-    E_m: float
-    p1: tuple[float, float]
-    p2: tuple[float, float]
-    elevation1: float
-    elevation2: float
-    ball: tuple[float, float]
-
-    @property
-    def true_distance_m(self) -> float:
-        """Distance from the crouched camera to the ball centre, m (ground truth)."""
-        return math.dist(self.p2, self.ball)
 
 
 class CatchScene(SceneBase):

@@ -1,14 +1,51 @@
 """What every catch scene shares, whatever its body's kind (`robot_bridge.CatchScene` for a
 humanoid, `robot_bridge.mobile.DriveByScene` for a mobile manipulator): the construction
-from a robot experiment's config, and the averaging of a view's camera frames."""
+from a robot experiment's config, the averaging of a view's camera frames, and the record
+of a parallax acquisition."""
 
 from __future__ import annotations
+
+import dataclasses
+import math
 
 import numpy as np
 
 from robot_bridge.camera import Detection
 
-__all__ = ["SceneBase"]
+__all__ = ["ParallaxAcquisition", "SceneBase"]
+
+
+@dataclasses.dataclass(frozen=True)
+class ParallaxAcquisition:
+    """The record of one `CatchScene.acquire_parallax` (positions for evaluation and drawing).
+
+    Attributes
+    ----------
+    alpha, beta : float, rad
+        Angles from the displacement direction at t1 (standing) and t2 (crouched).
+    E_m : float, m
+        Camera displacement, measured from the simulated camera positions.
+    p1, p2 : tuple of float, m
+        Camera positions standing and crouched.
+    elevation1, elevation2 : float, rad
+        The camera's elevation angles of the ball.
+    ball : tuple of float, m
+        Ball centre at t2 (ground truth, for evaluation).
+    """
+
+    alpha: float
+    beta: float
+    E_m: float
+    p1: tuple[float, float]
+    p2: tuple[float, float]
+    elevation1: float
+    elevation2: float
+    ball: tuple[float, float]
+
+    @property
+    def true_distance_m(self) -> float:
+        """Distance from the crouched camera to the ball centre, m (ground truth)."""
+        return math.dist(self.p2, self.ball)
 
 
 class SceneBase:

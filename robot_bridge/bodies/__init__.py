@@ -380,8 +380,6 @@ def _body(doc: Mapping, params, camera: CameraParams, behaviour, source: str) ->
 def _mobile(doc: Mapping, where: str, source: str) -> Body:
     """The `Body` of a ``mobile_manipulator`` description (after the common checks)."""
     fields = _sections(doc, _MOBILE_SECTIONS, _MOBILE_MOUNTS, doc["kind"], where)
-    if "pan_limits_rad" in fields and isinstance(fields["pan_limits_rad"], list):
-        fields["pan_limits_rad"] = tuple(fields["pan_limits_rad"])
     camera = _camera(doc, where)
     try:
         params = MobileParams(**fields)
