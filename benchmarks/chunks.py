@@ -23,13 +23,12 @@ os.environ.setdefault("CX_BODYSIZE_PREFETCH", "0")
 
 
 def main(argv: list[str]) -> int:
-    import cx_bodysize.pb as pb
     from cx_bodysize.accuracy import AccuracyConfig, accuracy_grid
-    from cx_bodysize.engine import batching
+    from cx_bodysize.engine import batching, registry, scheduler
     from cx_bodysize.model import BodySizeModel
 
     sizes = [int(a) for a in argv] or [256, 4096]
-    pb.BUILD_AFTER_ESTIMATES = 0  # every chunk size built (this measures the built ones)
+    scheduler.BUILD_AFTER_ESTIMATES = 0  # every chunk size built (this measures the built ones)
     net = BodySizeModel(seed=0).network
     a, b, _ = accuracy_grid(AccuracyConfig(n=max(sizes)), seed=0)
     for size in sizes:
@@ -44,23 +43,28 @@ def main(argv: list[str]) -> int:
         how = "served" if runner.serving else "one-off"
         print(f"chunk of {size}: {np.median(times) / size * 1e6:.1f} us an estimate ({how})")
     single = net._network(1)
-    cases = {"v_th": np.full(256, 2.0)}
-    net._as_singles(single, a, b, cases, 0, 16)  # warm: loaded in the process
+    v_th = np.full(256, 2.0)
+
+    def inputs(lo, hi, size):
+        return net._inputs(a[lo:hi], b[lo:hi], {"v_th": v_th[lo:hi]}, size)
+
+    alone = net._scheduler()
+    alone.as_singles(single, inputs, 0, 16)  # warm: loaded in the process
     times = []
     for _ in range(5):
         t0 = time.perf_counter()
-        net._as_singles(single, a, b, cases, 0, 256)
+        alone.as_singles(single, inputs, 0, 256)
         times.append((time.perf_counter() - t0) / 256)
     print(f"one estimate alone (the whole window, in the process): {np.median(times) * 1e6:.1f} us")
     a, b, _ = accuracy_grid(AccuracyConfig(n=8192), seed=3)
     v = np.random.default_rng(0).uniform(0, 5, a.size)
     built = net.run_batch(a, b, v_th=v)
-    plan = pb.plan_chunks
-    pb.plan_chunks = lambda total: batching.plan_chunks(total, (1, 16, *sizes))
+    plan = registry.plan_chunks
+    registry.plan_chunks = lambda total: batching.plan_chunks(total, (1, 16, *sizes))
     try:
         other = net.run_batch(a, b, v_th=v)
     finally:
-        pb.plan_chunks = plan
+        registry.plan_chunks = plan
     same = {
         "winners": np.array_equal(built.winner, other.winner),
         "decisions": np.array_equal(built.readout["fired"], other.readout["fired"]),

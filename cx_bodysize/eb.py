@@ -39,7 +39,6 @@ import numpy as np
 
 from cx_bodysize import engine as _engine
 from cx_bodysize.engine.network import Built
-from cx_bodysize.engine.runtime import RuntimeRunner
 from cx_bodysize.neurons import IzhikevichParams, make_izhikevich_group
 from cx_bodysize.validation import Validated, param
 
@@ -431,7 +430,9 @@ class EllipsoidBody:
         if not isinstance(self.params, EBParams):
             raise ValueError(f"params must be EBParams, got {params!r}")
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-        self.engine = _engine.runtime_engine(engine)
+        # The engine gives the runner: the runtime target it runs stepped circuits on.
+        runs_on = _engine.get_engine(engine)
+        self.engine = runs_on.runtime()
         n = self.params.n_columns
         # The noise bank and the per-neuron bias jitter are drawn here, from the EB's own
         # generator, and handed to the builder (the run offsets come later from it too).
@@ -439,9 +440,7 @@ class EllipsoidBody:
         jitter = self.rng.standard_normal(n)
         spec = {"params": self.params, "noise_bank": bank, "bias_jitter": jitter}
         # Stepped in short runs from Python: compiled quickly (see RuntimeRunner).
-        self._runner = RuntimeRunner(
-            build_eb, spec, _engine.codeobj_class(self.engine), quick_compile=True
-        )
+        self._runner = runs_on.runtime_runner(build_eb, spec, quick_compile=True)
         objs = self._runner.built.objects
         self.net = self._runner.built.network
         self.epg, self.pen, self.mon = objs["epg"], objs["pen"], self._runner.built.monitors["epg"]

@@ -42,7 +42,6 @@ import numpy as np
 from cx_bodysize import engine as _engine
 from cx_bodysize.eb import wrap_angle
 from cx_bodysize.engine.network import Built
-from cx_bodysize.engine.runtime import RuntimeRunner
 from cx_bodysize.neurons import IzhikevichParams, class_1, make_izhikevich_group
 from cx_bodysize.validation import Validated, param
 
@@ -305,13 +304,13 @@ class FanShapedBody:
             raise ValueError(f"features must be distinct names, got {features!r}")
         self.features = tuple(features)
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-        self.engine = _engine.runtime_engine(engine)
+        # The engine gives the runner: the runtime target it runs stepped circuits on.
+        runs_on = _engine.get_engine(engine)
+        self.engine = runs_on.runtime()
         self.weights = np.full(len(self.features), self.params.w_init, dtype=float)
         spec = {"params": self.params, "n_features": len(self.features)}
         # Stepped in short runs from Python: compiled quickly (see RuntimeRunner).
-        self._runner = RuntimeRunner(
-            build_fb, spec, _engine.codeobj_class(self.engine), quick_compile=True
-        )
+        self._runner = runs_on.runtime_runner(build_fb, spec, quick_compile=True)
         self.net = self._runner.built.network
         objs = self._runner.built.objects
         self.steer_group, self.feat_group, self.choice_group = (

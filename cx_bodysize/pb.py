@@ -28,12 +28,10 @@ See ``docs/model.md`` for how the paper's relative weights map onto currents, an
 from __future__ import annotations
 
 import importlib
-import json
 import logging
 import math
 import sys
-import threading
-from collections import Counter, OrderedDict
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -41,13 +39,8 @@ import brian2 as b2
 import numpy as np
 
 from cx_bodysize import engine as _engine
-from cx_bodysize.engine.batching import (
-    BUILD_AFTER_ESTIMATES,
-    equal_chunks,
-    parallel_map,
-    plan_chunks,
-)
 from cx_bodysize.engine.network import Built
+from cx_bodysize.engine.scheduler import BatchScheduler
 from cx_bodysize.geometry import angle_type_problem, parallax_ratio, validate_angles
 from cx_bodysize.neurons import IzhikevichParams, class_2, make_izhikevich_group
 from cx_bodysize.validation import ParamError, Validated, from_dict, param, to_dict
@@ -515,12 +508,6 @@ def _first_spikes(indices: np.ndarray, times_ms: np.ndarray, n: int, batch: int)
     return winner, t_win, n_win
 
 
-#: Estimates asked of each network (by its single-estimate spec) in chunks, in this
-#: process: what decides when a chunk size is worth building (`ParallaxNetwork._chunk_runners`).
-_DEMAND: Counter = Counter()
-_DEMAND_LOCK = threading.Lock()
-
-
 class ParallaxNetwork:
     """The PB parallax distance network (Eq. 1, 2) as a Brian2 network.
 
@@ -590,7 +577,7 @@ class ParallaxNetwork:
         self._readout_spec = readout
         if readout is not None and hasattr(readout, "to_spec"):
             self._readout_spec = readout.to_spec()
-        if self.engine == "standalone" and not _compiled_spec(self._spec(1)):
+        if not _engine.get_engine(self.engine).runs(self._spec(1)):
             _log.info("no compiled form of readout %r: the PB network runs on the runtime", readout)
             self.engine = _engine.runtime_engine("runtime")
         self.max_chunk = max_chunk
@@ -642,7 +629,7 @@ class ParallaxNetwork:
             From a later estimate, for a change the runtime's reset cannot keep (synapses
             added or removed, the clock's dt), saying what to do instead.
         """
-        if self.engine == "standalone":
+        if not _engine.get_engine(self.engine).keeps_objects:
             raise ValueError(self._no_objects_message())
         runner = self._network(1)
         built = getattr(runner, "built", None)
@@ -766,11 +753,20 @@ class ParallaxNetwork:
             readout=self._collect(spikes, 1),
         )
 
+    def _scheduler(self) -> BatchScheduler:
+        """The batch scheduler of this network on its engine (`cx_bodysize.engine.scheduler`)."""
+        widths = None
+        if self.readout is None:
+            widths = {"pb_spikes2": self.params.n}
+        elif isinstance(getattr(self.readout, "size", None), int):
+            widths = {"pb_spikes2": self.params.n, "readout": int(self.readout.size)}
+        return BatchScheduler(
+            BUILDER, self.engine, self._spec, self._network, max_chunk=self.max_chunk, widths=widths
+        )
+
     def _plan(self, total: int) -> list[int]:
         """Chunk sizes for ``total`` estimates: each a size the engine runs in one go."""
-        if self.engine != "standalone":
-            return equal_chunks(total, self.max_chunk)
-        return plan_chunks(total)
+        return self._scheduler().plan(total)
 
     def run_batch(
         self, alphas: Sequence[float], betas: Sequence[float], **readout_inputs
@@ -809,15 +805,9 @@ class ParallaxNetwork:
         per_case = (
             {} if self.readout is None else self.readout.per_case_inputs(total, **readout_inputs)
         )
-        sizes = self._plan(total)
-        bounds, lo = [], 0
-        for size in sizes:
-            bounds.append((lo, min(lo + size, total), size))
-            lo += size
         n = self.params.n
 
-        def one(bound):
-            lo, hi, size = bound
+        def inputs(lo: int, hi: int, size: int) -> dict:
             pad = size - (hi - lo)
 
             def chunk(x):
@@ -825,29 +815,16 @@ class ParallaxNetwork:
                     return None
                 return np.concatenate([x[lo:hi], np.repeat(x[lo : lo + 1], pad, axis=0)])
 
-            runner = runners[size]
-            if runner is None and size in building:  # built in the background by now?
-                runner = self._built_chunks(size)
-            if runner is None:  # not built (yet): the cases one by one
-                spikes = self._as_singles(single, a, b, per_case, lo, hi)
-            else:
-                spikes = runner.run(
-                    self._inputs(
-                        chunk(a), chunk(b), {k: chunk(v) for k, v in per_case.items()}, size
-                    )
-                )
-            w, t, m = _first_spikes(*spikes["pb_spikes2"], n, size)
-            out = {key: np.asarray(v)[: hi - lo] for key, v in self._collect(spikes, size).items()}
-            return w[: hi - lo], t[: hi - lo], m[: hi - lo], out
+            return self._inputs(
+                chunk(a), chunk(b), {k: chunk(v) for k, v in per_case.items()}, size
+            )
 
-        # Before any thread: a runner per chunk size, or None for a size not built yet whose
-        # chunks run one estimate at a time on `single`; `building`: the sizes building in
-        # the background, looked for again at each of their chunks (`_chunk_runners`).
-        runners, single, building = self._chunk_runners(sizes)
-        if self.engine == "standalone" and len(bounds) > 1:
-            results = parallel_map(one, bounds)
-        else:
-            results = [one(bound) for bound in bounds]
+        def read(spikes: dict, size: int, count: int):
+            w, t, m = _first_spikes(*spikes["pb_spikes2"], n, size)
+            out = {key: np.asarray(v)[:count] for key, v in self._collect(spikes, size).items()}
+            return w[:count], t[:count], m[:count], out
+
+        results = self._scheduler().run(total, inputs, read, edited=self._edited_single())
         collected: dict[str, list] = {}
         for r in results:
             for key, v in r[3].items():
@@ -860,57 +837,6 @@ class ParallaxNetwork:
             winner_time_ms=np.concatenate([r[1] for r in results]),
             readout={key: np.concatenate(v) for key, v in collected.items()},
         )
-
-    def _chunk_runners(self, sizes: list[int]):
-        """The runner of each chunk size of a batch, the single-estimate runner that runs
-        the chunks of the sizes not built yet (None where every size has a runner), and the
-        sizes among those that are building in the background.
-
-        On a new machine, a chunk size is built only once this process has asked for
-        :data:`~cx_bodysize.engine.batching.BUILD_AFTER_ESTIMATES` estimates of this
-        network in chunks; until then its chunks run as single estimates (the
-        single-estimate network is built instead, if it is not yet), and then while the
-        size builds in the background. A small first batch does not wait for builds it
-        hardly needs, and a large one waits for none. A case run alone gives the same spikes
-        as in a chunk (every copy of the network is simulated on its own;
-        ``tests/test_prefetch.py`` compares them bit for bit), so this changes how long a
-        first batch takes, never what it returns. It needs the compiled engine and, with a
-        readout, a readout that gives its ``size`` (neurons per estimate, copy ``b``'s
-        numbered ``b * size ...``); otherwise every size is built when it is first needed.
-        """
-        edited = self._edited_single()
-        if edited is not None:
-            return {s: None for s in sizes}, edited, set()
-        chunked = sorted({s for s in sizes if s > 1})
-        singles_ok = (
-            self.engine == "standalone"
-            and bool(chunked)
-            and (self.readout is None or isinstance(getattr(self.readout, "size", None), int))
-        )
-        runners: dict[int, object] = {}
-        if singles_ok:
-            runners = {s: self._built_chunks(s) for s in chunked}
-            singles_ok = any(r is None for r in runners.values())
-        if not singles_ok:
-            return {s: self._network(s) for s in sorted(set(sizes))}, None, set()
-        key = json.dumps(self._spec(1), sort_keys=True, default=str)
-        with _DEMAND_LOCK:
-            _DEMAND[key] += sum(s for s in sizes if s > 1)
-            demand = _DEMAND[key]
-        demand_met = demand >= BUILD_AFTER_ESTIMATES
-        if demand_met:
-            if _engine.built_runner(BUILDER, self._spec(1), self.engine) is None:
-                # Nothing to run single estimates on: build what the batch needs, now.
-                return {s: self._network(s) for s in sorted(set(sizes))}, None, set()
-            missing = [s for s, r in runners.items() if r is None]
-            _engine.prefetch(BUILDER, [self._spec(s) for s in missing], self.engine)
-            for s in missing:  # a failed background build is built now, and says why
-                if not _engine.building(BUILDER, self._spec(s), self.engine):
-                    runners[s] = self._built_chunks(s) or self._network(s)
-        single = self._network(1)
-        runners[1] = single
-        waiting = {s for s, r in runners.items() if r is None}
-        return runners, (single if waiting else None), (waiting if demand_met else set())
 
     def _edited_single(self):
         """The single-estimate runner if the user changed its Brian2 objects (see
@@ -928,41 +854,6 @@ class ParallaxNetwork:
                 "has none: call estimate() for each case, or change the parameter objects"
             )
         return runner
-
-    def _built_chunks(self, size: int):
-        """The runner of chunks of ``size`` if it is built by now, else None."""
-        return _engine.built_runner(BUILDER, self._spec(size), self.engine)
-
-    def _as_singles(self, single, a, b, per_case: dict, lo: int, hi: int) -> dict:
-        """The spikes of one chunk of cases ``lo:hi``, run one case at a time on ``single``
-        (the whole window, as a chunk runs), renumbered as the chunk's copies (copy ``j``'s
-        neurons after those of copies ``0 .. j-1``)."""
-        n = self.params.n
-        m = 0 if self.readout is None else int(self.readout.size)
-        keys = ("pb_spikes2",) if self.readout is None else ("pb_spikes2", "readout")
-        parts: dict[str, list] = {key: [] for key in keys}
-        for j, c in enumerate(range(lo, hi)):
-            one = slice(c, c + 1)
-            spikes = single.run(
-                self._inputs(
-                    None if a is None else a[one],
-                    None if b is None else b[one],
-                    {k: v[one] for k, v in per_case.items()},
-                    1,
-                ),
-                stop_early=False,
-            )
-            for key, width in (("pb_spikes2", n), ("readout", m)):
-                if key in parts:
-                    i, t = spikes[key]
-                    parts[key].append((np.asarray(i) + j * width, np.asarray(t)))
-        return {
-            key: (
-                np.concatenate([i for i, _ in got]).astype(int),
-                np.concatenate([t for _, t in got]).astype(float),
-            )
-            for key, got in parts.items()
-        }
 
     def estimate_batch(self, alphas: Sequence[float], betas: Sequence[float]) -> np.ndarray:
         """Decoded k for many angle pairs (NaN where out of range), shape (n,).
@@ -984,9 +875,3 @@ def _building_owner(frame) -> str | None:
         return None
     cls = type(owner)
     return cls.__name__ if cls.__module__.startswith("cx_bodysize.") else None
-
-
-def _compiled_spec(spec: dict) -> bool:
-    from cx_bodysize.engine.compiled import is_plain
-
-    return is_plain(spec)

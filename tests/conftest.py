@@ -29,9 +29,9 @@ def _registries_as_they_were():
     from cx_bodysize.engine import select
 
     experiment.experiments()  # the built-in ones and plug-ins first: they stay
-    experiments, engines = dict(experiment._REGISTRY), dict(select.CUSTOM)
+    experiments, engines = dict(experiment._REGISTRY), dict(select.ALL_ENGINES)
     yield
     experiment._REGISTRY.clear()
     experiment._REGISTRY.update(experiments)
-    select.CUSTOM.clear()
-    select.CUSTOM.update(engines)
+    select.ALL_ENGINES.clear()
+    select.ALL_ENGINES.update(engines)

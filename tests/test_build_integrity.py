@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from cx_bodysize.engine import compiled, select
+from cx_bodysize.engine import cache, compiled, select
 from robot_bridge import stepper
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -204,7 +204,7 @@ def fake_child(tmp_path, monkeypatch):
     """A cache of its own, and a build child that makes a fake build at once."""
     monkeypatch.setenv("CX_BODYSIZE_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.delenv("CX_BODYSIZE_QUIET", raising=False)
-    monkeypatch.setattr(compiled, "_VERIFIED", {})
+    monkeypatch.setattr(cache, "_VERIFIED", {})
     calls = []
 
     def run(args, **kwargs):
@@ -238,7 +238,7 @@ def test_the_manifest_records_the_sha256_of_every_file_a_run_reads(tmp_path):
     ids=["array", "library", "binary"],
 )
 def test_a_file_damaged_at_the_same_size_is_named(tmp_path, rel, monkeypatch):
-    monkeypatch.setattr(compiled, "_VERIFIED", {})
+    monkeypatch.setattr(cache, "_VERIFIED", {})
     build = _fake_build(tmp_path / "b")
     _zero_chunk(build / rel)
     problem = compiled._problem(build, _manifest(build))
@@ -265,12 +265,12 @@ def test_a_manifest_without_hashes_is_an_old_build(tmp_path):
 
 
 def test_the_content_is_hashed_once_a_process_and_again_after_a_change(tmp_path, monkeypatch):
-    monkeypatch.setattr(compiled, "_VERIFIED", {})
+    monkeypatch.setattr(cache, "_VERIFIED", {})
     build = _fake_build(tmp_path / "b")
     m = _manifest(build)
     hashed = []
-    real = compiled._sha256_file
-    monkeypatch.setattr(compiled, "_sha256_file", lambda p: hashed.append(p) or real(p))
+    real = cache._sha256_file
+    monkeypatch.setattr(cache, "_sha256_file", lambda p: hashed.append(p) or real(p))
     for _ in range(5):
         assert compiled._problem(build, m) is None
     assert len(hashed) == 3  # each file once
@@ -283,7 +283,7 @@ def test_a_damaged_build_is_moved_aside_and_rebuilt_saying_which_file(fake_child
     capsys.readouterr()
     build = compiled.cache_dir() / "k1"
     _zero_chunk(build / "static_arrays" / "_static_array_w")
-    compiled._VERIFIED.clear()  # a new process
+    cache._VERIFIED.clear()  # a new process
     path, manifest = compiled._ensure_built("k1", REQUEST)
     assert len(fake_child) == 2 and compiled._problem(path, manifest) is None
     err = capsys.readouterr().err.splitlines()
@@ -314,7 +314,7 @@ def test_a_damaged_build_that_cannot_be_moved_aside_is_one_clear_error(fake_chil
     compiled._ensure_built("k1", REQUEST)
     build = compiled.cache_dir() / "k1"
     _zero_chunk(build / "main")
-    compiled._VERIFIED.clear()
+    cache._VERIFIED.clear()
 
     def refuse(src, dst):
         raise PermissionError(13, "Permission denied")

@@ -103,9 +103,52 @@ def test_a_new_engine_is_one_registered_factory(pb_net):
         assert runs == [3]
         assert "counting_test" in engine.engine_names()
     finally:
-        select.CUSTOM.pop("counting_test", None)
+        select.ALL_ENGINES.pop("counting_test", None)
     with pytest.raises(ValueError, match="new identifier"):
         engine.register_engine("numpy", counting)
+
+
+def test_a_new_engine_is_an_engine_subclass_with_its_own_chunk_plan(pb_net):
+    """An `Engine` subclass added to the registry decides how a batch is cut: a network on it
+    runs the chunks its ``plan`` gives (each a runtime run), with the runtime's decisions.
+    Catches a network that plans its batches by the engine's name instead of asking it."""
+    from cx_bodysize.engine import registry, select
+    from cx_bodysize.pb import ParallaxNetwork
+
+    runs = []
+
+    class Pairs(registry.RuntimeEngine):
+        def plan(self, total, max_chunk):
+            return [2] * (-(-total // 2))
+
+        def runner(self, builder, spec):
+            inner = super().runner(builder, spec)
+            original = inner.run
+
+            def run(*args, **kwargs):
+                runs.append(spec["batch"])
+                return original(*args, **kwargs)
+
+            inner.run = run
+            return inner
+
+    engine_obj = Pairs("numpy")
+    engine_obj.name = "pairs_test"
+    engine.add_engine(engine_obj)
+    try:
+        assert engine.get_engine("pairs_test") is engine_obj
+        net = ParallaxNetwork(pb_net.params, engine="pairs_test")
+        alphas, betas = [0.5, 0.6, 0.7, 0.55, 0.65], [0.7, 0.75, 0.8, 0.9, 1.0]
+        assert np.array_equal(
+            net.run_batch(alphas, betas).winner,
+            ParallaxNetwork(pb_net.params, engine="numpy").run_batch(alphas, betas).winner,
+        )
+        assert runs == [2, 2, 2]
+        assert "pairs_test" in engine.engine_names()
+    finally:
+        select.ALL_ENGINES.pop("pairs_test", None)
+    with pytest.raises(ValueError, match="new identifier"):
+        engine.add_engine(registry.RuntimeEngine("numpy"))
 
 
 def test_a_new_experiment_is_a_subclass_and_a_registration(tmp_path, capsys):

@@ -645,3 +645,16 @@ def test_the_closed_loops_typed_settings_are_the_codes():
         f"`explore_prob` = {config.explore_prob:g}",
     ):
         assert quoted in page, f"docs/model.md does not say {quoted!r}"
+
+
+def test_the_memory_figures_are_the_benchmarks():
+    """docs/performance.md's "Memory" quotes ``benchmarks/results/bench.json``: catches a
+    figure typed by hand or left from another run."""
+    bench = json.loads((ROOT / "benchmarks" / "results" / "bench.json").read_text())
+    page = (DOCS / "performance.md").read_text(encoding="utf-8")
+    section = " ".join(page.split("## Memory", 1)[1].split("## Sweeps on Dask", 1)[0].split())
+    python = {round(v) for v in bench["peak_memory_python"].values()}
+    assert len(python) == 1, "the Python peaks differ by batch now: reword docs/performance.md"
+    assert f"was {python.pop()} MB at 1,000, 10,000 and 100,000 estimates alike" in section
+    assert f"peaked at {bench['binary_peak_mb']:.1f} MB" in section
+    assert f"{bench['peak_memory_mb']:.0f} MB in all" in section

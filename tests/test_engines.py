@@ -57,7 +57,7 @@ def test_engines_agree_on_the_accuracy_grid(runs, other):
 def test_compiled_state_updates_compute_in_single_precision():
     """The float32 builds' Euler steps are float arithmetic: ``dt``, namespace constants,
     literals and integer powers in float (no promotion to double), while the scalar code
-    keeps ``t`` in double (compiled._single_precision_generator)."""
+    keeps ``t`` in double (codegen.single_precision_generator)."""
     net = ParallaxNetwork(DEFAULT_PB_PARAMS, engine="standalone", readout=DecisionNeuron())
     folder = net._network(1).path / "code_objects"
 

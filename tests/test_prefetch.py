@@ -8,8 +8,8 @@ import collections
 import numpy as np
 import pytest
 
-from cx_bodysize import pb
-from cx_bodysize.engine import compiled, select
+from cx_bodysize.engine import compiled, scheduler, select
+from cx_bodysize.engine.scheduler import BatchScheduler
 from cx_bodysize.pb import ParallaxNetwork, ParallaxParams
 
 pytestmark = pytest.mark.skipif(not select.compiler_available(), reason="no C++ compiler or make")
@@ -30,7 +30,7 @@ def new_machine(tmp_path, monkeypatch):
     monkeypatch.setenv("CX_BODYSIZE_PREFETCH", "1")
     monkeypatch.setattr(compiled.CompiledRunner, "_loaded", {})
     monkeypatch.setattr(compiled, "_PREFETCH_FAILED", set())
-    monkeypatch.setattr(pb, "_DEMAND", collections.Counter())
+    monkeypatch.setattr(scheduler, "DEMAND", collections.Counter())
     yield
     compiled.wait_for_prefetch(timeout=600)
     compiled.CompiledRunner.close_all()
@@ -87,12 +87,12 @@ def test_a_chunk_run_as_single_estimates_gives_the_chunks_results(readout, monke
     elif readout == "outputs":
         kw = {"v_th": rng.uniform(0.0, 6.0, (300, 2))}
     with monkeypatch.context() as m:  # the chunks on their builds (built now if need be)
-        m.setattr(pb, "BUILD_AFTER_ESTIMATES", 0)
-        m.setattr(ParallaxNetwork, "_as_singles", None)
+        m.setattr(scheduler, "BUILD_AFTER_ESTIMATES", 0)
+        m.setattr(BatchScheduler, "as_singles", None)
         chunked = net.run_batch(a, b, **kw)
     net.estimate(0.6, 0.9, **({"v_th": 1.0} if readout != "none" else {}))  # batch 1 built
-    monkeypatch.setattr(ParallaxNetwork, "_built_chunks", lambda self, size: None)
-    monkeypatch.setattr(pb, "_DEMAND", collections.Counter())
+    monkeypatch.setattr(BatchScheduler, "built_chunks", lambda self, size: None)
+    monkeypatch.setattr(scheduler, "DEMAND", collections.Counter())
     singles = net.run_batch(a, b, **kw)
     _same_batches(chunked, singles)
     if readout != "none":
@@ -114,7 +114,7 @@ def test_chunks_build_in_the_background_once_asked_for_enough(new_machine, monke
         real(key, request)
 
     monkeypatch.setattr(compiled, "_prefetch_one", held)
-    monkeypatch.setattr(pb, "BUILD_AFTER_ESTIMATES", 50)
+    monkeypatch.setattr(scheduler, "BUILD_AFTER_ESTIMATES", 50)
     net = ParallaxNetwork(SMALL, engine="standalone", readout=DecisionNeuron())
     a, b = [0.5, 0.7, 0.9] * 10, [0.7, 0.9, 1.2] * 10  # 30 estimates: chunks of 16
     v = np.linspace(0.0, 6.0, 30)
@@ -128,7 +128,7 @@ def test_chunks_build_in_the_background_once_asked_for_enough(new_machine, monke
     assert _batch_sizes() == [1, 16]
     parts = {b["batch"]: b["parts"] for b in compiled.cache_info()["builds"]}
     assert parts == {1: ["cx_bodysize.output:DecisionNeuron"], 16: parts[1]}
-    monkeypatch.setattr(ParallaxNetwork, "_as_singles", None)  # now only chunks may run
+    monkeypatch.setattr(BatchScheduler, "as_singles", None)  # now only chunks may run
     third = net.run_batch(a, b, v_th=v)
     _same_batches(first, third)
     _same_batches(second, third)
@@ -140,12 +140,12 @@ def test_a_failed_background_build_is_built_in_the_foreground(new_machine, monke
         compiled._PREFETCHING.discard(key)
 
     monkeypatch.setattr(compiled, "_prefetch_one", fails)
-    monkeypatch.setattr(pb, "BUILD_AFTER_ESTIMATES", 1)
+    monkeypatch.setattr(scheduler, "BUILD_AFTER_ESTIMATES", 1)
     net = ParallaxNetwork(SMALL, engine="standalone")
     net.estimate(0.6, 0.9)
     before = compiled.builds_made()
     a, b = [0.5, 0.7, 0.9] * 10, [0.7, 0.9, 1.2] * 10
-    monkeypatch.setattr(ParallaxNetwork, "_as_singles", None)  # no single estimates here
+    monkeypatch.setattr(BatchScheduler, "as_singles", None)  # no single estimates here
     winners = net.run_batch(a, b).winner
     assert compiled.builds_made() == before + 1  # the chunks of 16, built in the foreground
     assert np.array_equal(winners, ParallaxNetwork(SMALL, engine="numpy").run_batch(a, b).winner)

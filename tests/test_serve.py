@@ -13,8 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cx_bodysize import pb
-from cx_bodysize.engine import compiled, inprocess, select, serve
+from cx_bodysize.engine import compiled, inprocess, scheduler, select, serve
 from cx_bodysize.output import DecisionNeuron
 from cx_bodysize.pb import ParallaxNetwork, ParallaxParams
 
@@ -89,7 +88,7 @@ def test_served_runs_give_the_spikes_of_one_off_runs(cache, monkeypatch, stop_ea
 
 
 def test_served_batches_give_the_winners_of_one_off_batches(cache, monkeypatch):
-    monkeypatch.setattr(pb, "BUILD_AFTER_ESTIMATES", 0)  # in chunks of 16, built now
+    monkeypatch.setattr(scheduler, "BUILD_AFTER_ESTIMATES", 0)  # in chunks of 16, built now
     net = _net()
     a, b = np.array(GRID * 4).T  # 48 estimates: three chunks of 16, two at a time on threads
     monkeypatch.setenv("CX_BODYSIZE_SERVE", "1")

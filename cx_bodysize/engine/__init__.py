@@ -6,13 +6,16 @@ spec and names its inputs and monitors (:class:`~cx_bodysize.engine.network.Buil
 engine runs it:
 
 * :mod:`~cx_bodysize.engine.select`: the engine names and what this machine can do;
+* :mod:`~cx_bodysize.engine.registry`: the engines, one object each, built-in and added
+  alike (as Brian2's ``all_devices``), :func:`get_engine` for a setting;
+* :mod:`~cx_bodysize.engine.scheduler`: a batch of cases run in chunks, as the engine plans;
 * :mod:`~cx_bodysize.engine.runtime`: the runtime runner (built once, store/restore, early
   stop), for every engine and every network;
 * :mod:`~cx_bodysize.engine.compiled`: the compiled runner (``cpp_standalone`` builds in a
   child process, cached per machine, one binary call per run), for plain-data specs;
 * :mod:`~cx_bodysize.engine.batching`: chunk plans and side-by-side chunks.
 
-:func:`runner` picks the runner for a builder, a spec and an engine setting. Adding a
+:func:`runner` asks the engine of a setting for the runner of a builder and a spec. Adding a
 compiled network is a new builder, not an edit here (``docs/contributing.md``). Circuits
 never touch Brian2's global preferences or device, so that using cx_bodysize does not
 change how a user's own Brian2 scripts run.
@@ -29,8 +32,9 @@ from cx_bodysize.engine.network import (
     run_network,
     source_digest,
 )
+from cx_bodysize.engine.registry import CustomEngine, Engine, add_engine, get_engine
 from cx_bodysize.engine.select import (
-    CUSTOM,
+    ALL_ENGINES,
     ENGINES,
     codeobj_class,
     compiler_available,
@@ -42,7 +46,11 @@ from cx_bodysize.engine.select import (
 )
 
 __all__ = [
+    "ALL_ENGINES",
     "ENGINES",
+    "Engine",
+    "add_engine",
+    "get_engine",
     "Built",
     "codeobj_class",
     "compiler_available",
@@ -73,37 +81,25 @@ def runner(builder: str, spec: Mapping, engine: str | None = None):
     spec : mapping
         The builder's spec, with ``"batch"``.
     engine : str, optional
-        An engine setting (:data:`ENGINES`); a concrete one is best
+        An engine setting (:data:`ENGINES`, or a registered name); a concrete one is best
         (:func:`resolve_engine`).
 
     Returns
     -------
     CompiledRunner or RuntimeRunner
-        Compiled when the engine is ``"standalone"`` and the spec is plain data; else the
-        runtime runner of the engine's runtime target. Both have ``run(inputs,
-        stop_early=...)`` returning each monitor's (indices, times in ms).
+        The engine's (:meth:`Engine.runner <cx_bodysize.engine.registry.Engine.runner>`):
+        on ``"standalone"`` compiled when the spec is plain data, else the runtime runner
+        of the engine's runtime target. Both have ``run(inputs, stop_early=...)``
+        returning each monitor's (indices, times in ms).
     """
-    name = resolve_engine(engine)
-    if name in CUSTOM:
-        return CUSTOM[name](builder, spec)
-    if name == "standalone":
-        from cx_bodysize.engine.compiled import CompiledRunner, is_plain
-
-        if is_plain(spec):
-            return CompiledRunner.get(builder, dict(spec))
-    from cx_bodysize.engine.runtime import RuntimeRunner
-
-    return RuntimeRunner(builder, spec, codeobj_class(name))
+    return get_engine(engine).runner(builder, spec)
 
 
 def prefetch(builder: str, specs, engine: str | None = None) -> int:
-    """Start building ``builder``'s networks for ``specs`` in the background, on the
-    compiled engine (elsewhere nothing to build); returns how many were started."""
-    if resolve_engine(engine) != "standalone":
-        return 0
-    from cx_bodysize.engine.compiled import CompiledRunner
-
-    return sum(CompiledRunner.prefetch(builder, dict(spec)) for spec in specs)
+    """Start building ``builder``'s networks for ``specs`` in the background, on an engine
+    that builds ahead (elsewhere nothing to build); returns how many were started."""
+    e = get_engine(engine)
+    return sum(bool(e.prefetch(builder, dict(spec))) for spec in specs)
 
 
 def built_runner(builder: str, spec: Mapping, engine: str | None = None):
@@ -112,41 +108,32 @@ def built_runner(builder: str, spec: Mapping, engine: str | None = None):
     On the compiled engine: the build if it is loaded or complete in the cache (None while
     it is not built yet); on every other engine the runner itself (nothing to compile).
     """
-    if resolve_engine(engine) == "standalone":
-        from cx_bodysize.engine.compiled import CompiledRunner, is_plain
-
-        if is_plain(spec):
-            return CompiledRunner.cached(builder, dict(spec))
-    return runner(builder, spec, engine)
+    return get_engine(engine).built_runner(builder, spec)
 
 
 def building(builder: str, spec: Mapping, engine: str | None = None) -> bool:
     """Whether this process is building ``builder``'s network for ``spec`` in the background
     (started by :func:`prefetch`; False once it is built, or if the build failed)."""
-    if resolve_engine(engine) != "standalone":
-        return False
-    from cx_bodysize.engine.compiled import CompiledRunner, is_plain
-
-    return is_plain(spec) and CompiledRunner.building(builder, dict(spec))
+    return bool(get_engine(engine).building(builder, spec))
 
 
 def register_engine(name: str, make_runner) -> None:
     """Add an engine: ``make_runner(builder, spec)`` returns a runner with ``run(inputs,
     stop_early=...)`` (as :class:`~cx_bodysize.engine.runtime.RuntimeRunner`).
 
-    Networks built through :func:`runner` (the PB network and its readouts) then accept
-    ``engine=name``; circuits that step the runtime themselves (EB, FB) use the runtime's
-    best target under it. ``docs/contributing.md`` shows one.
+    It joins the registry of the built-in engines (:data:`ALL_ENGINES`) as a
+    :class:`~cx_bodysize.engine.registry.CustomEngine`. Networks built through
+    :func:`runner` (the PB network and its readouts) then accept ``engine=name``; circuits
+    that step the runtime themselves (EB, FB) use the runtime's best target under it.
+    ``docs/contributing.md`` shows one. An engine with more to say (its own chunk plan,
+    builds ahead) subclasses :class:`~cx_bodysize.engine.registry.Engine` and is added with
+    :func:`~cx_bodysize.engine.registry.add_engine`.
 
     Raises
     ------
     ValueError
-        For a name that is a built-in engine, or not an identifier.
+        For a name that is a built-in engine or taken, or not an identifier.
     """
-    if not isinstance(name, str) or not name.isidentifier() or name in ENGINES:
-        raise ValueError(
-            f"an engine needs a new identifier for a name (not one of {ENGINES}), got {name!r}"
-        )
     if not callable(make_runner):
         raise ValueError(f"make_runner must be callable, got {make_runner!r}")
-    CUSTOM[name] = make_runner
+    add_engine(CustomEngine(name, make_runner))

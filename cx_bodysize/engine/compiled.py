@@ -52,9 +52,9 @@ Early stop
     (``Network::_globally_stopped``).
 What a build changes
     State variables are float32 (:data:`FLOAT`; spike times stay float64), and the state
-    updaters compute in float32 too (``_single_precision_generator``); the binary writes
-    only the spike monitors at its end (``_write_only``); its run loop reads the CPU clock
-    once, not at every step (``_read_clock_once``); thresholds use the blocked
+    updaters compute in float32 too (:func:`cx_bodysize.engine.codegen.single_precision_generator`); the binary writes
+    only the spike monitors at its end (:func:`~cx_bodysize.engine.codegen.write_only`); its run loop reads the CPU clock
+    once, not at every step (:func:`~cx_bodysize.engine.codegen.read_clock_once`); thresholds use the blocked
     template in ``templates/threshold.cpp``. The last three leave every spike as it was; with
     float32 too, the winners and decisions on the accuracy grid were those of the float64
     runtime in every case (``tests/test_engines.py`` compares the engines).
@@ -72,10 +72,8 @@ import json
 import logging
 import os
 import platform
-import re
 import shutil
 import signal
-import stat
 import subprocess
 import sys
 import tempfile
@@ -87,12 +85,43 @@ from typing import Any
 
 import numpy as np
 
-from cx_bodysize.engine import crashes, inprocess
+from cx_bodysize.engine import codegen, crashes, inprocess
 from cx_bodysize.engine.buildtime import (
     drop_precompiled_header,
     one_shot_makefile,
     precompiled_header,
 )
+from cx_bodysize.engine.cache import (  # noqa: F401 - the cache's names, also compiled's
+    _KIND,
+    _MANIFEST,
+    _RUN_PREFIX,
+    _STATIC,
+    _VERIFIED,
+    MAX_AGE_DAYS,
+    MAX_CACHE_MB,
+    _builds,
+    _clean_stale_run_folders,
+    _factories,
+    _files_of,
+    _folder_size,
+    _last_used,
+    _locked,
+    _manifest_digest,
+    _problem,
+    _read_manifest,
+    _remove_crash_records,
+    _run_folder,
+    _run_roots,
+    _sha256_file,
+    _stale_build_folders,
+    _write_manifest,
+    cache_dir,
+    cache_info,
+    clear_cache,
+    is_plain,
+    prune_cache,
+)
+from cx_bodysize.engine.codegen import FLOAT
 from cx_bodysize.engine.network import source_digest
 from cx_bodysize.engine.serve import (
     OUTPUT_FILE,
@@ -120,19 +149,10 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-#: The floating-point type of compiled builds' state variables.
-FLOAT = "float32"
-#: Builds not used for this many days are pruned after each new build.
-MAX_AGE_DAYS = 30
-#: The cache is pruned to this size (MB), least recently used builds first
-#: (``$CX_BODYSIZE_CACHE_MAX_MB`` overrides).
-MAX_CACHE_MB = 2000
 #: At most this many builds keep servers loaded (the least recently used stops first).
 MAX_SERVED = 8
-_MANIFEST = "manifest.json"
-_KIND = "compiled_build"
-_STOP_INPUT = "_stop_enabled"
-_TEMPLATE = Path(__file__).parent / "templates" / "threshold.cpp"
+_STOP_INPUT = codegen.STOP_INPUT
+_TEMPLATE = codegen.TEMPLATE
 _BUILDS = [0]  # builds made by this process
 
 
@@ -141,173 +161,7 @@ def builds_made() -> int:
     return _BUILDS[0]
 
 
-# -- the cache --------------------------------------------------------------------------------
-def cache_dir() -> Path:
-    """Where builds are kept: ``$CX_BODYSIZE_CACHE_DIR``, else ``$XDG_CACHE_HOME/cx_bodysize``
-    (default ``~/.cache/cx_bodysize``), with a ``standalone`` folder inside."""
-    root = os.environ.get("CX_BODYSIZE_CACHE_DIR")
-    if not root:
-        xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-        root = os.path.join(xdg, "cx_bodysize")
-    return Path(root) / "standalone"
-
-
-@contextlib.contextmanager
-def _locked(path: Path, *, blocking: bool = True):
-    """An exclusive advisory lock on ``path`` (created if missing), held for the block.
-
-    Non-blocking: yields False (and holds nothing) if another process holds it.
-    """
-    import fcntl
-
-    with open(path, "a+") as f:
-        try:
-            fcntl.flock(f.fileno(), fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
-        except BlockingIOError:
-            yield False
-            return
-        try:
-            yield True
-        finally:
-            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
-
-
-def _builds(root: Path) -> list[Path]:
-    return [e for e in root.iterdir() if e.is_dir() and "." not in e.name] if root.is_dir() else []
-
-
-def _stale_build_folders(root: Path, key: str | None = None) -> list[Path]:
-    pattern = f"{key}.build-*" if key else "*.build-*"
-    return [p for p in root.glob(pattern) if p.is_dir()] if root.is_dir() else []
-
-
-def _folder_size(path: Path) -> int:
-    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
-
-
-def _last_used(build: Path) -> float:
-    marker = build / "last_used"
-    return (marker if marker.exists() else build).stat().st_mtime
-
-
-def cache_info() -> dict:
-    """What the cache holds: its folder, each build (key, builder, batch, size, last use).
-
-    Returns
-    -------
-    dict
-        ``folder``, ``builds`` (list of dicts with ``key``, ``builder``, ``parts`` (the
-        factories the spec names, such as a readout), ``batch``, ``size_mb``,
-        ``last_used`` (Unix time, s), ``valid``), ``total_mb`` and
-        ``stale_build_folders``.
-    """
-    root = cache_dir()
-    builds = []
-    for b in sorted(_builds(root)):
-        entry = {"key": b.name, "size_mb": _folder_size(b) / 1e6, "last_used": _last_used(b)}
-        try:
-            m = _read_manifest(b / _MANIFEST)
-            entry.update(
-                builder=m["builder"],
-                parts=_factories(m["spec"], whole=True),
-                batch=m["spec"].get("batch"),
-                valid=_problem(b, m) is None,
-            )
-        except (ValueError, KeyError):
-            entry.update(builder=None, parts=[], batch=None, valid=False)
-        builds.append(entry)
-    return {
-        "folder": str(root),
-        "builds": builds,
-        "total_mb": sum(b["size_mb"] for b in builds),
-        "stale_build_folders": len(_stale_build_folders(root)),
-    }
-
-
-def clear_cache() -> int:
-    """Delete every build in :func:`cache_dir` (they are rebuilt on use); returns how many.
-
-    Each is deleted under its key's lock. Folders of builds in progress are left to their
-    builders; those of killed builders (no one holds their lock) are deleted too.
-    """
-    root = cache_dir()
-    builds = _builds(root)
-    for build in builds:
-        with _locked(root / f"{build.name}.lock"):
-            shutil.rmtree(build, ignore_errors=True)
-    for stale in _stale_build_folders(root):
-        with _locked(root / f"{stale.name.split('.')[0]}.lock", blocking=False) as got:
-            if got:
-                shutil.rmtree(stale, ignore_errors=True)
-    _remove_crash_records(root, every=True)
-    return len(builds)
-
-
-def _remove_crash_records(root: Path, every: bool = False) -> None:
-    """Remove the crash records (:mod:`cx_bodysize.engine.crashes`) of builds that are gone
-    (``every``: all), each under its key's lock (not one whose build is being made)."""
-    if not root.is_dir():
-        return
-    for record in root.glob(f"*{crashes.RECORD_SUFFIX}"):
-        key = record.name[: -len(crashes.RECORD_SUFFIX)]
-        if every or not (root / key).exists():
-            with _locked(root / f"{key}.lock", blocking=False) as got:
-                if got and (every or not (root / key).exists()):
-                    record.unlink(missing_ok=True)
-
-
-def prune_cache(max_age_days: float = MAX_AGE_DAYS, max_mb: float | None = None) -> int:
-    """Delete builds unused for ``max_age_days`` (days), then the least recently used until
-    the cache is under ``max_mb`` (MB; default :data:`MAX_CACHE_MB` or
-    ``$CX_BODYSIZE_CACHE_MAX_MB``). Returns how many were deleted."""
-    if max_mb is None:
-        max_mb = float(os.environ.get("CX_BODYSIZE_CACHE_MAX_MB", MAX_CACHE_MB))
-    root = cache_dir()
-    now = time.time()
-    builds = sorted(_builds(root), key=_last_used)
-    sizes = {b: _folder_size(b) for b in builds}
-    total = sum(sizes.values())
-    removed = 0
-    for b in builds:
-        old = now - _last_used(b) > max_age_days * 86400
-        if not old and total <= max_mb * 1e6:
-            continue
-        with _locked(root / f"{b.name}.lock", blocking=False) as got:
-            if got:
-                shutil.rmtree(b, ignore_errors=True)
-                total -= sizes[b]
-                removed += 1
-    _remove_crash_records(root)
-    return removed
-
-
 # -- build keys ---------------------------------------------------------------------------------
-def is_plain(value: Any) -> bool:
-    """Whether ``value`` is plain data (JSON numbers, strings, lists, dicts): a spec a
-    compiled build can be keyed and made from."""
-    try:
-        json.dumps(value, allow_nan=False)
-    except (TypeError, ValueError):
-        return False
-    return True
-
-
-def _factories(spec: Any, whole: bool = False) -> list[str]:
-    """Modules named by ``"factory": "pkg.module:Name"`` entries anywhere in a spec (the
-    entries themselves with ``whole``)."""
-    out = []
-    if isinstance(spec, Mapping):
-        for k, v in spec.items():
-            if k == "factory" and isinstance(v, str) and ":" in v:
-                out.append(v if whole else v.split(":")[0])
-            else:
-                out += _factories(v, whole)
-    elif isinstance(spec, list):
-        for v in spec:
-            out += _factories(v, whole)
-    return out
-
-
 @functools.lru_cache(maxsize=1)
 def _machine() -> dict:
     import brian2
@@ -333,7 +187,7 @@ def _machine() -> dict:
 
 @functools.lru_cache(maxsize=64)
 def _sources(modules: tuple[str, ...]) -> str:
-    return source_digest(list(modules), [Path(__file__), _TEMPLATE])
+    return source_digest(list(modules), [Path(__file__), Path(codegen.__file__), _TEMPLATE])
 
 
 def _key(builder: str, spec: dict) -> tuple[str, dict]:
@@ -341,171 +195,6 @@ def _key(builder: str, spec: dict) -> tuple[str, dict]:
     env = {**_machine(), "source": _sources(modules)}
     text = json.dumps({"builder": builder, "spec": spec, "env": env}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:24], env
-
-
-# -- manifests and their checks ------------------------------------------------------------
-def _read_manifest(path: Path) -> dict:
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"unreadable build manifest {str(path)!r}: {exc}") from None
-    if not isinstance(data, dict) or data.get("kind") != _KIND:
-        raise ValueError(f"{str(path)!r} is not a compiled build manifest")
-    if "manifest_sha256" in data and data["manifest_sha256"] != _manifest_digest(data):
-        raise ValueError(f"build manifest {str(path)!r} is damaged (its sha256 differs)")
-    return data
-
-
-#: The folder of a build's static arrays (Brian2's name).
-_STATIC = "static_arrays"
-
-
-def _files_of(folder: Path) -> dict[str, int]:
-    """The files a run reads, with their sizes: the binary, the library (if any) and the
-    static arrays. The sources and objects are not read once the build is compiled."""
-    files = {"main": (folder / "main").stat().st_size}
-    if (folder / inprocess.LIBRARY).is_file():
-        files[inprocess.LIBRARY] = (folder / inprocess.LIBRARY).stat().st_size
-    static = folder / _STATIC
-    if static.is_dir():
-        for f in sorted(static.iterdir()):
-            files[f"{_STATIC}/{f.name}"] = f.stat().st_size
-    return files
-
-
-def _sha256_file(path: Path) -> str:
-    """The sha256 (hex) of a file's content."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(1 << 20):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
-def _manifest_digest(manifest: dict) -> str:
-    """The sha256 of a manifest's own content (all but its ``manifest_sha256``)."""
-    rest = {k: v for k, v in manifest.items() if k != "manifest_sha256"}
-    return hashlib.sha256(json.dumps(rest, sort_keys=True).encode()).hexdigest()
-
-
-def _write_manifest(directory: Path, manifest: dict) -> None:
-    """Write a build's manifest into ``directory`` (atomically), with the size and the
-    sha256 of every file a run reads (``files``, ``sha256``) and its own sha256."""
-    directory = Path(directory)
-    files = _files_of(directory)
-    manifest = {
-        **manifest,
-        "files": files,
-        "sha256": {rel: _sha256_file(directory / rel) for rel in files},
-    }
-    manifest["manifest_sha256"] = _manifest_digest(manifest)
-    tmp = directory / (_MANIFEST + ".tmp")
-    tmp.write_text(json.dumps(manifest, indent=1))
-    os.replace(tmp, directory / _MANIFEST)
-
-
-#: Build folders whose files' content this process has checked: folder -> the identity
-#: (inode, size, modification and change times) of each file then, and the manifest's
-#: sha256. The content is hashed again only if a file changed since.
-_VERIFIED: dict[str, tuple] = {}
-
-
-def _problem(folder: Path, manifest: dict) -> str | None:
-    """Why a build folder cannot be used (None: it can).
-
-    Each file a run reads must have the size and the sha256 recorded at build time. The
-    sizes are compared at every call (a ``stat`` per file); the content is hashed at the
-    first call in a process, and again only if a file has changed since (its inode, size,
-    or times), so that a file damaged at the same size is found before it is run or loaded.
-    """
-    files = manifest.get("files", {})
-    seen = []
-    for rel, size in files.items():
-        try:
-            st = os.stat(folder / rel)
-        except OSError:
-            return f"{rel} is missing"
-        if not stat.S_ISREG(st.st_mode):
-            return f"{rel} is not a regular file"
-        if st.st_size != size:
-            return f"{rel} has {st.st_size} bytes, {size} at build time"
-        seen.append((rel, st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns))
-    binary = folder / manifest.get("binary", "main")
-    if not binary.is_file():
-        return "the binary is missing"
-    if not os.access(binary, os.X_OK):
-        return "the binary is not executable"
-    if "files" not in manifest:
-        return "the manifest lists no files (an old build)"
-    hashes = manifest.get("sha256")
-    if not isinstance(hashes, dict) or set(hashes) != set(files):
-        return "the manifest, of an older version, records no sha256 of its files"
-    identity = (tuple(seen), manifest.get("manifest_sha256"), manifest.get("built_at"))
-    if _VERIFIED.get(str(folder)) == identity:
-        return None
-    for rel in files:
-        try:
-            digest = _sha256_file(folder / rel)
-        except OSError as exc:
-            return f"{rel} cannot be read ({exc.strerror or exc})"
-        if digest != hashes[rel]:
-            return f"{rel}: its sha256 is not the one recorded at build time"
-    _VERIFIED[str(folder)] = identity
-    return None
-
-
-# -- temporary run folders ---------------------------------------------------------------------
-_RUN_PREFIX = "cx_run_"
-
-
-def _run_roots() -> list[str]:
-    roots = []
-    shm = "/dev/shm"
-    if os.path.isdir(shm) and os.access(shm, os.W_OK):
-        roots.append(shm)
-    roots.append(tempfile.gettempdir())
-    return roots
-
-
-@functools.lru_cache(maxsize=1)
-def _clean_stale_run_folders() -> int:
-    """Remove run folders left by processes that no longer exist (killed mid-run)."""
-    removed = 0
-    for root in _run_roots():
-        for p in Path(root).glob(f"{_RUN_PREFIX}*"):
-            m = re.match(rf"{_RUN_PREFIX}(\d+)_", p.name)
-            alive = False
-            if m:
-                try:
-                    os.kill(int(m.group(1)), 0)
-                    alive = True
-                except ProcessLookupError:
-                    alive = False
-                except PermissionError:
-                    alive = True
-            else:  # an older name without the pid: stale after an hour
-                alive = time.time() - p.stat().st_mtime < 3600
-            if not alive:
-                shutil.rmtree(p, ignore_errors=True)
-                removed += 1
-    return removed
-
-
-def _run_folder(need_bytes: int) -> tempfile.TemporaryDirectory:
-    """A private temporary folder with room for ``need_bytes``, in shared memory if it has it."""
-    tried = []
-    for root in _run_roots():
-        try:
-            free = shutil.disk_usage(root).free
-        except OSError:
-            continue
-        if free >= 2 * need_bytes + (1 << 20):
-            return tempfile.TemporaryDirectory(prefix=f"{_RUN_PREFIX}{os.getpid()}_", dir=root)
-        tried.append(f"{root} ({free} bytes free)")
-    raise RuntimeError(
-        f"no temporary folder has room for a compiled run's files ({2 * need_bytes + (1 << 20)} bytes "
-        f"needed): {', '.join(tried)}; free some space (or set TMPDIR to a folder with room)"
-    )
 
 
 class _BrokenBuild(Exception):
@@ -1149,144 +838,6 @@ def _touch(build: Path) -> None:
 
 
 # -- the child process ------------------------------------------------------------------------
-def _stop_function():
-    """``cx_stop_run(enabled)``: in a compiled run, end the run (when enabled); returns 0."""
-    import brian2 as b2
-
-    # Not stateless: Brian2 would otherwise hoist a call that depends on a shared variable
-    # only into the scalar part of the code, which runs every step, spike or not.
-    f = b2.Function(lambda enabled: 0.0 * enabled, arg_units=[1], return_unit=1, stateless=False)
-    f.implementations.add_implementation(
-        "cpp",
-        """
-        double cx_stop_run(double enabled)
-        {
-            if (enabled > 0.5)
-                Network::_globally_stopped = true;
-            return 0.0;
-        }
-        """,
-        compiler_kwds={"headers": ['"network.h"']},
-        name="cx_stop_run",
-    )
-    return f
-
-
-def _code_object_class():
-    """Brian2's standalone code objects, with this engine's threshold template and
-    single-precision state updates.
-
-    Brian2's thresholder tests every neuron in a loop with a store, which the compiler does
-    not vectorise; with some 740,000 neurons a step it took 40% of a batched run. The
-    template in ``templates/threshold.cpp`` finds the same spikes in blocks. It is a copy of
-    Brian2 2.9's; other Brian2 versions use their own (None). The state updaters are
-    generated by ``_single_precision_generator``.
-    """
-    import brian2
-    from brian2.devices.cpp_standalone.codeobject import CPPStandaloneCodeObject
-
-    if not brian2.__version__.startswith("2.9."):
-        return None
-
-    class BlockedThresholdCodeObject(CPPStandaloneCodeObject):
-        templater = CPPStandaloneCodeObject.templater.derive(
-            "cx_bodysize.engine", templates_dir="templates"
-        )
-        generator_class = _single_precision_generator(CPPStandaloneCodeObject.generator_class)
-
-    return BlockedThresholdCodeObject
-
-
-def _single_precision_generator(base: type) -> type:
-    """A C++ code generator whose state updaters compute in the state's precision.
-
-    With float32 state, Brian2's generated state update still computes in double: ``dt`` is
-    a ``double``, a namespace constant (``input_scale``, ``g_A``) a ``const double``, a
-    literal such as ``1.0`` a double, and ``v**2`` is ``pow(float, int)``, which C++ promotes
-    to ``pow(double, double)``. So each Euler step of ``v`` converted its operands to
-    double and back: half as many lanes a vector, and the conversions (48 of them in layer
-    2's loop). In the per-neuron (vector) code of a state updater, and only when the
-    default float type is float32, this generator renders float literals as ``1.0f``, the
-    double scalars ``dt`` and the namespace constants as ``((float)dt)``, and integer powers
-    as ``_brian_pow(v, 2.0f)`` (``pow(float, float)``, which ``-ffast-math`` makes ``v*v``).
-    The scalar code (``t``, the afferents' time courses) stays in double, as do thresholds,
-    resets, synapses and monitors, so spike times and the comparisons with ``t`` are
-    Brian2's. The results differ from the double arithmetic by float32 rounding; the
-    decisions on the accuracy grid are the same as the float64 runtime's
-    (``tests/test_engines.py``, docs/performance.md).
-    """
-    import ast
-
-    import brian2
-    from brian2.core.variables import ArrayVariable, Constant
-    from brian2.parsing.rendering import CPPNodeRenderer
-
-    class SinglePrecisionRenderer(CPPNodeRenderer):
-        def __init__(self, doubles: frozenset, **kwds) -> None:
-            super().__init__(**kwds)
-            self.doubles = doubles
-
-        def render_Constant(self, node):
-            value = node.value
-            if isinstance(value, np.floating):
-                value = value.item()
-            # only values that float32 holds (no overflow, no underflow to zero or denormals)
-            if isinstance(value, float) and (value == 0 or 1e-37 < abs(value) < 1e38):
-                return f"{value!r}f"
-            return super().render_Constant(node)
-
-        def render_Name(self, node):
-            if node.id in self.doubles:
-                return f"((float){node.id})"
-            return super().render_Name(node)
-
-        def render_BinOp(self, node):
-            right = node.right
-            if (
-                node.op.__class__.__name__ == "Pow"
-                and isinstance(right, ast.Constant)
-                and type(right.value) is int
-            ):
-                return f"_brian_pow({self.render_node(node.left)}, {float(right.value)!r}f)"
-            return super().render_BinOp(node)
-
-    class SinglePrecisionCPPCodeGenerator(base):
-        def __init__(self, *args, **kwds) -> None:
-            super().__init__(*args, **kwds)
-            single = (
-                self.template_name == "stateupdate"
-                and np.dtype(brian2.prefs.core.default_float_dtype) == np.float32
-            )
-            self._doubles = None
-            if single:
-                self._doubles = frozenset(
-                    name
-                    for name, var in self.variables.items()
-                    if (
-                        isinstance(var, Constant)
-                        or (name == "dt" and isinstance(var, ArrayVariable))
-                    )
-                    and np.dtype(getattr(var, "dtype", np.float32)) == np.float64
-                )
-            self._vector = False
-
-        def translate_statement(self, statement):
-            self._vector = not statement.scalar
-            try:
-                return super().translate_statement(statement)
-            finally:
-                self._vector = False
-
-        def translate_expression(self, expr):
-            if self._doubles is None or not self._vector:
-                return super().translate_expression(expr)
-            expr = brian2.utils.stringtools.word_substitute(expr, self.func_name_replacements)
-            renderer = SinglePrecisionRenderer(self._doubles, auto_vectorise=self.auto_vectorise)
-            return renderer.render_expr(expr).strip()
-
-    return SinglePrecisionCPPCodeGenerator
-
-
 def _build(request_path: str, directory: str) -> None:  # pragma: no cover - runs in the child
     import brian2 as b2
 
@@ -1308,7 +859,7 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
             "-fPIC",
             "-fvisibility=hidden",
         ]
-    built = load_builder(request["builder"])(request["spec"], _code_object_class())
+    built = load_builder(request["builder"])(request["spec"], codegen.code_object_class())
     inputs = {}
     for name, (group, var) in built.inputs.items():
         variable = group.variables[var]
@@ -1327,7 +878,7 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
             source,
             stopper,
             on_pre="hit_post = cx_stop_run(stop_enabled_post)",
-            namespace={"cx_stop_run": _stop_function()},
+            namespace={"cx_stop_run": codegen.stop_function()},
             clock=source.clock,
             name="engine_stop_synapses",
         )
@@ -1348,8 +899,8 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
         for m in monitors.values()
         for v in ("i", "t")
     ]
-    patched = _write_only(Path(directory) / "objects.cpp", keep)
-    clock_once = _read_clock_once(Path(directory) / "network.cpp")
+    patched = codegen.write_only(Path(directory) / "objects.cpp", keep)
+    clock_once = codegen.read_clock_once(Path(directory) / "network.cpp")
     lib_inputs = list(inputs)
     if library:
         library = inprocess.write_source(
@@ -1400,69 +951,6 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
         "built_at": time.time(),
     }
     _write_manifest(Path(directory), manifest)  # with the files' sizes and sha256
-
-
-_CLOCK_EVERY_STEP = re.compile(
-    r"(\n[ \t]*clock = next_clocks\(\);[ \t]*\n)"
-    r"(\s*current = std::clock\(\);[ \t]*\n"
-    r"\s*elapsed_realtime = \(double\)\(current - start\)/\(1 \* CLOCKS_PER_SEC\);[ \t]*\n)"
-    r"(\s*\})"
-)
-
-
-def _read_clock_once(network_cpp: Path) -> bool:
-    """Make ``Network::run`` read the CPU clock once, after its loop, not at every step.
-
-    Brian2's run loop calls ``std::clock()`` (a system call: the process's CPU time) after
-    every time step, only to report the run's duration at its end (``last_run_info.txt``)
-    when no report function is given, as here. For a single decision that was about 40% of
-    the run (75 of 192 us). Reading it once after the loop gives the same spikes and the
-    same duration report. Returns False, leaving the file as it is, if the loop does not
-    have the expected shape.
-    """
-    text = network_cpp.read_text()
-    if "report_func(elapsed" not in text or len(_CLOCK_EVERY_STEP.findall(text)) != 1:
-        return False
-    m = _CLOCK_EVERY_STEP.search(text)
-    text = text[: m.start()] + m.group(1) + m.group(3) + "\n" + m.group(2) + text[m.end() :]
-    network_cpp.write_text(text)
-    return True
-
-
-def _write_only(objects_cpp: Path, keep: list[str]) -> bool:
-    """Make the binary write only the arrays in ``keep`` (and its run info) at its end.
-
-    Brian2's generated ``_write_arrays()`` writes every array of the network (some 100
-    files, 30 MB for 1024 estimates); a run needs only the spike monitors. Returns False,
-    leaving the file as it is, if the function does not have the expected shape.
-    """
-    text = objects_cpp.read_text()
-    start = text.find("void _write_arrays()")
-    brace = text.find("{", start)
-    if start < 0 or brace < 0:
-        return False
-    depth = 0
-    for end in range(brace, len(text)):
-        depth += {"{": 1, "}": -1}.get(text[end], 0)
-        if depth == 0:
-            break
-    else:
-        return False
-    body = text[brace + 1 : end]
-    blocks = re.split(r"\n(?=[ \t]*ofstream outfile_)", body)
-    kept = [blocks[0]]
-    for block in blocks[1:]:
-        name = re.match(r"\s*ofstream outfile_(\w+);", block)
-        if name is None:
-            return False
-        if name.group(1) in keep or name.group(1) in ("last_run_info", "profiling_info"):
-            kept.append(block)
-    if sum(
-        1 for b in kept[1:] if re.match(r"\s*ofstream outfile_(\w+);", b).group(1) in keep
-    ) != len(keep):
-        return False
-    objects_cpp.write_text(text[: brace + 1] + "\n".join(kept) + text[end:])
-    return True
 
 
 if __name__ == "__main__":  # pragma: no cover - run in a child process

@@ -32,7 +32,7 @@ import brian2 as b2
 
 __all__ = [
     "ENGINES",
-    "CUSTOM",
+    "ALL_ENGINES",
     "engine_names",
     "default_engine",
     "resolve_engine",
@@ -76,13 +76,21 @@ _install_excepthook()
 #: ``"standalone"``, ``"runtime"``, and the runtime's two targets ``"numpy"`` and ``"cython"``.
 ENGINES = ("auto", "standalone", "runtime", "numpy", "cython")
 _log = logging.getLogger(__name__)
-#: Engines added with :func:`cx_bodysize.engine.register_engine`: name -> runner factory.
-CUSTOM: dict = {}
+#: Every engine, name -> :class:`~cx_bodysize.engine.registry.Engine`, as Brian2's
+#: ``all_devices``: the built-in ``"standalone"``, ``"cython"`` and ``"numpy"``, added by
+#: :mod:`cx_bodysize.engine.registry`, and those added with
+#: :func:`cx_bodysize.engine.register_engine`.
+ALL_ENGINES: dict = {}
+
+
+def _registered() -> list[str]:
+    """The names of the engines added with :func:`cx_bodysize.engine.register_engine`."""
+    return sorted(name for name in ALL_ENGINES if name not in ENGINES)
 
 
 def engine_names() -> tuple[str, ...]:
     """Every engine setting: the built-in ones and the registered ones."""
-    return ENGINES + tuple(sorted(CUSTOM))
+    return ENGINES + tuple(_registered())
 
 
 def default_engine() -> str:
@@ -150,7 +158,7 @@ def resolve_engine(engine: str | None = None) -> str:
         For an unknown name, or an engine that cannot run here (naming what is missing).
     """
     name = default_engine() if engine is None else engine
-    if name in CUSTOM:
+    if name in ALL_ENGINES and name not in ENGINES:
         return name
     if name not in ENGINES:
         raise ValueError(f"engine must be one of {engine_names()}, got engine={name!r}")
@@ -182,7 +190,7 @@ def runtime_engine(engine: str | None = None) -> str:
     runtime's best target.
     """
     name = resolve_engine(engine)
-    if name == "standalone" or name in CUSTOM:
+    if name not in ("cython", "numpy"):
         return "cython" if _cython_works() else "numpy"
     return name
 
