@@ -1,13 +1,12 @@
-"""The learned reach with and without the camera's pixel quantisation (``CameraParams.quantise``).
+"""The learned reach with and without the camera's pixel quantisation (``CatchConfig.quantise``,
+``CameraParams.quantise``).
 
     python benchmarks/camera_quantise.py [--out sweeps/camera_quantise] [--seeds 300-319]
 
-Writes the Darwin-OP2 description with ``[camera] quantise = true`` (the shipped
-``darwin_op2`` otherwise) to ``OUT/darwin_op2_quantised.toml`` and runs, one worker,
+runs, one worker,
 
     cx-bodysize sweep catch --seeds 300-319 --grid tool_length_m=0,0.12
-        --grid body=darwin_op2,OUT/darwin_op2_quantised.toml --set centroid_noise_px=0.5
-        --workers 1 --out OUT/sweep
+        --grid quantise=false,true --set centroid_noise_px=0.5 --workers 1 --out OUT/sweep
 
 on seeds no setting was tuned on or looked at before (the tuning seeds are 0-9, the reach
 table's 100-119, the bodies' 200-219). The per-run table goes to
@@ -49,24 +48,8 @@ COLUMNS = (
 )
 
 
-def quantised_body(path: Path) -> Path:
-    """Write the shipped ``darwin_op2`` with a quantising camera to ``path``."""
-    import tomli_w
-
-    from robot_bridge.bodies import load_body
-
-    doc = load_body("darwin_op2").document()
-    doc["name"] = "darwin_op2_quantised"
-    doc["title"] += ", pixel-quantised camera"
-    doc["camera"]["quantise"] = True
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(tomli_w.dumps(doc), encoding="utf-8")
-    return path
-
-
 def measure(out: Path, seeds: str = SEEDS) -> pd.DataFrame:
     """Run the sweep into ``out`` and return its table, one row per run."""
-    body = quantised_body(out / "darwin_op2_quantised.toml")
     cmd = [
         sys.executable,
         "-m",
@@ -78,7 +61,7 @@ def measure(out: Path, seeds: str = SEEDS) -> pd.DataFrame:
         "--grid",
         "tool_length_m=" + ",".join(f"{t:g}" for t in TOOLS_M),
         "--grid",
-        f"body=darwin_op2,{body}",
+        "quantise=false,true",
         "--set",
         f"centroid_noise_px={NOISE_PX}",
         "--workers",
@@ -91,7 +74,7 @@ def measure(out: Path, seeds: str = SEEDS) -> pd.DataFrame:
     subprocess.run(cmd, check=True, cwd=ROOT)
     t = pd.read_csv(out / "sweep" / "results.csv")
     t = t[t["status"] == "done"].copy()
-    t["quantise"] = t["body"].astype(str) != "darwin_op2"
+    t["quantise"] = t["quantise"].astype(str).str.lower() == "true"
     t["centroid_noise_px"] = NOISE_PX
     return t[list(COLUMNS)].sort_values(["quantise", "tool_length_m", "seed"])
 

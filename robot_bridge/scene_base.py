@@ -66,7 +66,8 @@ class SceneBase:
         """The scene of a robot experiment's config: the one place a scene is built from one.
 
         ``config`` gives ``tool_length_m`` (unless ``tool_length_m`` is given),
-        ``centroid_noise_px``, ``step_noise``, ``frames_per_look`` and ``body`` (a
+        ``centroid_noise_px``, ``step_noise``, ``frames_per_look`` and ``body`` (its
+        ``robot_body`` if it has one: the camera quantised as the config says) (a
         :class:`~robot_bridge.experiments.catch.CatchConfig` or any config with them).
         A :class:`numpy.random.SeedSequence` is copied first (the scene spawns from it), so
         that two scenes of one seed sequence have the same noise.
@@ -80,7 +81,7 @@ class SceneBase:
             centroid_noise_px=config.centroid_noise_px,
             step_noise=config.step_noise,
             frames_per_look=config.frames_per_look,
-            body=getattr(config, "body", None),
+            body=getattr(config, "robot_body", None) or getattr(config, "body", None),
         )
 
     def _averaged(self, first: Detection) -> Detection:

@@ -65,7 +65,7 @@ def test_the_pages_reading_of_the_table_holds():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("quantise", [False, True])
-def test_a_fresh_run_gives_the_committed_row(quantise, tmp_path):
+def test_a_fresh_run_gives_the_committed_row(quantise):
     """Seed 300 with the 12 cm tool, run now, learns the reach the committed file records
     (the sweep runs the same ``run_catch``; a task takes about 10 s)."""
     from robot_bridge.experiments.catch import CatchConfig, run_catch
@@ -74,8 +74,7 @@ def test_a_fresh_run_gives_the_committed_row(quantise, tmp_path):
     t = pd.read_csv(bench.DATA)
     row = t[(t["seed"] == 300) & (t["tool_length_m"] == 0.12) & (t["quantise"] == quantise)]
     assert len(row) == 1
-    body = bench.quantised_body(tmp_path / "q.toml") if quantise else "darwin_op2"
-    config = CatchConfig(tool_length_m=0.12, centroid_noise_px=bench.NOISE_PX, body=str(body))
+    config = CatchConfig(tool_length_m=0.12, centroid_noise_px=bench.NOISE_PX, quantise=quantise)
     summary = run_catch(config, 300, figures=False)
     assert summary["trials"] == int(row["trials"].iloc[0])
     assert summary["learned_reach_error"] == pytest.approx(

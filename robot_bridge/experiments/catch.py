@@ -119,7 +119,7 @@ def evaluate_model(
     """
     tool = config.tool_length_m if tool_length_m is None else tool_length_m
     grid, angles, k_measured = _k_curve(
-        tool, config.test_lo_m, config.test_hi_m, config.test_step_m, load_body(config.body)
+        tool, config.test_lo_m, config.test_hi_m, config.test_step_m, config.robot_body
     )
     usable = np.array([a is not None for a in angles])
     fired = np.zeros(grid.size, dtype=bool)  # no parallax: no decision to reach
@@ -155,7 +155,7 @@ def _adoption(
         config.test_lo_m,
         config.test_hi_m,
         config.test_step_m,
-        load_body(config.body),
+        config.robot_body,
     )
     reach_at = {
         v: reach_of_boundary(model.boundary_k(v), grid, k_measured)

@@ -48,10 +48,19 @@ class HasBody:
 
     @property
     def robot_body(self):
-        """The :class:`~robot_bridge.bodies.Body` this config names."""
+        """The :class:`~robot_bridge.bodies.Body` this config names, its camera quantised
+        as the config's ``quantise`` says (a config without the field keeps the body's)."""
+        import dataclasses
+
         from robot_bridge.bodies import load_body
 
-        return load_body(self.body)
+        body = load_body(self.body)
+        quantise = getattr(self, "quantise", None)
+        if quantise is None or bool(quantise) == body.camera.quantise:
+            return body
+        return dataclasses.replace(
+            body, camera=dataclasses.replace(body.camera, quantise=bool(quantise))
+        )
 
 
 def _gym():

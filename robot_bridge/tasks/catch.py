@@ -182,6 +182,11 @@ class CatchConfig(RobotConfig):
         Camera noise on the ball's image centre (the standard deviation of a Gaussian):
         0.5 px by default, a realistic camera; 0 is the noise-free camera of 0.2.0's
         default, an option.
+    quantise : bool
+        The camera sees the pixel grid (``CameraParams.quantise``): the ball's centre and
+        size come from its lit pixels, then the noise is added. On by default, a realistic
+        camera; ``quantise = false`` with ``centroid_noise_px = 0`` is the ideal camera.
+        It sets the body's ``[camera] quantise``.
     step_noise : float
         Relative step-length noise of the approach.
     frames_per_look : int, in [1, 100]
@@ -208,6 +213,7 @@ class CatchConfig(RobotConfig):
     d_min_m: float = param(0.4, gt=0.05)  # m
     d_max_m: float = param(1.5, gt=0.05, le=5.0)  # m
     centroid_noise_px: float = param(0.5, ge=0)  # px
+    quantise: bool = True
     step_noise: float = param(0.10, ge=0, le=1)
     frames_per_look: int = param(4, ge=1, le=100)
     test_lo_m: float = param(0.1, gt=0)  # m

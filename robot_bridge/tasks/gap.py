@@ -57,6 +57,8 @@ class GapRobotConfig(HasBody, Validated):
         Probability of a stride after a silent decision (exploration).
     centroid_noise_px : float, px, >= 0
         Camera noise on the mark's image centre.
+    quantise : bool
+        The camera sees the pixel grid (``CatchConfig.quantise``); on by default.
     frames_per_look : int, in [1, 100]
         Frames averaged for each elevation.
     test_max_m, test_step_m : float, m
@@ -86,6 +88,7 @@ class GapRobotConfig(HasBody, Validated):
     v_th_init: float = 1.0  # mV
     explore_prob: float = param(0.3, ge=0, le=1)
     centroid_noise_px: float = param(0.5, ge=0)  # px
+    quantise: bool = True
     frames_per_look: int = param(4, ge=1, le=100)
     test_max_m: float = param(0.24, gt=0, le=0.5)  # m
     test_step_m: float = param(0.01, gt=0)  # m
@@ -212,7 +215,7 @@ class GapEnv(TaskEnv):
             centroid_noise_px=c.centroid_noise_px,
             frames_per_look=c.frames_per_look,
             stride_params=StrideParams(reach_fraction=c.stride_reach_fraction),
-            body=c.body,
+            body=c.robot_body,
         )
         self._gap = 0
         self._done = False

@@ -39,8 +39,8 @@ class OpeningConfig(HasBody, Validated):
     ahead of the toes; helmet ``head_extension_m``, ``switch_head_extension_m`` after
     ``switch_helmet_at`` lintels (0: never); the approach stops with the mark
     ``elevation_deg`` up in the squatting image. Eq. 3's ``delta_v_th``, ``v_th_init`` and
-    ``explore_prob`` for both neurons; ``centroid_noise_px`` (px) and ``frames_per_look``
-    as in the gap. The frozen
+    ``explore_prob`` for both neurons; ``centroid_noise_px`` (px), ``quantise`` and
+    ``frames_per_look`` as in the gap. The frozen
     test: ``test_repeats`` approaches to each height from ``test_lo_m`` to ``test_hi_m`` in
     steps of ``test_step_m``. ``adopt_tolerance``: a learned clearance within this fraction
     of the true one. ``init_model``: a ``model.json`` to go on training. ``body``: the robot
@@ -59,6 +59,7 @@ class OpeningConfig(HasBody, Validated):
     v_th_init: float = 0.9  # mV
     explore_prob: float = param(0.3, ge=0, le=1)
     centroid_noise_px: float = param(0.5, ge=0)  # px
+    quantise: bool = True
     frames_per_look: int = param(4, ge=1, le=100)
     test_lo_m: float = param(0.36, gt=0, lt=WORLD_TOP_M)  # m
     test_hi_m: float = param(0.56, gt=0, lt=WORLD_TOP_M)  # m
@@ -142,7 +143,7 @@ class OpeningEnv(TaskEnv):
             elevation_deg=c.elevation_deg,
             centroid_noise_px=c.centroid_noise_px,
             frames_per_look=c.frames_per_look,
-            body=c.body,
+            body=c.robot_body,
         )
         self.seed_value, self._at, self.switch, self._done = s, 0, None, False
         return self._observe(), dict(self._info)
