@@ -40,12 +40,19 @@ def test_the_pages_plan_table_is_the_sweep():
 
 
 def test_the_page_says_which_seeds_miss_and_why():
-    page = (ROOT / "docs" / "bodies.md").read_text(encoding="utf-8")
+    """The page's account of the seeds whose worst neuron is beyond 10%, per body, is the
+    table's: how many, how far, and which neuron; a boundary beyond the test grid (an
+    infinite error) must be said to be the protocol's, not the learning's."""
+    page = " ".join((ROOT / "docs" / "bodies.md").read_text(encoding="utf-8").split())
     t = pd.read_csv(ROOT / "docs" / "data" / "plan_bodies.csv")
     stretch = t[t["body"] == "hello_robot_stretch"]
-    misses = stretch[stretch["max_abs_boundary_error"] > 0.1]
-    assert len(misses) == 2 and (misses["boundary_error.steps3"] == float("inf")).all()
-    assert "the two seeds that miss" in page
-    op3 = t[t["body"] == "robotis_op3"]["max_abs_boundary_error"]
-    assert (op3 > 0.1).sum() == 7 and f"{100 * op3.max():.1f}%" == "11.8%"
-    assert "beyond 10% in 7 seeds (at most 11.8%)" in page
+    assert (stretch["max_abs_boundary_error"] <= 0.1).all()
+    assert "On Stretch all four neurons are within 10% on every seed" in page
+    op3 = t[t["body"] == "robotis_op3"]
+    miss = op3[op3["max_abs_boundary_error"] > 0.1]
+    worst = miss["max_abs_boundary_error"].max()
+    said = f"On OP3 the worst neuron is beyond 10% in {len(miss)} seeds (at most {100 * worst:.1f}%)"
+    assert said in page, said
+    assert (miss["boundary_error.steps0"].abs() > 0.1).all()
+    assert "in each of them it is the n = 0 neuron" in page
+    assert not (t[[f"boundary_error.steps{n}" for n in range(4)]].abs() == float("inf")).any().any()
