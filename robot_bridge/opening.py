@@ -24,6 +24,12 @@ posture for looking, not one of the passes.
 The helmet (`head_extension_m`) is a box on top of the head that adds height; it has no
 mass. Ground truth (`true_clearance_m`): the largest lintel height that touches the body in
 a pass, found by bisection on throw-away noise-free scenes judged by the physics.
+
+The lintels a body meets (`body_lintel_range_m`) follow from the same physics: from a
+centimetre above the squatting body with its taller helmet (`squat_top_m`: no approach
+touches) to its highest true clearance and 10% more (upright, the taller helmet: the top of
+the read-out's tolerance band), each to the whole centimetre inside. On Darwin-OP2 that is
+37 to 55 cm, the range the task was built with.
 """
 
 from __future__ import annotations
@@ -44,10 +50,14 @@ from robot_bridge.scene import CatchScene
 from robot_bridge.world import GROUND_CATEGORY
 
 __all__ = [
+    "LINTEL_FOOT_M",
+    "LINTEL_HEADROOM",
     "PASSES",
     "WORLD_TOP_M",
     "OpeningScene",
     "OpeningWorld",
+    "body_lintel_range_m",
+    "squat_top_m",
     "true_clearance_m",
 ]
 
@@ -57,6 +67,10 @@ __all__ = [
 PASSES = {"upright": "stand", "crouched": "pass_crouch"}
 #: The world's top: no lintel above it (m).
 WORLD_TOP_M = 2.0
+#: The lowest lintel of a body's range is this far above its squat with the taller helmet (m).
+LINTEL_FOOT_M = 0.01
+#: The highest is its highest true clearance and this fraction more.
+LINTEL_HEADROOM = 0.10
 
 
 class OpeningWorld:
@@ -316,3 +330,45 @@ def true_clearance_m(scene: OpeningScene, option: str) -> float:
     return _true_clearance(
         scene.params, scene.behaviour, scene.head_extension_m, scene.dt_s, option
     )
+
+
+@functools.lru_cache(maxsize=32)
+def _squat_top(params, behaviour, helmet: float, dt_s: float) -> float:
+    scene = OpeningScene(
+        1.5, 0, head_extension_m=helmet, dt_s=dt_s, params=params, behaviour=behaviour
+    )
+    scene.crouch()  # the approach's squat, settled in the physics, the lintel far off
+    return max(shape.bb.top for shape in scene.robot.all_shapes())
+
+
+def squat_top_m(body=None, head_extension_m: float = 0.0) -> float:
+    """The highest point (m) of the body's shapes, its helmet ``head_extension_m`` (m) on,
+    in the approach's squat, settled in the physics (a noise-free scene, the lintel far
+    ahead): the lowest lintel the squatting robot could creep under. For evaluation and
+    for the task's range only: never fed to learning."""
+    scene = OpeningScene(1.5, 0, head_extension_m=head_extension_m, body=body)
+    return _squat_top(scene.params, scene.behaviour, scene.head_extension_m, scene.dt_s)
+
+
+@functools.lru_cache(maxsize=32)
+def _lintel_range(body, helmets: tuple[float, ...]) -> tuple[float, float]:
+    top = max(squat_top_m(body, e) for e in helmets)
+    scenes = [OpeningScene(1.5, 0, head_extension_m=e, body=body) for e in helmets]
+    clear = max(true_clearance_m(s, "upright") for s in scenes)
+    lo = math.ceil(100 * (top + LINTEL_FOOT_M) - 1e-6) / 100
+    hi = math.floor(100 * clear * (1 + LINTEL_HEADROOM) + 1e-6) / 100
+    return lo, hi
+
+
+def body_lintel_range_m(body=None, helmets=(0.0,)) -> tuple[float, float]:
+    """The lintel heights (m) a body meets, with any of ``helmets`` (m) on: from
+    `LINTEL_FOOT_M` above its squat with the tallest of them (`squat_top_m`), to the
+    centimetre above, to its highest true clearance (upright, the tallest helmet:
+    `true_clearance_m`) and `LINTEL_HEADROOM` more, to the centimetre below. Darwin-OP2
+    with no helmet or the 6 cm one: (0.37, 0.55)."""
+    from robot_bridge.bodies import load_body
+
+    helmets = tuple(sorted({_check_helmet(e) for e in helmets}))
+    if not helmets:
+        raise ValueError("body_lintel_range_m needs at least one helmet height, got none")
+    return _lintel_range(load_body(body) if body is not None else load_body(), helmets)

@@ -63,13 +63,63 @@ def test_k_grows_with_the_lintel_height_inside_the_networks_range():
     assert not helmet.touching()
 
 
+def test_darwins_lintels_from_its_body_are_the_ones_the_task_was_built_with():
+    from robot_bridge.opening import squat_top_m
+
+    c = OpeningConfig()
+    assert (c.lintel_min_m, c.lintel_max_m, c.test_lo_m, c.test_hi_m) == (0, 0, 0, 0)
+    assert c.lintel_range_m == (0.37, 0.55) and c.test_range_m == (0.36, 0.56)
+    assert np.array_equal(c.grid_m, np.round(np.arange(0.33, 0.5801, 0.01), 4))  # the old GRID
+    given = OpeningConfig(lintel_min_m=0.37, lintel_max_m=0.55, test_lo_m=0.36, test_hi_m=0.56)
+    assert np.array_equal(given.test_heights, c.test_heights) and given.grid_m.size == 26
+    # The rule: a centimetre above the squat with the taller helmet, to the centimetre above;
+    # the highest clearance (upright, the helmet) and 10% more, to the centimetre below.
+    top = squat_top_m(c.robot_body, 0.06)
+    clear = true_clearance_m(OpeningScene(0.45, 0, head_extension_m=0.06), "upright")
+    assert 0.36 < top + 0.01 <= 0.37 and 0.55 <= 1.1 * clear < 0.56
+    # Both helmets of the config count, so a run without the switch meets the same lintels.
+    assert OpeningConfig(switch_helmet_at=0).lintel_range_m == (0.37, 0.55)
+    assert OpeningConfig(lintel_max_m=0.5).lintel_range_m == (0.37, 0.5)
+
+
+def test_op3s_lintels_follow_its_body_and_k_grows_inside_the_networks_range():
+    c = OpeningConfig(body="robotis_op3")
+    lo, hi = c.lintel_range_m
+    assert (lo, hi) == (0.42, 0.63) and c.test_range_m == (0.41, 0.64)
+    assert c.grid_m[0] == 0.38 and c.grid_m[-1] == 0.66
+    body = c.robot_body
+    bare, helmet = (OpeningScene(0.45, 0, head_extension_m=e, body=body) for e in (0, 0.06))
+    # The range holds both clearances with either helmet; Darwin-OP2's ended below the highest.
+    assert lo < true_clearance_m(bare, "crouched") - 0.03
+    assert 0.55 < true_clearance_m(helmet, "upright") < hi / 1.05
+    scene, ks = OpeningScene(lo, 0, body=body), []
+    for h in np.linspace(lo, hi, 5):
+        scene.set_lintel(float(h), 0.9)
+        scene.approach()
+        ks.append(parallax_ratio(*network_angles(*scene.acquire_parallax()[:2])))
+        assert scene.touching() is False
+    assert np.all(np.diff(ks) > 0) and 1.0 < ks[0] and ks[-1] < 5.45
+    low = OpeningScene(lo, 0, head_extension_m=0.06, body=body)  # the lowest, the helmet on
+    low.approach()
+    assert not low.touching()
+
+
 @pytest.mark.parametrize(
     "make, match",
     [
-        (lambda: OpeningConfig(lintel_min_m=-0.1), r"^OpeningConfig\.lintel_min_m must be > 0"),
+        (lambda: OpeningConfig(lintel_min_m=-0.1), r"^OpeningConfig\.lintel_min_m must be >= 0"),
         (
             lambda: OpeningConfig(lintel_max_m=3.0),
-            r"^OpeningConfig\.lintel_max_m must be > 0 and < 2",
+            r"^OpeningConfig\.lintel_max_m must be >= 0 and < 2",
+        ),
+        (
+            lambda: OpeningConfig(lintel_min_m=0.6),
+            r"^OpeningConfig needs lintel_min_m < lintel_max_m, got 0\.6, 0\.55 \(lintel_max_m "
+            r"from the body darwin_op2\)$",
+        ),
+        (
+            lambda: OpeningConfig(test_hi_m=0.3),
+            r"^OpeningConfig needs test_lo_m < test_hi_m, got 0\.36, 0\.3 \(test_lo_m from",
         ),
         (
             lambda: OpeningConfig(head_extension_m=-0.01),
@@ -112,22 +162,21 @@ def test_the_env_passes_gymnasiums_checks_and_is_registered():
 def test_the_untrained_neurons_try_every_lintel_and_raising_v_th_raises_the_learned_clearance():
     from cx_bodysize.model import MultiOutputModel
     from cx_bodysize.output import DecisionParams
-    from robot_bridge.experiments.opening import GRID, NAMES, learned_clearances
+    from robot_bridge.experiments.opening import NAMES, learned_clearances
 
     c = OpeningConfig()
+    grid = c.grid_m
     model = MultiOutputModel(
         NAMES, decision_params=DecisionParams(prefers="far"), plasticity=c.plasticity
     )
-    learned = learned_clearances(model, c.elevation_deg)
-    assert all(v < c.lintel_min_m for v in learned.values())  # fires for the whole range
-    low = learned_clearances(model, c.elevation_deg, np.array([1.5, 1.5]))
-    high = learned_clearances(model, c.elevation_deg, np.array([2.5, 2.5]))
-    assert GRID[0] < low["passes_upright"] < high["passes_upright"] - 0.03
+    learned = learned_clearances(model, c)
+    assert all(v < c.lintel_range_m[0] for v in learned.values())  # fires for the whole range
+    low = learned_clearances(model, c, np.array([1.5, 1.5]))
+    high = learned_clearances(model, c, np.array([2.5, 2.5]))
+    assert grid[0] < low["passes_upright"] < high["passes_upright"] - 0.03
     # A near-preferring neuron (the catch's) would fire for the low lintels instead.
     near = MultiOutputModel(NAMES, plasticity=c.plasticity)
-    assert (
-        learned_clearances(near, c.elevation_deg, np.array([1.5, 1.5]))["passes_upright"] == GRID[0]
-    )
+    assert learned_clearances(near, c, np.array([1.5, 1.5]))["passes_upright"] == grid[0]
 
 
 @pytest.mark.slow

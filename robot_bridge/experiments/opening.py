@@ -6,7 +6,7 @@ fire for large k, high lintels) learn by their own Eq. 3 through :class:`~robot_
 agent.BodySizeAgent` in :class:`~robot_bridge.tasks.opening.OpeningEnv`: ``lintels``
 lintels, the helmet given (or taken) after ``switch_helmet_at``, then the frozen test grid.
 A neuron's learned clearance is where it starts firing on a grid of lintels seen by a
-noise-free camera; the true one the highest lintel that touches the body in that pass
+noise-free camera (`OpeningConfig.grid_m`, from the body's lintels); the true one the highest lintel that touches the body in that pass
 (:func:`~robot_bridge.opening.true_clearance_m`). Writes ``passes.csv``, ``model.json``,
 ``threshold.png``, ``curves.png`` and ``summary.json`` (a plain dict).
 """
@@ -33,33 +33,34 @@ COLUMNS = (
     *"phase trial lintel_m helmet_m E_m t_start_s alpha beta t_stop_s k neuron explore".split(),
     *"attempted success outcome v_th_upright v_th_crouched".split(),
 )
-GRID = np.round(np.arange(0.33, 0.5801, 0.01), 4)  # m, where learned clearances are read
 
 
 @functools.lru_cache(maxsize=4)
-def _grid_angles(elevation_deg: float, body=None) -> np.ndarray:
-    """The network's angles for each lintel of `GRID` after a noise-free approach."""
-    scene = OpeningScene(float(GRID[0]), 0, elevation_deg=elevation_deg, body=body)
+def _grid_angles(elevation_deg: float, body, grid: tuple) -> np.ndarray:
+    """The network's angles for each lintel of ``grid`` after a noise-free approach."""
+    scene = OpeningScene(float(grid[0]), 0, elevation_deg=elevation_deg, body=body)
     out = []
-    for h in GRID:
+    for h in grid:
         scene.set_lintel(float(h), 0.9)
         scene.approach()
         out.append(network_angles(*scene.acquire_parallax()[:2]) or (np.nan, np.nan))
     return np.array(out)
 
 
-def learned_clearances(model, elevation_deg: float, v_th=None, body=None) -> dict:
-    """Each neuron's learned clearance (m): halfway from the lowest lintel of `GRID` it
-    fires for to the one below (the grid's foot if it fires there, inf if nowhere)."""
-    ab = _grid_angles(elevation_deg, body)
+def learned_clearances(model, config: OpeningConfig, v_th=None) -> dict:
+    """Each neuron's learned clearance (m): halfway from the lowest lintel of the config's
+    grid (`OpeningConfig.grid_m`) it fires for to the one below (the grid's foot if it
+    fires there, inf if nowhere), seen from the config's body at its ``elevation_deg``."""
+    grid = config.grid_m
+    ab = _grid_angles(config.elevation_deg, config.robot_body, tuple(grid.tolist()))
     ok = np.isfinite(ab[:, 0])
-    fired = np.zeros((GRID.size, len(NAMES)), dtype=bool)
+    fired = np.zeros((grid.size, len(NAMES)), dtype=bool)
     fired[ok] = model.fires_batch(ab[ok, 0], ab[ok, 1], v_th)
     first = [np.flatnonzero(f) for f in fired.T]
     return {
         n: math.inf
         if not i.size
-        else float(GRID[0] if i[0] == 0 else GRID[i[0] - 1 : i[0] + 1].mean())
+        else float(grid[0] if i[0] == 0 else grid[i[0] - 1 : i[0] + 1].mean())
         for n, i in zip(NAMES, first, strict=True)
     }
 
@@ -112,7 +113,7 @@ class OpeningExperiment(RecordsBody, Experiment):
             log.append({k: row[k] for k in COLUMNS})
             rows.append(row)
             if after.get("switch"):
-                at_switch.append(learned_clearances(model, c.elevation_deg, body=c.robot_body))
+                at_switch.append(learned_clearances(model, c))
             if after.get("phase") == "test":
                 agent.freeze()
 
@@ -158,7 +159,7 @@ class OpeningExperiment(RecordsBody, Experiment):
 
 def _summary(c: OpeningConfig, scene, model, rows: list, at_switch: list) -> dict:
     true = {n: true_clearance_m(scene, o) for n, o in zip(NAMES, PASS, strict=True)}
-    learned = learned_clearances(model, c.elevation_deg, body=c.robot_body)
+    learned = learned_clearances(model, c)
     s = {
         "true_clearance_m": true,
         "learned_clearance_m": learned,
@@ -173,10 +174,7 @@ def _summary(c: OpeningConfig, scene, model, rows: list, at_switch: list) -> dic
         t0 = {n: true_clearance_m(before, o) for n, o in zip(NAMES, PASS, strict=True)}
         s["before_switch"] = _errors(at_switch[0], t0, c.adopt_tolerance)
         after = [(r["v_th_upright"], r["v_th_crouched"]) for r in learn[c.switch_helmet_at :]]
-        at = {
-            v: learned_clearances(model, c.elevation_deg, np.array(v), c.robot_body)
-            for v in set(after)
-        }
+        at = {v: learned_clearances(model, c, np.array(v)) for v in set(after)}
         for n, o in zip(NAMES, PASS, strict=True):
             ok = [abs(at[v][n] - true[n]) <= c.adopt_tolerance * true[n] for v in after]
             s[f"approaches_to_adopt_{o}"] = next((i + 1 for i, w in enumerate(ok) if w), None)
@@ -189,7 +187,10 @@ def _summary(c: OpeningConfig, scene, model, rows: list, at_switch: list) -> dic
             float(np.mean([r["neuron"] == f"passes_{o}" and r["success"] is False for r in a]))
             for a in at_h
         ]
+    lo, hi = c.lintel_range_m  # the fields, or the body's
     return s | {
+        "lintel_min_m": lo,
+        "lintel_max_m": hi,
         "test_heights_m": c.test_heights.tolist(),
         "v_th_final": dict(model.v_th),
         "engine": model.network.engine,

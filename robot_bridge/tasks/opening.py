@@ -22,12 +22,24 @@ from robot_bridge.agent import option_of
 from robot_bridge.opening import PASSES, WORLD_TOP_M
 from robot_bridge.tasks.base import HasBody, TaskEnv, network_angles, observation_vector
 
-__all__ = ["LINTELS", "OPENING_ENV_ID", "OpeningConfig", "OpeningEnv"]
+__all__ = [
+    "GRID_ABOVE_M",
+    "GRID_BELOW_M",
+    "LINTELS",
+    "OPENING_ENV_ID",
+    "TEST_MARGIN_M",
+    "OpeningConfig",
+    "OpeningEnv",
+]
 
 #: The id of :class:`OpeningEnv` in Gymnasium's registry.
 OPENING_ENV_ID = "cx_bodysize/Opening-v0"
 #: Lintels of the learning phase by default (the registered env's ``max_episode_steps``).
 LINTELS = 160
+#: The frozen test reaches this far beyond the learning lintels at each end (m).
+TEST_MARGIN_M = 0.01
+#: The read-out grid reaches this far below and above the learning lintels (m).
+GRID_BELOW_M, GRID_ABOVE_M = 0.04, 0.03
 
 
 @dataclass(frozen=True)
@@ -42,14 +54,16 @@ class OpeningConfig(HasBody, Validated):
     ``explore_prob`` for both neurons; ``centroid_noise_px`` (px), ``quantise`` and
     ``frames_per_look`` as in the gap. The frozen
     test: ``test_repeats`` approaches to each height from ``test_lo_m`` to ``test_hi_m`` in
-    steps of ``test_step_m``. ``adopt_tolerance``: a learned clearance within this fraction
-    of the true one. ``init_model``: a ``model.json`` to go on training. ``body``: the robot
-    (`robot_bridge.bodies.load_body`: a name or a description file).
+    steps of ``test_step_m``. A height of 0 is the body's (`lintel_range_m`, `test_range_m`):
+    the lintels from `~robot_bridge.opening.body_lintel_range_m` with both helmets, the test
+    `TEST_MARGIN_M` beyond them at each end. ``adopt_tolerance``: a learned clearance within
+    this fraction of the true one. ``init_model``: a ``model.json`` to go on training.
+    ``body``: the robot (`robot_bridge.bodies.load_body`: a name or a description file).
     """
 
     lintels: int = param(LINTELS, ge=1, le=100_000)
-    lintel_min_m: float = param(0.37, gt=0, lt=WORLD_TOP_M)  # m
-    lintel_max_m: float = param(0.55, gt=0, lt=WORLD_TOP_M)  # m
+    lintel_min_m: float = param(0.0, ge=0, lt=WORLD_TOP_M)  # m, 0: the body's
+    lintel_max_m: float = param(0.0, ge=0, lt=WORLD_TOP_M)  # m, 0: the body's
     start_m: float = param(0.9, ge=0.1, le=1.9)  # m
     head_extension_m: float = param(0.0, ge=0, le=0.3)  # m
     switch_helmet_at: int = param(100, ge=0, le=100_000)
@@ -61,8 +75,8 @@ class OpeningConfig(HasBody, Validated):
     centroid_noise_px: float = param(0.5, ge=0)  # px
     quantise: bool = True
     frames_per_look: int = param(4, ge=1, le=100)
-    test_lo_m: float = param(0.36, gt=0, lt=WORLD_TOP_M)  # m
-    test_hi_m: float = param(0.56, gt=0, lt=WORLD_TOP_M)  # m
+    test_lo_m: float = param(0.0, ge=0, lt=WORLD_TOP_M)  # m, 0: the body's
+    test_hi_m: float = param(0.0, ge=0, lt=WORLD_TOP_M)  # m, 0: the body's
     test_step_m: float = param(0.02, gt=0)  # m
     test_repeats: int = param(1, ge=1, le=1000)
     adopt_tolerance: float = param(0.10, gt=0)
@@ -73,18 +87,61 @@ class OpeningConfig(HasBody, Validated):
     needs = ("stand", "parallax", "walk", "pass")
 
     def _check(self) -> None:
-        for lo, hi in (("lintel_min_m", "lintel_max_m"), ("test_lo_m", "test_hi_m")):
-            if getattr(self, lo) >= getattr(self, hi):
-                raise self.fail(
-                    f"needs {lo} < {hi}, got {getattr(self, lo)!r}, {getattr(self, hi)!r}"
-                )
-        n = math.floor((self.test_hi_m - self.test_lo_m) / self.test_step_m + 1e-9) + 1
+        if self.switch_helmet_at >= self.lintels:
+            raise self.fail(f"needs switch_helmet_at < lintels, got {self.switch_helmet_at!r}")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()  # the fields, then the body (HasBody)
+        ranges = (
+            ("lintel_min_m", "lintel_max_m", self.lintel_range_m),
+            ("test_lo_m", "test_hi_m", self.test_range_m),
+        )
+        for lo, hi, (a, b) in ranges:
+            if not 0 < a < b < WORLD_TOP_M:
+                given = [n for n in (lo, hi) if not getattr(self, n)]
+                mine = f" ({' and '.join(given)} from the body {self.body})" if given else ""
+                raise self.fail(f"needs {lo} < {hi}, got {a!r}, {b!r}{mine}")
+        lo, hi = self.test_range_m
+        n = math.floor((hi - lo) / self.test_step_m + 1e-9) + 1
         if n * self.test_repeats > 100_000:
             raise self.fail(
                 "has a test of more than 100,000 approaches (test_step_m, test_repeats)"
             )
-        if self.switch_helmet_at >= self.lintels:
-            raise self.fail(f"needs switch_helmet_at < lintels, got {self.switch_helmet_at!r}")
+
+    @property
+    def helmets_m(self) -> tuple[float, float]:
+        """The run's two helmets (m), before and after the switch (or the unused one)."""
+        return (self.head_extension_m, self.switch_head_extension_m)
+
+    @property
+    def lintel_range_m(self) -> tuple[float, float]:
+        """The learning lintels' lowest and highest heights (m): the fields, a 0 the
+        body's (`~robot_bridge.opening.body_lintel_range_m` with both of `helmets_m`,
+        whether or not the switch comes, so a run without it meets the same lintels)."""
+        lo, hi = self.lintel_min_m, self.lintel_max_m
+        if not (lo and hi):
+            from robot_bridge.opening import body_lintel_range_m
+
+            a, b = body_lintel_range_m(self.robot_body, self.helmets_m)
+            lo, hi = lo or a, hi or b
+        return lo, hi
+
+    @property
+    def test_range_m(self) -> tuple[float, float]:
+        """The frozen test's lowest and highest heights (m): the fields, a 0
+        `TEST_MARGIN_M` beyond `lintel_range_m`."""
+        lo, hi = self.test_lo_m, self.test_hi_m
+        if not (lo and hi):
+            a, b = self.lintel_range_m
+            lo, hi = lo or round(a - TEST_MARGIN_M, 6), hi or round(b + TEST_MARGIN_M, 6)
+        return lo, hi
+
+    @property
+    def grid_m(self) -> np.ndarray:
+        """Where the learned clearances are read (m): 1 cm steps from `GRID_BELOW_M` under
+        `lintel_range_m` to `GRID_ABOVE_M` over it (Darwin-OP2: 33 to 58 cm)."""
+        lo, hi = self.lintel_range_m
+        return np.round(np.arange(lo - GRID_BELOW_M, hi + GRID_ABOVE_M + 1e-4, 0.01), 4)
 
     @property
     def plasticity(self) -> PlasticityParams:
@@ -96,8 +153,9 @@ class OpeningConfig(HasBody, Validated):
     @property
     def test_heights(self) -> np.ndarray:
         """The frozen test's lintel heights, m."""
-        n = int(math.floor((self.test_hi_m - self.test_lo_m) / self.test_step_m + 1e-9))
-        return np.round(self.test_lo_m + np.arange(n + 1) * self.test_step_m, 6)
+        lo, hi = self.test_range_m
+        n = int(math.floor((hi - lo) / self.test_step_m + 1e-9))
+        return np.round(lo + np.arange(n + 1) * self.test_step_m, 6)
 
 
 def opening_streams(seed: int):
@@ -125,7 +183,7 @@ class OpeningEnv(TaskEnv):
         c = self.config
         lintel_ss, scene_ss, self.model_seed_sequence, test_ss = opening_streams(s)
         rng, test_rng = np.random.default_rng(lintel_ss), np.random.default_rng(test_ss)
-        heights = rng.uniform(c.lintel_min_m, c.lintel_max_m, c.lintels)
+        heights = rng.uniform(*c.lintel_range_m, c.lintels)
         test_h = np.repeat(c.test_heights, c.test_repeats)
         by_phase = {
             "learn": (heights, c.start_m + rng.uniform(0, 0.05, c.lintels)),
