@@ -104,6 +104,29 @@ def test_op3s_lintels_follow_its_body_and_k_grows_inside_the_networks_range():
     assert not low.touching()
 
 
+def test_the_pages_figures_of_the_bodies_lintels_are_the_physics():
+    from pathlib import Path
+
+    from robot_bridge.opening import squat_top_m
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "multiple_outputs.md").read_text()
+    para = page[page.index("Darwin-OP2: its squat with the 6 cm helmet") :]
+    para = para[: para.index("\n\n")].replace("\n", " ")
+    for name, title in (("darwin_op2", "Darwin-OP2"), ("robotis_op3", "ROBOTIS OP3")):
+        c = OpeningConfig(body=name)
+        top = squat_top_m(name, 0.06)
+        clear = true_clearance_m(OpeningScene(0.45, 0, head_extension_m=0.06, body=name), "upright")
+        (lo, hi), (tlo, thi), grid = c.lintel_range_m, c.test_range_m, c.grid_m
+        cm = [f"{100 * x:.0f}" for x in (lo, hi, tlo, thi, grid[0], grid[-1])]
+        text = (
+            f"{title}: its squat with the 6 cm helmet reaches {100 * top:.1f} cm and its highest "
+            f"clearance is {100 * clear:.1f} cm, so its "
+            f"lintels are {cm[0]} to {cm[1]} cm, its test {cm[2]} to {cm[3]} cm and its grid "
+            f"{cm[4]} to {cm[5]} cm"
+        )
+        assert text in para, text
+
+
 @pytest.mark.parametrize(
     "make, match",
     [
