@@ -6,7 +6,8 @@ fire for large k, high lintels) learn by their own Eq. 3 through :class:`~robot_
 agent.BodySizeAgent` in :class:`~robot_bridge.tasks.opening.OpeningEnv`: ``lintels``
 lintels, the helmet given (or taken) after ``switch_helmet_at``, then the frozen test grid.
 A neuron's learned clearance is where it starts firing on a grid of lintels seen by a
-noise-free camera (`OpeningConfig.grid_m`, from the body's lintels); the true one the highest lintel that touches the body in that pass
+noise-free camera (`OpeningConfig.grid_m`, around the body's lintels); the true one the
+highest lintel that touches the body in that pass
 (:func:`~robot_bridge.opening.true_clearance_m`). Writes ``passes.csv``, ``model.json``,
 ``threshold.png``, ``curves.png`` and ``summary.json`` (a plain dict).
 """
