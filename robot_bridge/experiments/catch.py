@@ -521,7 +521,7 @@ class CatchExperiment(RecordsBody, Experiment):
     @staticmethod
     def _bodies_report(results: dict[str, Result]) -> list[str]:
         """The same brain on every shipped body, with and without the tool: one table."""
-        from robot_bridge.bodies import DEFAULT_BODY, load_body
+        from robot_bridge.bodies import DEFAULT_BODY
 
         runs = []
         for key, result in results.items():
