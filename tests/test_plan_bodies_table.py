@@ -51,7 +51,9 @@ def test_the_page_says_which_seeds_miss_and_why():
     op3 = t[t["body"] == "robotis_op3"]
     miss = op3[op3["max_abs_boundary_error"] > 0.1]
     worst = miss["max_abs_boundary_error"].max()
-    said = f"On OP3 the worst neuron is beyond 10% in {len(miss)} seeds (at most {100 * worst:.1f}%)"
+    said = (
+        f"On OP3 the worst neuron is beyond 10% in {len(miss)} seeds (at most {100 * worst:.1f}%)"
+    )
     assert said in page, said
     assert (miss["boundary_error.steps0"].abs() > 0.1).all()
     assert "in each of them it is the n = 0 neuron" in page
