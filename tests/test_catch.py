@@ -22,9 +22,10 @@ def result(seed: int, tool: float, noise_px: float = 0.5):
 
 
 def settled(trace, tail=10, tol=0.2):
-    """The last ``tail`` values of V_th lie within ``tol`` mV of each other."""
+    """The last ``tail`` values of V_th lie within ``tol`` mV of each other (V_th is a sum of
+    Eq. 3's 0.1 mV steps, so two steps apart can differ by 0.2 plus a rounding error)."""
     t = np.asarray(trace[-tail:])
-    return float(t.max() - t.min()) <= tol
+    return float(t.max() - t.min()) <= tol + 1e-9
 
 
 def test_same_balls_with_and_without_tool():
