@@ -764,10 +764,6 @@ class ParallaxNetwork:
             BUILDER, self.engine, self._spec, self._network, max_chunk=self.max_chunk, widths=widths
         )
 
-    def _plan(self, total: int) -> list[int]:
-        """Chunk sizes for ``total`` estimates: each a size the engine runs in one go."""
-        return self._scheduler().plan(total)
-
     def run_batch(
         self, alphas: Sequence[float], betas: Sequence[float], **readout_inputs
     ) -> ParallaxBatch:

@@ -74,3 +74,23 @@ def test_the_page_says_which_bodies_meet_the_criteria():
         medians.append(g["v_th_final"].median())
     assert medians == sorted(medians, reverse=True)
     assert "V_th falls as the true reach grows" in page
+
+
+def test_the_page_says_where_stretchs_learned_reaches_fall():
+    """docs/bodies.md's sentence on the values Stretch's learned reach takes (each error, on
+    how many seeds, per tool) and what one V_th step moves it by, from
+    docs/data/bodies_stretch.csv: catches the sentence drifting from the table."""
+    page = " ".join((ROOT / "docs" / "bodies.md").read_text(encoding="utf-8").split())
+    t = pd.read_csv(ROOT / "docs" / "data" / "bodies_stretch.csv")
+    said = {}
+    for tool, g in t.groupby("tool_length_m"):
+        counts = g["learned_reach_error"].round(6).value_counts()  # most seeds first
+        said[tool] = " and ".join(f"{100 * e:+.1f}% on {n} seeds" for e, n in counts.items())
+    sentence = f"(without the tool {said[0.0]}, with it {said[0.12]}, in"
+    assert sentence in page, sentence
+    bare_errors = sorted(t[t["tool_length_m"] == 0.0]["learned_reach_error"].unique())
+    step = 100 * (bare_errors[-1] - bare_errors[0])  # two values: one step of V_th apart
+    reach = t[t["tool_length_m"] == 0.0]["true_reach_m"].iloc[0]
+    assert (
+        f"moves it by {step:.1f}% of the {reach:.3f} m reach, about {step * reach:.1f} cm" in page
+    )
