@@ -37,6 +37,7 @@ from typing import NamedTuple
 import numpy as np
 
 from cx_bodysize.validation import Validated, check_number, param
+from robot_bridge.default_body import default_figures
 
 __all__ = ["CameraParams", "Detection", "PinholeCamera"]
 
@@ -45,9 +46,18 @@ _GROUND = 0.45  # grey level of the ground, achromatic
 _RED = np.array([0.9, 0.05, 0.05])  # the ball's colour; chroma R - (G + B)/2 = 0.85
 
 
+#: The default body's camera (``darwin_op2.toml``'s ``[camera]``): the class defaults.
+_DEFAULT = default_figures(
+    "camera", ("width_px", "height_px", "hfov_deg", "vfov_deg", "min_chroma")
+)
+
+
 @dataclass(frozen=True)
 class CameraParams(Validated):
-    """Optics of the Darwin-OP head camera.
+    """Optics of a head camera; the defaults are the default body's (Darwin-OP2's).
+
+    Each field's default is read from ``robot_bridge/bodies/darwin_op2.toml`` (its
+    ``[camera]``), the one place the figures quoted below are written.
 
     Parameters
     ----------
@@ -68,11 +78,11 @@ class CameraParams(Validated):
         whole image (see the module docstring).
     """
 
-    width_px: int = param(320, ge=1)  # px
-    height_px: int = param(240, ge=2)  # px
-    hfov_deg: float = param(58.0, gt=0, lt=180)  # deg
-    vfov_deg: float = param(46.0, gt=0, lt=180)  # deg
-    min_chroma: float = param(1e-3, gt=0, lt=1)
+    width_px: int = param(_DEFAULT["width_px"], ge=1)  # px
+    height_px: int = param(_DEFAULT["height_px"], ge=2)  # px
+    hfov_deg: float = param(_DEFAULT["hfov_deg"], gt=0, lt=180)  # deg
+    vfov_deg: float = param(_DEFAULT["vfov_deg"], gt=0, lt=180)  # deg
+    min_chroma: float = param(_DEFAULT["min_chroma"], gt=0, lt=1)
     quantise: bool = False
 
     @property

@@ -7,13 +7,36 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from cx_bodysize.validation import Validated, param
+from robot_bridge.default_body import default_figures
 
 __all__ = ["BehaviourParams"]
+
+_FIELDS = (
+    "step_length_m",
+    "step_duration_s",
+    "posture_time_s",
+    "settle_s",
+    "look_time_s",
+    "look_iterations",
+    "reach_fold_s",
+    "reach_descend_s",
+    "reach_sweep_s",
+    "reach_lift_s",
+    "reach_lean_s",
+    "reach_arm_s",
+    "tip_clearance_m",
+    "tip_hover_m",
+)
+#: The default body's motion (``darwin_op2.toml``'s ``[motion]``): the class defaults.
+_DEFAULT = default_figures("motion", _FIELDS)
 
 
 @dataclass(frozen=True)
 class BehaviourParams(Validated):
-    """Timing and sizes of the motor programs.
+    """Timing and sizes of the motor programs; the defaults are the default body's.
+
+    Each field's default is read from ``robot_bridge/bodies/darwin_op2.toml`` (its
+    ``[motion]``), the one place Darwin-OP2's figures quoted below are written.
 
     Parameters
     ----------
@@ -49,20 +72,20 @@ class BehaviourParams(Validated):
         ball (7 cm for the 3.5 cm ball) by the tip's radius.
     """
 
-    step_length_m: float = param(0.025, gt=0)  # m
-    step_duration_s: float = param(0.3, gt=0)  # s
-    posture_time_s: float = param(0.6, gt=0)  # s
-    settle_s: float = param(0.15, ge=0)  # s
-    look_time_s: float = param(0.12, gt=0)  # s
-    look_iterations: int = param(2, ge=1)
-    reach_fold_s: float = param(0.5, gt=0)  # s
-    reach_descend_s: float = param(0.3, gt=0)  # s
-    reach_sweep_s: float = param(0.8, gt=0)  # s
-    reach_lift_s: float = param(0.25, gt=0)  # s
-    reach_lean_s: float = param(0.3, gt=0)  # s
-    reach_arm_s: float = param(0.3, gt=0)  # s
-    tip_clearance_m: float = param(0.04, ge=0)  # m
-    tip_hover_m: float = param(0.09, gt=0)  # m
+    step_length_m: float = param(_DEFAULT["step_length_m"], gt=0)  # m
+    step_duration_s: float = param(_DEFAULT["step_duration_s"], gt=0)  # s
+    posture_time_s: float = param(_DEFAULT["posture_time_s"], gt=0)  # s
+    settle_s: float = param(_DEFAULT["settle_s"], ge=0)  # s
+    look_time_s: float = param(_DEFAULT["look_time_s"], gt=0)  # s
+    look_iterations: int = param(_DEFAULT["look_iterations"], ge=1)
+    reach_fold_s: float = param(_DEFAULT["reach_fold_s"], gt=0)  # s
+    reach_descend_s: float = param(_DEFAULT["reach_descend_s"], gt=0)  # s
+    reach_sweep_s: float = param(_DEFAULT["reach_sweep_s"], gt=0)  # s
+    reach_lift_s: float = param(_DEFAULT["reach_lift_s"], gt=0)  # s
+    reach_lean_s: float = param(_DEFAULT["reach_lean_s"], gt=0)  # s
+    reach_arm_s: float = param(_DEFAULT["reach_arm_s"], gt=0)  # s
+    tip_clearance_m: float = param(_DEFAULT["tip_clearance_m"], ge=0)  # m
+    tip_hover_m: float = param(_DEFAULT["tip_hover_m"], gt=0)  # m
 
     def _check(self) -> None:
         if self.tip_hover_m <= self.tip_clearance_m:

@@ -183,3 +183,22 @@ def test_a_run_records_its_body_and_replays_it_after_the_file_changes(tmp_path):
     _, _, gone = load_config(out / "config.toml")
     assert gone.body == str(out / "config.toml")
     assert load_body(gone.body).name == "my_robot"
+
+
+def test_the_parameter_classes_defaults_are_the_default_body_file():
+    """CameraParams() and BehaviourParams() are darwin_op2.toml's figures, read from the file:
+    catches a default typed in code that drifts from the description (issue 28: everything
+    Darwin-specific in ``darwin_op2``), and a damaged file failing quietly."""
+    from robot_bridge.camera import CameraParams
+    from robot_bridge.default_body import DEFAULT_BODY_FILE, default_figures
+    from robot_bridge.motion import BehaviourParams
+
+    body = load_body("darwin_op2")
+    assert BehaviourParams() == body.behaviour
+    assert CameraParams() == dataclasses.replace(body.camera, quantise=False)
+    # every field of both classes comes from the file
+    motion = default_figures("motion", [f.name for f in dataclasses.fields(BehaviourParams)])
+    assert motion == dataclasses.asdict(BehaviourParams())
+    with pytest.raises(KeyError, match=r"darwin_op2\.toml: \[camera\] has no focal_mm"):
+        default_figures("camera", ("width_px", "focal_mm"))
+    assert DEFAULT_BODY_FILE.name == "darwin_op2.toml"

@@ -31,6 +31,7 @@ import tomllib
 
 from cx_bodysize.validation import ParamError, to_dict
 from robot_bridge.camera import CameraParams
+from robot_bridge.default_body import DEFAULT_BODY
 from robot_bridge.drive import DriveMotion, MobileParams
 from robot_bridge.kinematics import HumanoidParams, JointLimits, Leans, Postures
 from robot_bridge.motion import BehaviourParams
@@ -52,8 +53,6 @@ __all__ = [
 
 #: The folder of the shipped description files (package data).
 BODY_DIR = Path(__file__).resolve().parent
-#: The body every robot config has unless it names another.
-DEFAULT_BODY = "darwin_op2"
 #: The kinds of body the package can build.
 KINDS = ("sagittal_humanoid", "mobile_manipulator")
 #: The motor programs a body may have, and what each is (docs/bodies.md).
