@@ -188,6 +188,15 @@ def _summary(c: OpeningConfig, scene, model, rows: list, at_switch: list) -> dic
             float(np.mean([r["neuron"] == f"passes_{o}" and r["success"] is False for r in a]))
             for a in at_h
         ]
+    # The same as counts keyed by the test height in whole mm (scalars, for a sweep's table).
+    mm = [f"{1000 * h:.0f}" for h in c.test_heights]
+    s["approaches_by_mm"] = {k: len(a) for k, a in zip(mm, at_h, strict=True)}
+    for o in PASS:
+        took = [[r for r in a if r["neuron"] == f"passes_{o}"] for a in at_h]
+        s[f"attempts_{o}_by_mm"] = {k: len(a) for k, a in zip(mm, took, strict=True)}
+        s[f"contacts_{o}_by_mm"] = {
+            k: sum(r["success"] is False for r in a) for k, a in zip(mm, took, strict=True)
+        }
     lo, hi = c.lintel_range_m  # the fields, or the body's
     return s | {
         "lintel_min_m": lo,
