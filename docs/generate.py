@@ -778,6 +778,98 @@ def gap_robot_figure(t: pd.DataFrame, fly: dict, path: Path) -> None:
     plt.close(fig)
 
 
+#: The options of the opening's two neurons, in the order the robot tries them.
+OPENING_PASSES = ("upright", "crouched")
+
+
+def pooled_opening_curves(t: pd.DataFrame) -> dict:
+    """The opening's frozen test pooled over the runs of ``t`` (``docs/data/opening.csv``):
+    the test heights (m), the approaches summed over the runs at each, and per pass (upright,
+    crouched) the fraction of those approaches passed that way and the fraction that touched
+    the lintel (from the ``*_by_mm`` columns), with each pass's true clearance (m, the
+    table's ``true_clearance_m.passes_*``: the same on every run of a body and helmet)."""
+    mm = sorted(int(c.split(".")[1]) for c in t.columns if c.startswith("approaches_by_mm."))
+    if not mm:
+        raise MissingResults(
+            "docs/data/opening.csv has no approaches_by_mm.* columns: rerun `cx-bodysize sweep "
+            "--file sweeps/opening.toml --out sweeps/opening --workers 1`"
+        )
+    n = np.array([t[f"approaches_by_mm.{h}"].sum() for h in mm], dtype=float)
+    out = {"heights_m": np.array(mm) / 1000.0, "approaches": n, "runs": len(t)}
+    for o in OPENING_PASSES:
+        att = np.array([t[f"attempts_{o}_by_mm.{h}"].sum() for h in mm], dtype=float)
+        con = np.array([t[f"contacts_{o}_by_mm.{h}"].sum() for h in mm], dtype=float)
+        true = t[f"true_clearance_m.passes_{o}"].astype(float)
+        if true.max() - true.min() > 1e-9:
+            raise ValueError(f"the runs of the table have different true {o} clearances")
+        out[o] = {"attempt": att / n, "contact": con / n, "true_clearance_m": float(true.iloc[0])}
+    return out
+
+
+def fly_limits_mm(t: pd.DataFrame) -> dict:
+    """Each fly condition's crossing limit (mm) from the fly's table (``docs/data/gap.csv``):
+    the body's, the same on every seed."""
+    out = {}
+    for col in (c for c in t.columns if c.endswith(".limit_mm")):
+        v = t[col].astype(float)
+        if v.max() - v.min() > 1e-9:
+            raise ValueError(f"{col} differs between the seeds")
+        out[col.split(".")[1]] = float(v.iloc[0])
+    return out
+
+
+def passing_figure(
+    fly: dict,
+    gap: pd.DataFrame,
+    gap_robot: pd.DataFrame,
+    opening: pd.DataFrame,
+    path: Path,
+    default_stride: float,
+) -> None:
+    """Attempts and failures against the obstacle in three panels (docs/img): the fly's gap
+    (seed 0 of ``results/gap``: the fly's 20-seed table keeps no per-gap counts; its limits
+    from ``docs/data/gap.csv``), the robot's gap (the default stride, pooled over
+    ``docs/data/gap_robot.csv``) and the lintel (pooled over ``docs/data/opening.csv``),
+    each with a dotted line at the true limit."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_f, ax_g, ax_o) = plt.subplots(1, 3, figsize=(14, 3.8))
+    limits = fly_limits_mm(gap)
+    for j, name in enumerate(("light_small", "light_large")):
+        c = fly["conditions"][name]
+        gaps = np.asarray(c["gaps_mm"])
+        fail = np.asarray(c["failures"]) / np.asarray(c["approaches"])
+        ax_f.plot(gaps, c["attempt_rate"], "o-", color=f"C{j}", label=f"{name}: attempted")
+        ax_f.plot(gaps, fail, "s--", color=f"C{j}", label=f"{name}: failed")
+        ax_f.axvline(limits[name], color=f"C{j}", ls=":", lw=1.2)
+    ax_f.set(xlabel="gap width (mm)", ylabel="fraction of approaches", ylim=(-0.03, 1.03))
+    ax_f.set_title("Fly at a gap (seed 0, results/gap)", fontsize=10)
+    ax_f.legend(fontsize=7)
+    p = pooled_gap_curves(gap_robot)[default_stride]
+    mine = gap_robot[gap_robot["stride_reach_fraction"].astype(float) == default_stride]
+    ax_g.plot(100 * p["widths_m"], p["attempt"], "o-", color="C2", label="attempted (stride)")
+    ax_g.plot(100 * p["widths_m"], p["failure"], "s--", color="C2", label="failed (foot in gap)")
+    ax_g.axvline(100 * mine["true_stride_m"].median(), color="k", ls=":", lw=1.2)
+    ax_g.set(xlabel="gap width (cm)", ylim=(-0.03, 1.03))
+    ax_g.set_title(f"Darwin-OP at a gap ({len(mine)} seeds pooled)", fontsize=10)
+    ax_g.legend(fontsize=7)
+    q = pooled_opening_curves(opening)
+    h = 100 * q["heights_m"]
+    for o, col in zip(OPENING_PASSES, ("C0", "C1"), strict=True):
+        ax_o.plot(h, q[o]["attempt"], "o-", color=col, label=f"{o}: attempted")
+        ax_o.plot(h, q[o]["contact"], "x--", color=col, label=f"{o}: contact")
+        ax_o.axvline(100 * q[o]["true_clearance_m"], color=col, ls=":", lw=1.2)
+    ax_o.set(xlabel="lintel height (cm)", ylim=(-0.03, 1.03))
+    ax_o.set_title(f"Darwin-OP2 under a lintel ({q['runs']} seeds pooled)", fontsize=10)
+    ax_o.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def gap_section(g: dict, t: pd.DataFrame) -> list[str]:
     c = g["conditions"]
     names = list(c)
@@ -1588,6 +1680,15 @@ def main(argv: list[str] | None = None) -> int:
         pd.read_csv(DATA / "gap_robot.csv"),
         json.loads((args.results / "gap" / "summary.json").read_text()),
         DOCS / "img" / "gap_robot_vs_fly.png",
+    )
+    gap_robot = json.loads((args.results / "gap_robot" / "summary.json").read_text())
+    passing_figure(
+        json.loads((args.results / "gap" / "summary.json").read_text()),
+        pd.read_csv(DATA / "gap.csv"),
+        pd.read_csv(DATA / "gap_robot.csv"),
+        pd.read_csv(DATA / "opening.csv"),
+        DOCS / "img" / "passing_three_tasks.png",
+        float(gap_robot["config"]["stride_reach_fraction"]),
     )
     return 0
 
