@@ -1,0 +1,123 @@
+"""docs/img/passing_three_tasks.png and its sentences in docs/multiple_outputs.md, held to
+the sweep tables they come from (docs/data/opening.csv, gap_robot.csv, gap.csv).
+
+The pooled curves are ``docs/generate.py``'s (`pooled_opening_curves`, `pooled_gap_curves`,
+`fly_limits_mm`); the checks would fail with the columns mixed up (attempts for contacts,
+one pass for the other) or the limits taken from the wrong column.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "docs" / "data"
+
+
+@pytest.fixture(scope="module")
+def generate():
+    spec = importlib.util.spec_from_file_location("docs_generate", ROOT / "docs" / "generate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def opening(generate):
+    return generate.pooled_opening_curves(pd.read_csv(DATA / "opening.csv"))
+
+
+def _cm(h: float) -> str:
+    return f"{100 * h:.0f}"
+
+
+def test_the_opening_curves_are_the_tables_counts(opening):
+    t = pd.read_csv(DATA / "opening.csv")
+    h = opening["heights_m"]
+    assert sorted(t["seed"]) == list(range(100, 120)) and opening["runs"] == 20
+    assert np.all(np.diff(h) > 0) and np.all(opening["approaches"] == 20)  # one per seed
+    up, cr = opening["upright"], opening["crouched"]
+    # The true clearances are the table's, the crouched one below the upright one.
+    assert up["true_clearance_m"] == t["true_clearance_m.passes_upright"].iloc[0]
+    assert cr["true_clearance_m"] == t["true_clearance_m.passes_crouched"].iloc[0]
+    assert cr["true_clearance_m"] < up["true_clearance_m"]
+    # Far below the crouched clearance nothing passes; far above the upright one everything
+    # passes upright, without contact.
+    low = h < cr["true_clearance_m"] - 0.03
+    high = h > up["true_clearance_m"] + 0.01
+    assert low.sum() >= 3 and high.sum() >= 3
+    assert np.all(up["attempt"][low] == 0) and np.all(cr["attempt"][low] == 0)
+    assert np.all(up["attempt"][high] >= 0.95) and np.all(up["contact"][high] == 0)
+    # One pass per approach at most; a contact is a pass that touched, and the physics
+    # never touches above a pass's true clearance.
+    assert np.all(up["attempt"] + cr["attempt"] <= 1)
+    for p in (up, cr):
+        assert np.all(p["contact"] <= p["attempt"])
+        assert np.all(p["contact"][h >= p["true_clearance_m"]] == 0)
+    # The pooled fractions are the per-seed counts summed, divided by the approaches.
+    for o in ("upright", "crouched"):
+        for i, mm in enumerate(np.rint(1000 * h).astype(int)):
+            assert opening[o]["attempt"][i] * 20 == t[f"attempts_{o}_by_mm.{mm}"].sum()
+
+
+def test_the_gap_curves_and_the_flys_limits(generate):
+    t = pd.read_csv(DATA / "gap_robot.csv")
+    p = generate.pooled_gap_curves(t)[0.97]  # the default stride (GapRobotConfig)
+    stride = t.loc[t["stride_reach_fraction"] == 0.97, "true_stride_m"].median()
+    w = p["widths_m"]
+    assert np.all(p["attempt"][w < 0.8 * stride] == 1)
+    assert np.all(p["attempt"][w > 1.2 * stride] == 0)
+    assert np.all(p["failure"] <= p["attempt"])
+    limits = generate.fly_limits_mm(pd.read_csv(DATA / "gap.csv"))
+    assert 3.5 < limits["light_small"] < limits["light_large"] < 5.5  # mm, the larger fly's
+
+
+def test_the_pages_sentence_is_the_tables(opening):
+    page = " ".join((ROOT / "docs" / "multiple_outputs.md").read_text(encoding="utf-8").split())
+    assert "](img/passing_three_tasks.png)" in page
+    h, n = opening["heights_m"], int(opening["approaches"][0])
+    either = opening["upright"]["attempt"] + opening["crouched"]["attempt"]
+    none = np.flatnonzero(either == 0)
+    every = np.flatnonzero(either == 1)
+    upright = np.flatnonzero(opening["upright"]["attempt"] == 1)
+    # A run of heights from the bottom, and runs to the top of the test.
+    assert list(none) == list(range(none.size)) and none.size >= 2
+    assert every[-1] == h.size - 1 and list(every) == list(range(every[0], h.size))
+    assert list(upright) == list(range(upright[0], h.size))
+    contacts = []
+    for o in ("crouched", "upright"):
+        p = opening[o]
+        at = np.flatnonzero(p["contact"] > 0)
+        assert np.all(p["true_clearance_m"] - h[at] < 0.03), o
+        hs = " and ".join(_cm(x) for x in h[at])
+        ns = " and ".join(f"{round(n * c)}" for c in p["contact"][at])
+        contacts.append(f"{o} at {hs} cm in {ns} of {n}")
+    sentence = (
+        f"none of the lintels from {_cm(h[none[0]])} to {_cm(h[none[-1]])} cm and under every "
+        f"one from {_cm(h[every[0]])} cm up, upright under every one from {_cm(h[upright[0]])} "
+        f"cm; every contact came less than 3 cm below the true clearance of the pass it chose "
+        f"({contacts[0]} approaches; {contacts[1]})"
+    )
+    assert sentence in page, sentence
+
+
+def test_the_figure_is_drawn_from_the_tables(generate, tmp_path):
+    gaps = [1.0, 4.0, 6.0]
+    cond = {"gaps_mm": gaps, "attempt_rate": [1, 0.5, 0], "failures": [0, 3, 0]}
+    cond["approaches"] = [10, 10, 10]
+    fly = {"conditions": {"light_small": cond, "light_large": cond}}
+    path = tmp_path / "passing.png"
+    generate.passing_figure(
+        fly,
+        pd.read_csv(DATA / "gap.csv"),
+        pd.read_csv(DATA / "gap_robot.csv"),
+        pd.read_csv(DATA / "opening.csv"),
+        path,
+        0.97,
+    )
+    assert path.stat().st_size > 10_000
