@@ -8,7 +8,8 @@ lintels, the helmet given (or taken) after ``switch_helmet_at``, then the frozen
 A neuron's learned clearance is where it starts firing on a grid of lintels seen by a
 noise-free camera (`OpeningConfig.grid_m`, around the body's lintels); the true one the
 highest lintel that touches the body in that pass
-(:func:`~robot_bridge.opening.true_clearance_m`). Writes ``passes.csv``, ``model.json``,
+(:func:`~robot_bridge.opening.true_clearance_m`). A body without a crouch (Hello Robot
+Stretch) has ``passes_upright`` alone (`OpeningConfig.passes`). Writes ``passes.csv``, ``model.json``,
 ``threshold.png``, ``curves.png`` and ``summary.json`` (a plain dict).
 """
 
@@ -24,12 +25,23 @@ from cx_bodysize.model import MultiOutputModel
 from cx_bodysize.output import DecisionParams
 from robot_bridge.agent import BodySizeAgent
 from robot_bridge.experiments.common import RecordsBody, robot_subject, v_th_series
-from robot_bridge.opening import OpeningScene, true_clearance_m
 from robot_bridge.tasks.base import network_angles, run_episode
-from robot_bridge.tasks.opening import OpeningConfig, OpeningEnv, opening_streams
+from robot_bridge.tasks.opening import (
+    OpeningConfig,
+    OpeningEnv,
+    opening_streams,
+    physics,
+    scene_class,
+)
 
 NAMES = ("passes_upright", "passes_crouched")
 PASS = ("upright", "crouched")  # the options of NAMES, in order
+
+
+def neurons(c: OpeningConfig) -> list[tuple[str, str]]:
+    """The config's neurons and their passes, in order (`OpeningConfig.options`)."""
+    return [(f"passes_{o}", o) for o in c.options]
+
 COLUMNS = (
     *"phase trial lintel_m helmet_m E_m t_start_s alpha beta t_stop_s k neuron explore".split(),
     *"attempted success outcome v_th_upright v_th_crouched".split(),
@@ -39,7 +51,7 @@ COLUMNS = (
 @functools.lru_cache(maxsize=4)
 def _grid_angles(elevation_deg: float, body, grid: tuple) -> np.ndarray:
     """The network's angles for each lintel of ``grid`` after a noise-free approach."""
-    scene = OpeningScene(float(grid[0]), 0, elevation_deg=elevation_deg, body=body)
+    scene = scene_class(body)(float(grid[0]), 0, elevation_deg=elevation_deg, body=body)
     out = []
     for h in grid:
         scene.set_lintel(float(h), 0.9)
@@ -55,20 +67,21 @@ def learned_clearances(model, config: OpeningConfig, v_th=None) -> dict:
     grid = config.grid_m
     ab = _grid_angles(config.elevation_deg, config.robot_body, tuple(grid.tolist()))
     ok = np.isfinite(ab[:, 0])
-    fired = np.zeros((grid.size, len(NAMES)), dtype=bool)
+    names = [n for n, _ in neurons(config)]
+    fired = np.zeros((grid.size, len(names)), dtype=bool)
     fired[ok] = model.fires_batch(ab[ok, 0], ab[ok, 1], v_th)
     first = [np.flatnonzero(f) for f in fired.T]
     return {
         n: math.inf
         if not i.size
         else float(grid[0] if i[0] == 0 else grid[i[0] - 1 : i[0] + 1].mean())
-        for n, i in zip(NAMES, first, strict=True)
+        for n, i in zip(names, first, strict=True)
     }
 
 
 def _errors(learned: dict, true: dict, tol: float) -> dict:
-    err = {n: (learned[n] - true[n]) / true[n] for n in NAMES}
-    return {"error": err, "within_tolerance": {n: bool(abs(err[n]) <= tol) for n in NAMES}}
+    err = {n: (learned[n] - true[n]) / true[n] for n in learned}
+    return {"error": err, "within_tolerance": {n: bool(abs(err[n]) <= tol) for n in learned}}
 
 
 class OpeningExperiment(RecordsBody, Experiment):
@@ -82,11 +95,12 @@ class OpeningExperiment(RecordsBody, Experiment):
     def run(self, config: OpeningConfig, seed: int, ctx) -> Result:
         """Learn both neurons, switch the helmet, test them frozen on a grid."""
         c, rng = config, np.random.default_rng(opening_streams(seed)[2])
+        names = tuple(n for n, _ in neurons(c))
         model = (
-            MultiOutputModel.load(c.init_model, names=NAMES, engine=ctx.engine)
+            MultiOutputModel.load(c.init_model, names=names, engine=ctx.engine)
             if c.init_model
             else MultiOutputModel(
-                NAMES,
+                names,
                 decision_params=DecisionParams(prefers="far"),
                 plasticity=c.plasticity,
                 engine=ctx.engine,
@@ -110,7 +124,7 @@ class OpeningExperiment(RecordsBody, Experiment):
                 "beta": before["beta_signed"],
                 "t_stop_s": after["t_stop_s"],
             }
-            row |= {f"v_th_{o}": v[n] for n, o in zip(NAMES, PASS, strict=True)}
+            row |= {f"v_th_{o}": v.get(n) for n, o in zip(NAMES, PASS, strict=True)}
             log.append({k: row[k] for k in COLUMNS})
             rows.append(row)
             if after.get("switch"):
@@ -123,7 +137,7 @@ class OpeningExperiment(RecordsBody, Experiment):
         data = {
             "trial_rows": rows,
             "model": model,
-            "nwb": lambda: nwb_content(rows, decisions, model.pb_params, c.robot_body),
+            "nwb": lambda: nwb_content(rows, decisions, model.pb_params, c.robot_body, c.options),
         }
         return Result(summary, _figures(summary, rows, c), data, {"model.json": model.save})
 
@@ -132,7 +146,7 @@ class OpeningExperiment(RecordsBody, Experiment):
         s = result.summary
         return "opening: " + ", ".join(
             f"{o} {100 * s['learned_clearance_m'][n]:.1f} cm (true {100 * s['true_clearance_m'][n]:.1f})"
-            for n, o in zip(NAMES, PASS, strict=True)
+            for n, o in ((n, n.split("_")[1]) for n in s["learned_clearance_m"])
         )
 
     def reproduce_runs(self) -> list:
@@ -146,7 +160,7 @@ class OpeningExperiment(RecordsBody, Experiment):
             f"{o}: learned {100 * s['learned_clearance_m'][n]:.1f} cm, true "
             f"{100 * s['true_clearance_m'][n]:.1f} cm ({100 * s['error'][n]:+.1f}%), the helmet "
             f"adopted after {s.get('approaches_to_adopt_' + o)} approaches"
-            for n, o in zip(NAMES, PASS, strict=True)
+            for n, o in ((n, n.split("_")[1]) for n in s["learned_clearance_m"])
         )
         return [
             "## Beyond the paper: passing under a lintel",
@@ -159,28 +173,30 @@ class OpeningExperiment(RecordsBody, Experiment):
 
 
 def _summary(c: OpeningConfig, scene, model, rows: list, at_switch: list) -> dict:
-    true = {n: true_clearance_m(scene, o) for n, o in zip(NAMES, PASS, strict=True)}
+    truth = physics(c.robot_body).true_clearance_m
+    true = {n: truth(scene, o) for n, o in neurons(c)}
     learned = learned_clearances(model, c)
     s = {
         "true_clearance_m": true,
         "learned_clearance_m": learned,
         **_errors(learned, true, c.adopt_tolerance),
     }
-    s |= {f"error_{o}": s["error"][n] for n, o in zip(NAMES, PASS, strict=True)}
+    s |= {f"error_{o}": s["error"][n] for n, o in neurons(c)}
     learn, test = ([r for r in rows if r["phase"] == p] for p in ("learn", "test"))
     s |= {"trials": len(learn), "attempts": sum(r["attempted"] for r in learn)}
     s["contacts"] = sum(r["success"] is False for r in learn)
     if at_switch:  # the body before the switch, then each approach since
-        before = OpeningScene(0.4, 0, head_extension_m=c.head_extension_m, body=c.body)
-        t0 = {n: true_clearance_m(before, o) for n, o in zip(NAMES, PASS, strict=True)}
+        body = c.robot_body
+        before = scene_class(body)(0.4, 0, head_extension_m=c.head_extension_m, body=body)
+        t0 = {n: truth(before, o) for n, o in neurons(c)}
         s["before_switch"] = _errors(at_switch[0], t0, c.adopt_tolerance)
-        after = [(r["v_th_upright"], r["v_th_crouched"]) for r in learn[c.switch_helmet_at :]]
+        after = [tuple(r[f"v_th_{o}"] for o in c.options) for r in learn[c.switch_helmet_at :]]
         at = {v: learned_clearances(model, c, np.array(v)) for v in set(after)}
-        for n, o in zip(NAMES, PASS, strict=True):
+        for n, o in neurons(c):
             ok = [abs(at[v][n] - true[n]) <= c.adopt_tolerance * true[n] for v in after]
             s[f"approaches_to_adopt_{o}"] = next((i + 1 for i, w in enumerate(ok) if w), None)
     at_h = [[r for r in test if abs(r["lintel_m"] - h) < 1e-9] for h in c.test_heights]
-    for o in PASS:
+    for o in c.options:
         s[f"attempt_fraction_{o}"] = [
             float(np.mean([r["neuron"] == f"passes_{o}" for r in a])) for a in at_h
         ]
@@ -198,9 +214,9 @@ def _summary(c: OpeningConfig, scene, model, rows: list, at_switch: list) -> dic
     }
 
 
-def nwb_content(rows, decisions, pb, body=None):
+def nwb_content(rows, decisions, pb, body=None, passes=PASS):
     """An opening run for :func:`cx_bodysize.io.write_nwb`: one trial per lintel, the
-    spikes of the PB and both neurons, and their V_th after each lintel."""
+    spikes of the PB and the neurons of ``passes``, and their V_th after each lintel."""
     from cx_bodysize.io import NWBContent, decision_units
 
     cols = {
@@ -222,13 +238,13 @@ def nwb_content(rows, decisions, pb, body=None):
         for r in rows
     ]
     series = {
-        f"V_th_{o}": v_th_series(rows, f"v_th_{o}", f"V_th of passes_{o} (Eq. 3)") for o in PASS
+        f"V_th_{o}": v_th_series(rows, f"v_th_{o}", f"V_th of passes_{o} (Eq. 3)") for o in passes
     }
     subject = robot_subject(
         "a simulated side-view {body} (robot_bridge.opening, pymunk) run by cx_bodysize",
         body,
     )
-    units = decision_units(decisions, pb.n, NAMES)
+    units = decision_units(decisions, pb.n, tuple(f"passes_{o}" for o in passes))
     return NWBContent(trials, cols, units, series, subject, spike_resolution_s=pb.dt_ms / 1e3)
 
 
@@ -237,7 +253,7 @@ def _figures(s: dict, rows: list, c: OpeningConfig) -> dict:
 
     def threshold():
         fig, ax = new_figure(figsize=(6, 3.2))
-        for o in PASS:
+        for o in c.options:
             trace = [r[f"v_th_{o}"] for r in rows if r["phase"] == "learn"]
             plot_threshold(trace, ax=ax, label=f"passes_{o}")
         if c.switch_helmet_at:
@@ -247,7 +263,7 @@ def _figures(s: dict, rows: list, c: OpeningConfig) -> dict:
     def curves():
         fig, ax = new_figure(figsize=(6, 3.4))
         h = 100 * c.test_heights
-        for o, col in zip(PASS, ("tab:blue", "tab:orange"), strict=True):
+        for o, col in zip(c.options, ("tab:blue", "tab:orange"), strict=False):
             ax.plot(h, s[f"attempt_fraction_{o}"], "o-", color=col, label=f"{o}: attempted")
             ax.plot(h, s[f"contact_fraction_{o}"], "x--", color=col, label=f"{o}: contact")
         ax.set(xlabel="lintel height (cm)", ylabel="fraction of approaches", ylim=(-0.03, 1.03))

@@ -1,10 +1,13 @@
 """The opening task: a lintel the robot walks under upright, crouched, or turns back from.
 
-:class:`OpeningEnv` (``cx_bodysize/Opening-v0``) is the Darwin-OP before a lintel
-(:class:`~robot_bridge.opening.OpeningScene`), one step per lintel: the observation the
+:class:`OpeningEnv` (``cx_bodysize/Opening-v0``) is the robot before a lintel (the scene of
+its body's kind, :func:`scene_class`: :class:`~robot_bridge.opening.OpeningScene` for a
+humanoid, :class:`~robot_bridge.mobile_opening.MobileOpeningScene` for Hello Robot
+Stretch), one step per lintel: the observation the
 mark's parallax ``(alpha, beta, E_m, mark_px, usable)`` taken after the approach; the
 action ``0`` turn back, ``1``/``2`` pass upright (fired / explored), ``3``/``4`` pass
-crouched; the reward +1 for a pass without contact, -1 for a contact. Heights and start
+crouched (a body without a ``pass`` program has only the upright pass and the
+actions 0-2: `OpeningConfig.passes`); the reward +1 for a pass without contact, -1 for a contact. Heights and start
 distances are drawn from the seed; ``switch_helmet_at`` gives or takes the helmet after
 that many lintels (``info["switch"]``); ``phases=("learn", "test")`` adds the test grid.
 """
@@ -30,6 +33,8 @@ __all__ = [
     "TEST_MARGIN_M",
     "OpeningConfig",
     "OpeningEnv",
+    "physics",
+    "scene_class",
 ]
 
 #: The id of :class:`OpeningEnv` in Gymnasium's registry.
@@ -59,6 +64,9 @@ class OpeningConfig(HasBody, Validated):
     `TEST_MARGIN_M` beyond them at each end. ``adopt_tolerance``: a learned clearance within
     this fraction of the true one. ``init_model``: a ``model.json`` to go on training.
     ``body``: the robot (`robot_bridge.bodies.load_body`: a name or a description file).
+    ``passes``: the passes, one neuron each: ``"upright,crouched"``, ``"upright"``, or
+    ``""`` the body's (both with a ``pass`` program, else upright only); the crouched one on
+    a body without a ``pass`` program is refused in one line.
     """
 
     lintels: int = param(LINTELS, ge=1, le=100_000)
@@ -82,9 +90,10 @@ class OpeningConfig(HasBody, Validated):
     adopt_tolerance: float = param(0.10, gt=0)
     init_model: str = ""
     body: str = "darwin_op2"
+    passes: str = param("", choices=("", "upright", "upright,crouched"))
 
     task = "the opening"
-    needs = ("stand", "parallax", "walk", "pass")
+    needs = ("stand", "parallax", "walk|drive")
 
     def _check(self) -> None:
         if self.switch_helmet_at >= self.lintels:
@@ -92,6 +101,12 @@ class OpeningConfig(HasBody, Validated):
 
     def __post_init__(self) -> None:
         super().__post_init__()  # the fields, then the body (HasBody)
+        body = self.robot_body
+        if "crouched" in self.passes and not body.has("pass"):
+            raise self.fail(
+                f"passes = {self.passes!r}: the crouched neuron needs a pass program (a "
+                f"crouched pass); body {body.name} has none: it cannot lower itself"
+            )
         ranges = (
             ("lintel_min_m", "lintel_max_m", self.lintel_range_m),
             ("test_lo_m", "test_hi_m", self.test_range_m),
@@ -109,6 +124,13 @@ class OpeningConfig(HasBody, Validated):
             )
 
     @property
+    def options(self) -> tuple[str, ...]:
+        """The passes (`robot_bridge.opening.PASSES`' keys), one output neuron each."""
+        if self.passes:
+            return tuple(self.passes.split(","))
+        return tuple(PASSES) if self.robot_body.has("pass") else ("upright",)
+
+    @property
     def helmets_m(self) -> tuple[float, float]:
         """The run's two helmets (m), before and after the switch (or the unused one)."""
         return (self.head_extension_m, self.switch_head_extension_m)
@@ -120,9 +142,7 @@ class OpeningConfig(HasBody, Validated):
         whether or not the switch comes, so a run without it meets the same lintels)."""
         lo, hi = self.lintel_min_m, self.lintel_max_m
         if not (lo and hi):
-            from robot_bridge.opening import body_lintel_range_m
-
-            a, b = body_lintel_range_m(self.robot_body, self.helmets_m)
+            a, b = physics(self.robot_body).body_lintel_range_m(self.robot_body, self.helmets_m)
             lo, hi = lo or a, hi or b
         return lo, hi
 
@@ -158,6 +178,24 @@ class OpeningConfig(HasBody, Validated):
         return np.round(lo + np.arange(n + 1) * self.test_step_m, 6)
 
 
+def physics(body):
+    """The module of the opening's physics for a body's kind: `robot_bridge.opening` for a
+    humanoid, `robot_bridge.mobile_opening` for a mobile manipulator; each has
+    ``true_clearance_m(scene, option)`` and ``body_lintel_range_m(body, helmets)``."""
+    if body.kind == "mobile_manipulator":
+        from robot_bridge import mobile_opening as module
+    else:
+        from robot_bridge import opening as module
+    return module
+
+
+def scene_class(body):
+    """The opening's scene of a body's kind: `~robot_bridge.opening.OpeningScene` or
+    `~robot_bridge.mobile_opening.MobileOpeningScene`."""
+    module = physics(body)
+    return getattr(module, "MobileOpeningScene", None) or module.OpeningScene
+
+
 def opening_streams(seed: int):
     """The lintels', the scene's, the model's and the test's seed sequences of a seed."""
     return np.random.SeedSequence([int(seed), 0x0DE]).spawn(4)
@@ -173,12 +211,10 @@ class OpeningEnv(TaskEnv):
         if not phases or any(p not in ("learn", "test") for p in phases):
             raise ValueError(f"phases must be names of ('learn', 'test'), got {phases!r}")
         self.phases = tuple(phases)
-        self._init_spaces(len(PASSES), render_mode, self.config.robot_body.camera.height_px)
+        self._init_spaces(len(self.config.options), render_mode, self.config.robot_body.camera.height_px)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """The first lintel, the robot after its approach; returns (observation, info)."""
-        from robot_bridge.opening import OpeningScene
-
         s = self._seed(seed, options)
         c = self.config
         lintel_ss, scene_ss, self.model_seed_sequence, test_ss = opening_streams(s)
@@ -194,7 +230,7 @@ class OpeningEnv(TaskEnv):
             for p in self.phases
             for i, (h, d) in enumerate(zip(*by_phase[p], strict=True))
         ]
-        self.scene = OpeningScene(
+        self.scene = scene_class(c.robot_body)(
             float(heights[0]),
             scene_ss,
             head_extension_m=c.head_extension_m,
@@ -225,7 +261,7 @@ class OpeningEnv(TaskEnv):
         self._check_action(action)
         option, _ = option_of(int(action))
         scene = self.scene
-        success = None if option is None else scene.pass_through(list(PASSES)[option])
+        success = None if option is None else scene.pass_through(self.config.options[option])
         done = {"success": success, "t_stop_s": scene.time_s}
         reward = 0.0 if success is None else (1.0 if success else -1.0)
         self._at += 1
