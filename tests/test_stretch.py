@@ -40,8 +40,12 @@ def test_tasks_it_cannot_do_are_refused_in_one_line():
     message = str(info.value)
     assert message.endswith(f"gap crossing needs a step program; body {NAME} has none")
     assert "\n" not in message
-    with pytest.raises(ParamError, match=f"needs a walk program; body {NAME} has none"):
-        OpeningConfig(body=NAME)
+    with pytest.raises(ParamError) as info:
+        OpeningConfig(body=NAME, passes="upright,crouched")
+    message = str(info.value)
+    assert message.endswith(f"needs a pass program (a crouched pass); body {NAME} has none: it cannot lower itself")
+    assert "\n" not in message
+    OpeningConfig(body=NAME)  # the opening's upright neuron needs a walk or a drive
     CatchConfig(body=NAME)  # the catch needs a walk or a drive
 
 
