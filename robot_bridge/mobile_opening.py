@@ -93,7 +93,9 @@ class MobileOpeningScene(SceneBase):
         self.camera_params = dataclasses.replace(
             c, width_px=c.height_px, height_px=c.width_px, hfov_deg=c.vfov_deg, vfov_deg=c.hfov_deg
         )
-        self.camera = PinholeCamera(self.camera_params, centroid_noise_px, np.random.default_rng(seed))
+        self.camera = PinholeCamera(
+            self.camera_params, centroid_noise_px, np.random.default_rng(seed)
+        )
         self.lintel_height_m = _check_height(lintel_height_m)
         self.start_m = check_number("OpeningScene", "start_m", start_m, ge=0.1, le=2.0)
         self.head_extension_m = _check_helmet(head_extension_m)
@@ -229,7 +231,9 @@ def true_clearance_m(scene: MobileOpeningScene, option: str = "upright") -> floa
 def noise_free_k(body, h: float, helmet: float = 0.0, elevation_deg: float = 20.0) -> float:
     """k = D/E through a noise-free camera after the approach to a lintel ``h`` (m) high
     (NaN without a usable parallax). For the range and the tests only."""
-    scene = MobileOpeningScene(h, 0, head_extension_m=helmet, elevation_deg=elevation_deg, body=body)
+    scene = MobileOpeningScene(
+        h, 0, head_extension_m=helmet, elevation_deg=elevation_deg, body=body
+    )
     scene.approach()
     angles = network_angles(*scene.acquire_parallax()[:2])
     return float("nan") if angles is None else parallax_ratio(*angles)

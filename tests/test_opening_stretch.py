@@ -71,4 +71,6 @@ def test_the_env_passes_check_env():
     assert obs[4] == 1.0 and 1.39 <= info["lintel_m"] <= 1.60
     for action in (1, 1, 0, 2, 1):
         obs, reward, done, _, after = env.step(action)
-        assert after["success"] is None if action == 0 else reward == (1 if after["success"] else -1)
+        assert (
+            after["success"] is None if action == 0 else reward == (1 if after["success"] else -1)
+        )

@@ -43,7 +43,9 @@ def test_tasks_it_cannot_do_are_refused_in_one_line():
     with pytest.raises(ParamError) as info:
         OpeningConfig(body=NAME, passes="upright,crouched")
     message = str(info.value)
-    assert message.endswith(f"needs a pass program (a crouched pass); body {NAME} has none: it cannot lower itself")
+    assert message.endswith(
+        f"needs a pass program (a crouched pass); body {NAME} has none: it cannot lower itself"
+    )
     assert "\n" not in message
     OpeningConfig(body=NAME)  # the opening's upright neuron needs a walk or a drive
     CatchConfig(body=NAME)  # the catch needs a walk or a drive

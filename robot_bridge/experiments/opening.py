@@ -42,6 +42,7 @@ def neurons(c: OpeningConfig) -> list[tuple[str, str]]:
     """The config's neurons and their passes, in order (`OpeningConfig.options`)."""
     return [(f"passes_{o}", o) for o in c.options]
 
+
 COLUMNS = (
     *"phase trial lintel_m helmet_m E_m t_start_s alpha beta t_stop_s k neuron explore".split(),
     *"attempted success outcome v_th_upright v_th_crouched".split(),

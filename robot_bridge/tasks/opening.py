@@ -211,7 +211,9 @@ class OpeningEnv(TaskEnv):
         if not phases or any(p not in ("learn", "test") for p in phases):
             raise ValueError(f"phases must be names of ('learn', 'test'), got {phases!r}")
         self.phases = tuple(phases)
-        self._init_spaces(len(self.config.options), render_mode, self.config.robot_body.camera.height_px)
+        self._init_spaces(
+            len(self.config.options), render_mode, self.config.robot_body.camera.height_px
+        )
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """The first lintel, the robot after its approach; returns (observation, info)."""
