@@ -123,7 +123,8 @@ class MobileOpeningScene(SceneBase):
         self.world = OpeningWorld(self.space, front + self.start_m, self.lintel_height_m)
 
     def set_lintel(self, height_m: float, start_m: float | None = None) -> None:
-        """A new lintel (and start distance), the robot put back at the start."""
+        """A new lintel ``height_m`` (m) high (and its start distance ``start_m``, m), the robot
+        put back at the start."""
         self.lintel_height_m = _check_height(height_m)
         if start_m is not None:
             self.start_m = check_number("OpeningScene", "start_m", start_m, ge=0.1, le=2.0)
