@@ -34,7 +34,7 @@ import pymunk
 
 from cx_bodysize.geometry import parallax_ratio
 from cx_bodysize.pb import ParallaxParams
-from cx_bodysize.validation import check_number
+from cx_bodysize.validation import check_int, check_number
 from robot_bridge.bodies import load_body
 from robot_bridge.camera import PinholeCamera
 from robot_bridge.ground_truth import bisect_boundary
@@ -70,8 +70,9 @@ BASELINE_M = 0.17
 
 class MobileOpeningScene(SceneBase):
     """Stretch before a lintel: the approach, the parallax and the upright pass (see the
-    module). Parameters as `robot_bridge.opening.OpeningScene`'s (``dt_s`` unused: the
-    base is position-controlled; ``pass_m`` the drive of a pass)."""
+    module). Parameters as `robot_bridge.opening.OpeningScene`'s, without ``dt_s`` (the
+    base is position-controlled: a keyword it does not take is refused, not ignored);
+    ``pass_m`` the drive of a pass."""
 
     def __init__(
         self,
@@ -85,7 +86,6 @@ class MobileOpeningScene(SceneBase):
         frames_per_look: int = 4,
         pass_m: float = 1.1,
         body=None,
-        **_,
     ) -> None:
         self.body = load_body("hello_robot_stretch" if body is None else body)
         self.behaviour = self.body.behaviour
@@ -97,13 +97,16 @@ class MobileOpeningScene(SceneBase):
             self.camera_params, centroid_noise_px, np.random.default_rng(seed)
         )
         self.lintel_height_m = _check_height(lintel_height_m)
-        self.start_m = check_number("OpeningScene", "start_m", start_m, ge=0.1, le=2.0)
+        self.start_m = check_number("MobileOpeningScene", "start_m", start_m, ge=0.1, le=2.0)
         self.head_extension_m = _check_helmet(head_extension_m)
         self.elevation_deg = check_number(
             "OpeningScene", "elevation_deg", elevation_deg, gt=5, lt=40
         )
-        self.pass_m = check_number("OpeningScene", "pass_m", pass_m, gt=0, le=5)
-        self.frames_per_look, self.time_s = int(frames_per_look), 0.0
+        self.pass_m = check_number("MobileOpeningScene", "pass_m", pass_m, gt=0, le=5)
+        self.frames_per_look = check_int(
+            "MobileOpeningScene", "frames_per_look", frames_per_look, ge=1, le=100
+        )
+        self.time_s = 0.0
         self.last_acquisition, self.last_size_px = None, float("nan")
         self._build_space()
 
@@ -127,7 +130,7 @@ class MobileOpeningScene(SceneBase):
         put back at the start."""
         self.lintel_height_m = _check_height(height_m)
         if start_m is not None:
-            self.start_m = check_number("OpeningScene", "start_m", start_m, ge=0.1, le=2.0)
+            self.start_m = check_number("MobileOpeningScene", "start_m", start_m, ge=0.1, le=2.0)
         self._build_space()
         self.last_acquisition = None
 

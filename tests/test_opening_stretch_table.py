@@ -99,3 +99,27 @@ def test_the_pages_say_stretch_has_only_the_upright_neuron():
     )
     for page in PAGES:
         assert line in _prose(page), page
+
+
+def test_the_tall_helmet_table_and_its_verdict_are_the_sweep():
+    """The 20 cm helmet's table (docs/data/opening_stretch_tall.csv, a helmet taller than the
+    tolerance, so that adoption is a test): rows, verdict and the sign of every error;
+    catches a page left from another run, and a claim of "below" that the data do not bear."""
+    t = pd.read_csv(ROOT / "docs" / "data" / "opening_stretch_tall.csv")
+    sweep = (ROOT / "sweeps" / "opening_stretch_tall.toml").read_text(encoding="utf-8")
+    assert "switch_head_extension_m = 0.20" in sweep
+    assert sorted(t["seed"]) == list(range(400, 420)) and (t["status"] == "done").all()
+    page = (ROOT / "docs" / "multiple_outputs.md").read_text(encoding="utf-8")
+    for row in table_rows(t):
+        assert row in page, row
+    prose = _prose("multiple_outputs.md")
+    a = t["approaches_to_adopt_upright"]
+    verdict = "meets the criteria too" if meets(t) else "misses the criteria"
+    assert f"With the tall helmet Stretch {verdict}" in prose
+    assert (
+        f"{int((a <= 60).sum())} of 20 runs within 60 approaches, the slowest at {a.max():g}"
+        in prose
+    )
+    cm = 100 * (t[f"learned_clearance_m.{N}"] - t[f"true_clearance_m.{N}"])
+    assert (cm < 0).all()
+    assert f"by {-cm.max():.1f} to {-cm.min():.1f} cm" in prose
