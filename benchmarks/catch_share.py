@@ -1,28 +1,44 @@
-"""Where a warm catch experiment spends its time: Chipmunk's steps, the tip path, the rest.
+"""Where a warm catch experiment spends its time: Chipmunk's steps, the tip path, the
+camera, the brain, the rest.
 
-    python benchmarks/catch_share.py [REPEATS]      # default 3
+    python benchmarks/catch_share.py [REPEATS] [--json FILE]     # default 3
 
 Runs ``run_catch(CatchConfig(tool_length_m=0.12), 0)`` (the benchmark's catch experiment,
 ``catch_experiment_s`` in ``benchmarks/bench.py``) once to warm up, then REPEATS times with
 the wall time of two parts summed around their calls (no profiler, so no per-call
 overhead): the compiled physics steps (``robot_bridge.stepper.Stepper.step``: the servo
 loop and ``cpSpaceStep``) and the reach's tip-path targets
-(``robot_bridge.kinematics.tip_path_targets``: the inverse kinematics). The rest is the
-camera, the brain's decisions and the loop's logic. Prints each run's seconds and shares.
+(``robot_bridge.kinematics.tip_path_targets``: the inverse kinematics), the camera
+(``robot_bridge.camera.PinholeCamera.look``: rendering and detecting the ball) and the
+brain (``cx_bodysize.model.BodySizeModel.decide``: the PB network and the decision
+neuron). The rest is the loop's logic and the evaluation. Prints each run's seconds and
+shares; ``--json`` writes them with the CPU (``docs/performance.md``, "Where the time
+goes", quotes that file, and ``tests/test_docs.py`` holds the page to it).
 """
 
 from __future__ import annotations
 
+import argparse
+import json
+import platform
 import sys
 import time
+from pathlib import Path
 
 
 def main(argv: list[str]) -> int:
-    from robot_bridge import behaviours, stepper
+    from cx_bodysize.model import BodySizeModel
+    from robot_bridge import behaviours, camera, stepper
     from robot_bridge.experiments.catch import CatchConfig, run_catch
 
-    repeats = int(argv[0]) if argv else 3
-    spent = {"steps": 0.0, "tip path": 0.0}
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("repeats", nargs="?", type=int, default=3)
+    parser.add_argument("--json", type=Path, help="write the runs' figures here")
+    args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error(f"REPEATS must be at least 1, got {args.repeats}")
+    repeats = args.repeats
+    spent = {"steps": 0.0, "tip path": 0.0, "camera": 0.0, "brain": 0.0}
 
     def timed(part, fn):
         def wrapper(*args, **kwargs):
@@ -38,6 +54,9 @@ def main(argv: list[str]) -> int:
     run_catch(config, 0, figures=False)  # warm: builds, caches, the compiled stepper
     stepper.Stepper.step = timed("steps", stepper.Stepper.step)
     behaviours.tip_path_targets = timed("tip path", behaviours.tip_path_targets)
+    camera.PinholeCamera.look = timed("camera", camera.PinholeCamera.look)
+    BodySizeModel.decide = timed("brain", BodySizeModel.decide)
+    runs = []
     for _ in range(repeats):
         spent.update({k: 0.0 for k in spent})
         t0 = time.perf_counter()
@@ -46,6 +65,19 @@ def main(argv: list[str]) -> int:
         rest = wall - sum(spent.values())
         shares = ", ".join(f"{k} {v:.2f} s ({v / wall:.0%})" for k, v in spent.items())
         print(f"catch {wall:.2f} s: {shares}, the rest {rest:.2f} s ({rest / wall:.0%})")
+        runs.append(
+            {
+                "wall_s": wall,
+                **{f"{k.replace(' ', '_')}_s": v for k, v in spent.items()},
+                "rest_s": rest,
+            }
+        )
+    if args.json is not None:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from sweep import _cpu
+
+        doc = {"machine": platform.platform(), "cpu": _cpu(), "runs": runs}
+        args.json.write_text(json.dumps(doc, indent=2) + "\n")
     return 0
 
 

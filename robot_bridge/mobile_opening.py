@@ -74,6 +74,9 @@ class MobileOpeningScene(SceneBase):
     base is position-controlled: a keyword it does not take is refused, not ignored);
     ``pass_m`` the drive of a pass."""
 
+    #: Drawn by `robot_bridge.viz.draw_side_mobile` (a wheeled body seen from the side).
+    side_view = True
+
     def __init__(
         self,
         lintel_height_m: float = 1.5,

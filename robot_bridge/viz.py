@@ -19,7 +19,7 @@ from matplotlib.patches import Circle, Polygon
 if TYPE_CHECKING:  # pragma: no cover
     from robot_bridge.scene import CatchScene
 
-__all__ = ["draw", "animate", "draw_top"]
+__all__ = ["draw", "animate", "draw_side_mobile", "draw_top"]
 
 
 def draw(scene: CatchScene, ax: Axes | None = None, *, rays: bool = True) -> Axes:
@@ -41,6 +41,8 @@ def draw(scene: CatchScene, ax: Axes | None = None, *, rays: bool = True) -> Axe
     """
     if ax is None:
         _, ax = plt.subplots(figsize=(6.0, 3.6))
+    if getattr(scene, "side_view", False):  # a wheeled body in side view (the opening)
+        return draw_side_mobile(scene, ax, rays=rays)
     if getattr(scene, "body", None) is not None and scene.body.kind == "mobile_manipulator":
         return draw_top(scene, ax, rays=rays)
     robot = scene.robot
@@ -116,6 +118,42 @@ def draw(scene: CatchScene, ax: Axes | None = None, *, rays: bool = True) -> Axe
         else "Darwin-OP side view at a gap",
         fontsize=9,
     )
+    return ax
+
+
+def draw_side_mobile(scene, ax: Axes | None = None, *, rays: bool = True) -> Axes:
+    """Draw a wheeled body before a lintel in side view
+    (`robot_bridge.mobile_opening.MobileOpeningScene`), in metres: its boxes (the helmet's
+    too), the lintel and its mark, the camera and the rays of the last parallax."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.0, 3.6))
+    world = scene.world
+    for x0, x1 in world.floor_spans():
+        ax.fill_between([x0, x1], -0.1, 0.0, color="0.8", zorder=0)
+        ax.plot([x0, x1], [0.0, 0.0], color="0.4", lw=1.0, zorder=1)
+    for shape in scene.shapes:
+        pts = [shape.body.local_to_world(v) for v in shape.get_vertices()]
+        ax.add_patch(Polygon([(p.x, p.y) for p in pts], closed=True, fc="0.55", ec="0.2", zorder=2))
+    pts = world.lintel.get_vertices()
+    ax.add_patch(Polygon([(p.x, p.y) for p in pts], closed=True, fc="0.3", ec="0.1", zorder=2))
+    mark = world.ball_position()
+    # the mark, a marker of its own too: at a metre and a half it is a pixel wide
+    ax.add_patch(Circle(tuple(mark), world.radius_m, fc="red", ec="darkred", zorder=4))
+    ax.plot(*mark, "o", color="red", ms=4, zorder=4)
+    cam = scene.camera_position()
+    ax.plot(*cam, "o", color="tab:blue", ms=4, zorder=5)
+    acq = scene.last_acquisition
+    if rays and acq is not None:
+        _acquisition(ax, acq, ("t1", "t2"), (-20, 6), (-40, -14), ".1f")
+    elif rays:
+        ax.plot([cam[0], mark[0]], [cam[1], mark[1]], "--", color="tab:blue", lw=0.8)
+    xs = [p.x for s in scene.shapes for p in (s.body.local_to_world(v) for v in s.get_vertices())]
+    ax.set_xlim(min(xs) - 0.2, max(mark[0], max(xs)) + 0.4)
+    ax.set_ylim(-0.1, max(world.height_m + 0.3, max(cam[1], mark[1]) + 0.2))
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"{scene.body.title} side view, lintel {100 * world.height_m:.1f} cm", fontsize=9)
     return ax
 
 

@@ -65,7 +65,8 @@ def test_the_env_passes_check_env():
     from gymnasium.utils.env_checker import check_env
 
     env = OpeningEnv(OpeningConfig(body=NAME, lintels=6, switch_helmet_at=3))
-    check_env(env, skip_render_check=True)
+    check_env(env)
+    check_env(OpeningEnv(OpeningConfig(body=NAME, lintels=6, switch_helmet_at=3), "rgb_array"))
     assert env.action_space.n == 3
     obs, info = env.reset(seed=0)
     assert obs[4] == 1.0 and 1.39 <= info["lintel_m"] <= 1.60
@@ -74,3 +75,21 @@ def test_the_env_passes_check_env():
         assert (
             after["success"] is None if action == 0 else reward == (1 if after["success"] else -1)
         )
+
+
+def test_the_env_renders_stretch_from_the_side():
+    """render() draws Stretch's side view (not the catch's top view, which its opening scene
+    does not have): catches a crash, or a frame with no robot, lintel or mark in it."""
+    import numpy as np
+
+    env = OpeningEnv(
+        OpeningConfig(body=NAME, lintels=4, switch_helmet_at=2), render_mode="rgb_array"
+    )
+    env.reset(seed=0)
+    env.step(1)
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    red = (frame[..., 0] > 180) & (frame[..., 1] < 80) & (frame[..., 2] < 80)
+    grey = (np.abs(frame[..., 0].astype(int) - frame[..., 1]) < 8) & (frame[..., 0] < 160)
+    assert red.any(), "the mark is not drawn"
+    assert grey.sum() > 200, "the robot and the lintel are not drawn"
