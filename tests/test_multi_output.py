@@ -51,6 +51,26 @@ def test_each_output_decides_as_a_single_decision_neuron_at_its_v_th(fired, engi
     assert multi[:, 0].sum() < multi[:, -1].sum()
 
 
+def test_one_output_neuron_is_the_decision_neuron_spike_for_spike(grid):
+    """A one-neuron MultiOutputModel decides as BodySizeModel, single decisions on the
+    default engine: the same winner, firing and output spike times at each V_th (the ground
+    for making BodySizeModel the one-neuron case, issue 27). Catches a readout whose
+    equations, drive or threshold differ from the decision neuron's."""
+    a, b = grid
+    single = BodySizeModel(seed=0, stop_early=False)
+    multi = MultiOutputModel(("reach",), seed=0)
+    fired = 0
+    for v in (0.5, 2.0, 3.5):
+        single.v_th, multi.v_th["reach"] = v, v
+        for alpha, beta in zip(a[::4], b[::4], strict=True):
+            d1, d2 = single.decide(alpha, beta, explore=False), multi.decide(alpha, beta)
+            assert d1.winner == d2.winner
+            assert d1.fired == d2.fired["reach"]
+            np.testing.assert_array_equal(d1.output_spikes, d2.output_spikes["reach"])
+            fired += d1.fired
+    assert 0 < fired < 3 * len(a[::4])  # both branches are compared
+
+
 def test_the_engines_agree_on_several_outputs(fired):
     ref = fired["cython"][0]
     for engine, (multi, _) in fired.items():
