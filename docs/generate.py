@@ -818,8 +818,34 @@ def fly_limits_mm(t: pd.DataFrame) -> dict:
     return out
 
 
+def pooled_fly_curves(t: pd.DataFrame, names=("light_small", "light_large")) -> dict:
+    """The fly's attempts and failures per gap width, pooled over the seeds of its table
+    (``docs/data/gap.csv``: the counts ``conditions.NAME.attempts_by_um.*`` and
+    ``failures_by_um.*`` over ``approaches_per_gap``), for each condition of ``names``."""
+    out = {}
+    for name in names:
+        prefix = f"conditions.{name}."
+        um = sorted(
+            (
+                c[len(prefix) + len("attempts_by_um.") :]
+                for c in t.columns
+                if c.startswith(prefix + "attempts_by_um.")
+            ),
+            key=int,
+        )
+        if not um:
+            raise ValueError(f"the fly's table has no {prefix}attempts_by_um.* columns")
+        n = float(t[prefix + "approaches_per_gap"].sum())
+        out[name] = {
+            "gaps_mm": np.array([int(u) / 1000 for u in um]),
+            "attempt": np.array([t[f"{prefix}attempts_by_um.{u}"].sum() for u in um]) / n,
+            "failure": np.array([t[f"{prefix}failures_by_um.{u}"].sum() for u in um]) / n,
+            "runs": len(t),
+        }
+    return out
+
+
 def passing_figure(
-    fly: dict,
     gap: pd.DataFrame,
     gap_robot: pd.DataFrame,
     opening: pd.DataFrame,
@@ -827,8 +853,7 @@ def passing_figure(
     default_stride: float,
 ) -> None:
     """Attempts and failures against the obstacle in three panels (docs/img): the fly's gap
-    (seed 0 of ``results/gap``: the fly's 20-seed table keeps no per-gap counts; its limits
-    from ``docs/data/gap.csv``), the robot's gap (the default stride, pooled over
+    (light-reared small and large flies, pooled over ``docs/data/gap.csv``), the robot's gap (the default stride, pooled over
     ``docs/data/gap_robot.csv``) and the lintel (pooled over ``docs/data/opening.csv``),
     each with a dotted line at the true limit."""
     import matplotlib
@@ -838,15 +863,13 @@ def passing_figure(
 
     fig, (ax_f, ax_g, ax_o) = plt.subplots(1, 3, figsize=(14, 3.8))
     limits = fly_limits_mm(gap)
-    for j, name in enumerate(("light_small", "light_large")):
-        c = fly["conditions"][name]
-        gaps = np.asarray(c["gaps_mm"])
-        fail = np.asarray(c["failures"]) / np.asarray(c["approaches"])
-        ax_f.plot(gaps, c["attempt_rate"], "o-", color=f"C{j}", label=f"{name}: attempted")
-        ax_f.plot(gaps, fail, "s--", color=f"C{j}", label=f"{name}: failed")
+    flies = pooled_fly_curves(gap)
+    for j, (name, c) in enumerate(flies.items()):
+        ax_f.plot(c["gaps_mm"], c["attempt"], "o-", color=f"C{j}", label=f"{name}: attempted")
+        ax_f.plot(c["gaps_mm"], c["failure"], "s--", color=f"C{j}", label=f"{name}: failed")
         ax_f.axvline(limits[name], color=f"C{j}", ls=":", lw=1.2)
     ax_f.set(xlabel="gap width (mm)", ylabel="fraction of approaches", ylim=(-0.03, 1.03))
-    ax_f.set_title("Fly at a gap (seed 0, results/gap)", fontsize=10)
+    ax_f.set_title(f"Fly at a gap ({len(gap)} seeds pooled)", fontsize=10)
     ax_f.legend(fontsize=7)
     p = pooled_gap_curves(gap_robot)[default_stride]
     mine = gap_robot[gap_robot["stride_reach_fraction"].astype(float) == default_stride]
@@ -1683,7 +1706,6 @@ def main(argv: list[str] | None = None) -> int:
     )
     gap_robot = json.loads((args.results / "gap_robot" / "summary.json").read_text())
     passing_figure(
-        json.loads((args.results / "gap" / "summary.json").read_text()),
         pd.read_csv(DATA / "gap.csv"),
         pd.read_csv(DATA / "gap_robot.csv"),
         pd.read_csv(DATA / "opening.csv"),

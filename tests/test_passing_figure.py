@@ -106,14 +106,34 @@ def test_the_pages_sentence_is_the_tables(opening):
     assert sentence in page, sentence
 
 
+def test_the_flys_curves_are_its_tables_counts(generate):
+    """The fly's panel, pooled over docs/data/gap.csv: every fly attempts the narrowest gaps
+    and none the widest, failures are attempts that fell (rare well inside the limit, all a
+    millimetre beyond it), the larger fly attempts at least
+    as often at every width, and the pooled fractions are the counts summed over the seeds;
+    catches attempts and failures swapped, or the two sizes."""
+    t = pd.read_csv(DATA / "gap.csv")
+    flies = generate.pooled_fly_curves(t)
+    small, large = flies["light_small"], flies["light_large"]
+    limits = generate.fly_limits_mm(t)
+    for name, c in flies.items():
+        g = c["gaps_mm"]
+        assert c["runs"] == 20
+        assert np.all(c["failure"] <= c["attempt"])
+        assert np.all(c["attempt"][g <= 0.5 * limits[name]] > 0.95), name
+        assert np.all(c["attempt"][g >= 2 * limits[name]] < 0.05), name
+        # crossing is a chance below the limit, and none a millimetre beyond it
+        assert np.all(c["failure"][g < limits[name] - 0.5] < 0.01), name
+        assert np.all(c["failure"][g >= limits[name] + 1] == c["attempt"][g >= limits[name] + 1])
+    assert np.all(large["attempt"] >= small["attempt"] - 1e-12)
+    n = t["conditions.light_small.approaches_per_gap"].sum()
+    um = int(round(1000 * small["gaps_mm"][3]))
+    assert small["attempt"][3] * n == t[f"conditions.light_small.attempts_by_um.{um}"].sum()
+
+
 def test_the_figure_is_drawn_from_the_tables(generate, tmp_path):
-    gaps = [1.0, 4.0, 6.0]
-    cond = {"gaps_mm": gaps, "attempt_rate": [1, 0.5, 0], "failures": [0, 3, 0]}
-    cond["approaches"] = [10, 10, 10]
-    fly = {"conditions": {"light_small": cond, "light_large": cond}}
     path = tmp_path / "passing.png"
     generate.passing_figure(
-        fly,
         pd.read_csv(DATA / "gap.csv"),
         pd.read_csv(DATA / "gap_robot.csv"),
         pd.read_csv(DATA / "opening.csv"),

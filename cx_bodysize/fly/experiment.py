@@ -501,6 +501,10 @@ class GapExperiment(Experiment):
                 "boundary_mm": boundary_from_trials(np.broadcast_to(gap_b[m], a.shape), a),
                 "v_th_mV_mean": float(dev.v_th[m].mean()),
                 "v_th_mV_sd": float(dev.v_th[m].std()),
+                # The same as counts keyed by the gap in whole um (scalars, for a sweep's table).
+                "attempts_by_um": _by_um(gaps, a.sum(axis=(0, 2))),
+                "failures_by_um": _by_um(gaps, failures),
+                "approaches_per_gap": int(approaches),
             }
         size_effects = {
             rearing: size_effect(conditions[f"{rearing}_small"], conditions[f"{rearing}_large"])
@@ -688,6 +692,11 @@ def gap_nwb_content(rows: list[dict], history: dict, step_s: float):
 def _ratio(x) -> str:
     """A ratio for a sentence; NaN (a boundary beyond the tested gaps) says so."""
     return "-" if x is None or not math.isfinite(x) else f"{x:.2f}"
+
+
+def _by_um(gaps, counts) -> dict[str, int]:
+    """Counts per gap, keyed by the gap's width in whole micrometres."""
+    return {f"{1000 * g:.0f}": int(n) for g, n in zip(gaps, counts, strict=True)}
 
 
 def _mm(x) -> str:
