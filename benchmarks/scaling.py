@@ -11,7 +11,9 @@ k from 1 to about 5.5), it times warm runs of the PB network with its decision n
   estimate, chunks running two at a time).
 
 The table and the plot in docs/performance.md ("Cost against N and batch size") come
-from here. Builds for new N are made on first use (about 15 s each).
+from here: ``--json benchmarks/results/scaling.json`` writes the rows with the CPU, and
+``python benchmarks/report.py`` renders them into the page. Builds for new N are made on
+first use (about 15 s each).
 """
 
 from __future__ import annotations
@@ -48,13 +50,31 @@ def time_single(net: ParallaxNetwork, a, b, repeats: int = 15) -> float:
 
 
 def time_batch(net: ParallaxNetwork, a, b, size: int) -> float:
-    net.run_batch(a[:size], b[:size], v_th=2.0)  # builds what it needs
+    """Wall time per estimate (ms) of a warm batch of ``size``, its chunk sizes built: the
+    scheduler builds a chunk size only once enough cases were asked for, in the background,
+    and runs single cases meanwhile (`cx_bodysize.engine.scheduler`), so the warm-up waits
+    for those builds before the clock starts."""
+    from cx_bodysize import engine
+    from cx_bodysize.pb import BUILDER
+
+    net.run_batch(a[:size], b[:size], v_th=2.0)  # asks for the builds it needs
+    for chunk in set(net._scheduler().plan(size)):
+        if chunk > 1:
+            while engine.building(BUILDER, net._spec(chunk), net.engine):
+                time.sleep(0.5)
+            engine.runner(BUILDER, net._spec(chunk), net.engine)  # built now if it failed
+    net.run_batch(a[:size], b[:size], v_th=2.0)  # loads what was built
     t0 = time.perf_counter()
     net.run_batch(a[:size], b[:size], v_th=2.0)
     return (time.perf_counter() - t0) / size * 1e3
 
 
 def main() -> None:
+    from cx_bodysize.engine import scheduler
+
+    # Build every chunk size a batch plans at once (not after a process's first many
+    # estimates, as a user's session does): the table is of warm, built batches.
+    scheduler.BUILD_AFTER_ESTIMATES = 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path)
     ap.add_argument("--plot", type=Path)
@@ -63,7 +83,7 @@ def main() -> None:
     )
     args = ap.parse_args()
     if args.replot:
-        plot(json.loads(args.json.read_text()), args.plot)
+        plot(json.loads(args.json.read_text())["rows"], args.plot)
         return
     a, b, _ = accuracy_grid(AccuracyConfig(n=max(BATCHES), k_hi=5.3), seed=0)
     rows = []
@@ -94,7 +114,14 @@ def main() -> None:
             + " |"
         )
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+        import platform
+        import sys
+
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from sweep import _cpu
+
+        doc = {"machine": platform.platform(), "cpu": _cpu(), "rows": rows}
+        args.json.write_text(json.dumps(doc, indent=1) + "\n")
     if args.plot:
         plot(rows, args.plot)
 

@@ -93,7 +93,7 @@ def _study(args) -> dict:
         # warm every body's builds (the network, the stepper, the bodies' k-curves' caches)
         warm = SweepSpec("catch", (999,), grid=(("body", bodies),))
         run_sweep(warm, None, out_dir=Path(tmp) / "warm", say=lambda s: None)
-        runs, per_body = {}, {}
+        runs = {}
         for workers in (1, 2):
             out = Path(tmp) / f"n{workers}"
             runs[workers] = _timed_sweep(spec, workers, out)
@@ -101,19 +101,6 @@ def _study(args) -> dict:
 
             table = pd.read_csv(out / "results.csv")
             runs[workers]["task_s"] = [float(t) for t in table["task_s"]]
-            if workers == 1:
-                per_body = {}
-                for body, g in table.groupby("body"):
-                    per_body[body] = {
-                        "tasks": int(len(g)),
-                        "task_s_mean": float(g["task_s"].mean()),
-                        "trials": int(g["trials"].sum()),
-                        "ms_per_decision": 1000
-                        * float(g["learn_wall_s"].sum() / g["trials"].sum()),
-                    }
-                ref = per_body["darwin_op2"]["ms_per_decision"]
-                for v in per_body.values():
-                    v["ratio_to_darwin_op2"] = v["ms_per_decision"] / ref
     figures = {
         "machine": platform.platform(),
         "cpu": _cpu(),
@@ -134,7 +121,6 @@ def _study(args) -> dict:
         run["tail_s"] = _greedy_makespan(times, workers) - ideal
         run["rest_s"] = run["wall_s"] - ideal
         figures[f"workers_{workers}"] = run
-    figures["bodies"] = per_body
     return figures
 
 
