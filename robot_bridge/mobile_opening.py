@@ -3,7 +3,7 @@
 The opening (`robot_bridge.opening`) for a ``mobile_manipulator``. Stretch cannot lower
 itself: its lift moves the arm up and down the mast, not the head on top of it, so it has
 one pass, upright (a drive under the lintel), and only the upright neuron
-(`robot_bridge.tasks.opening.OpeningConfig.neurons`).
+(`robot_bridge.tasks.opening.OpeningConfig.passes`).
 
 The side view (x forward from the drive wheels' axis, z up) is the base, the mast, the lift
 with the stowed arm, and the head with its pan-tilt camera; the helmet
@@ -252,8 +252,13 @@ def _lintel_range(body, helmets: tuple[float, ...]) -> tuple[float, float]:
     hi = math.floor(100 * clear * (1 + LINTEL_HEADROOM) + 1e-6) / 100
     k_min = ParallaxParams().k_min
     lo = math.ceil(100 * SIDE_VIEW["camera"][1]) / 100
-    while not noise_free_k(body, lo, max(helmets)) >= k_min:
+    while not noise_free_k(body, lo, max(helmets)) >= k_min:  # at most (hi - lo) / 1 cm tries
         lo = round(lo + 0.01, 2)
+        if lo > hi:
+            raise ValueError(
+                f"body {body.name}: no lintel up to {hi:.2f} m gives a k the PB resolves "
+                f"(at least {k_min}) at its approach's elevation; it has no lintel range"
+            )
     return lo, hi
 
 
