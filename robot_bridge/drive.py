@@ -23,6 +23,10 @@ __all__ = ["DriveMotion", "MobileParams"]
 class MobileParams(Validated):
     """The geometry of a mobile manipulator in the top view, in the base's frame.
 
+    No field but ``tool_length_m`` has a default: a body's description file gives every one
+    (``hello_robot_stretch.toml`` is Stretch's), so no robot's figures are typed here to
+    drift from it.
+
     Parameters
     ----------
     base_front_m, base_back_m : float, m, > 0
@@ -55,22 +59,22 @@ class MobileParams(Validated):
         The stick's radius.
     """
 
-    base_front_m: float = param(0.08, gt=0)  # m
-    base_back_m: float = param(0.26, gt=0)  # m
-    base_half_width_m: float = param(0.17, gt=0)  # m
-    base_mass_kg: float = param(15.0, gt=0)  # kg
-    camera_x_m: float = param(0.03)  # m
-    camera_y_m: float = param(0.02)  # m
-    camera_height_m: float = param(1.25, gt=0)  # m
-    pan_limits_rad: tuple[float, float] = param((-3.9, 1.5), increasing=True, min_items=2)
-    arm_x_m: float = param(-0.021)  # m
-    arm_root_y_m: float = param(-0.145, lt=0)  # m
-    arm_travel_m: float = param(0.52, gt=0)  # m
-    arm_mass_kg: float = param(0.92, gt=0)  # kg
-    gripper_length_m: float = param(0.22, gt=0)  # m
-    gripper_width_m: float = param(0.04, gt=0)  # m
+    base_front_m: float = param(gt=0)  # m
+    base_back_m: float = param(gt=0)  # m
+    base_half_width_m: float = param(gt=0)  # m
+    base_mass_kg: float = param(gt=0)  # kg
+    camera_x_m: float = param()  # m
+    camera_y_m: float = param()  # m
+    camera_height_m: float = param(gt=0)  # m
+    pan_limits_rad: tuple[float, float] = param(increasing=True, min_items=2)
+    arm_x_m: float = param()  # m
+    arm_root_y_m: float = param(lt=0)  # m
+    arm_travel_m: float = param(gt=0)  # m
+    arm_mass_kg: float = param(gt=0)  # kg
+    gripper_length_m: float = param(gt=0)  # m
+    gripper_width_m: float = param(gt=0)  # m
+    tool_radius_m: float = param(gt=0)  # m
     tool_length_m: float = param(0.0, ge=0, le=0.5)  # m
-    tool_radius_m: float = param(0.005, gt=0)  # m
 
     def _check(self) -> None:
         if len(self.pan_limits_rad) != 2:
@@ -100,6 +104,10 @@ class MobileParams(Validated):
 class DriveMotion(Validated):
     """The sizes and speeds of a mobile manipulator's motor programs (``[motion]``).
 
+    No field has a default: a body's description file gives every one
+    (``robot_bridge/bodies/hello_robot_stretch.toml`` is Stretch's), so no robot's figures are
+    typed here to drift from it.
+
     Parameters
     ----------
     drive_speed_m_s : float, m/s, > 0
@@ -125,16 +133,16 @@ class DriveMotion(Validated):
         Standard deviation of the heading's error after a turn of a sidestep.
     """
 
-    drive_speed_m_s: float = param(0.15, gt=0)  # m/s
-    turn_speed_rad_s: float = param(0.5, gt=0)  # rad/s
-    arm_speed_m_s: float = param(0.1, gt=0)  # m/s
-    frame_rate_hz: float = param(15.0, gt=0)  # Hz
-    settle_s: float = param(0.2, ge=0)  # s
-    step_length_m: float = param(0.025, gt=0)  # m
-    parallax_drive_m: float = param(0.35, gt=0, le=2.0)  # m
-    acquire_bearing_deg: float = param(45.0, gt=0, lt=90)  # deg
-    place_bearing_deg: float = param(30.0, gt=0, lt=90)  # deg
-    heading_noise_deg: float = param(0.5, ge=0, le=10)  # deg
+    drive_speed_m_s: float = param(gt=0)  # m/s
+    turn_speed_rad_s: float = param(gt=0)  # rad/s
+    arm_speed_m_s: float = param(gt=0)  # m/s
+    frame_rate_hz: float = param(gt=0)  # Hz
+    settle_s: float = param(ge=0)  # s
+    step_length_m: float = param(gt=0)  # m
+    parallax_drive_m: float = param(gt=0, le=2.0)  # m
+    acquire_bearing_deg: float = param(gt=0, lt=90)  # deg
+    place_bearing_deg: float = param(gt=0, lt=90)  # deg
+    heading_noise_deg: float = param(ge=0, le=10)  # deg
 
     def _check(self) -> None:
         if self.place_bearing_deg >= self.acquire_bearing_deg:

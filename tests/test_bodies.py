@@ -202,3 +202,25 @@ def test_the_parameter_classes_defaults_are_the_default_body_file():
     with pytest.raises(KeyError, match=r"darwin_op2\.toml: \[camera\] has no focal_mm"):
         default_figures("camera", ("width_px", "focal_mm"))
     assert DEFAULT_BODY_FILE.name == "darwin_op2.toml"
+
+
+def test_a_mobile_bodys_parameter_classes_have_no_robots_figures():
+    """MobileParams and DriveMotion take every figure from the description file (only the
+    tool, which a scene sets, has a default): catches a robot's numbers typed in code that
+    drift from its file, as MobileParams' camera height once did (1.25 m against the file's
+    1.27 m)."""
+    from robot_bridge.drive import DriveMotion, MobileParams
+
+    with pytest.raises(TypeError, match="missing"):
+        MobileParams()
+    with pytest.raises(TypeError, match="missing"):
+        DriveMotion()
+    defaults = [
+        f.name
+        for cls in (MobileParams, DriveMotion)
+        for f in dataclasses.fields(cls)
+        if f.default is not dataclasses.MISSING
+    ]
+    assert defaults == ["tool_length_m"]
+    body = load_body("hello_robot_stretch")
+    assert body.params.camera_height_m == 1.27 and body.params.tool_length_m == 0.0
