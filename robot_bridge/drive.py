@@ -19,6 +19,10 @@ from cx_bodysize.validation import Validated, param
 __all__ = ["DriveMotion", "MobileParams"]
 
 
+#: The side view's boxes (`MobileParams`), in the order they are built.
+SIDE_BOXES = ("side_base_m", "side_mast_m", "side_lift_m", "side_head_m")
+
+
 @dataclass(frozen=True)
 class MobileParams(Validated):
     """The geometry of a mobile manipulator in the top view, in the base's frame.
@@ -57,6 +61,12 @@ class MobileParams(Validated):
         A stick held in the gripper, straight out (0.12 the paper's tool; a scene sets it).
     tool_radius_m : float, m, > 0
         The stick's radius.
+    side_base_m, side_mast_m, side_lift_m, side_head_m : tuple of 4 float, m
+        The body in the side view (x forward from the wheel axis, z up), for the opening
+        (`robot_bridge.mobile_opening`): each part's box ``(x_back, x_front, z_bottom,
+        z_top)``; all empty (the default) for a body without a side view.
+    side_camera_m : tuple of 2 float, m
+        The camera in the side view, ``(x, z)``; empty with the boxes.
     """
 
     base_front_m: float = param(gt=0)  # m
@@ -75,8 +85,14 @@ class MobileParams(Validated):
     gripper_width_m: float = param(gt=0)  # m
     tool_radius_m: float = param(gt=0)  # m
     tool_length_m: float = param(0.0, ge=0, le=0.5)  # m
+    side_base_m: tuple[float, ...] = param(())  # m
+    side_mast_m: tuple[float, ...] = param(())  # m
+    side_lift_m: tuple[float, ...] = param(())  # m
+    side_head_m: tuple[float, ...] = param(())  # m
+    side_camera_m: tuple[float, ...] = param(())  # m
 
     def _check(self) -> None:
+        self._check_side_view()
         if len(self.pan_limits_rad) != 2:
             raise self.fail(f"needs pan_limits_rad = [low, high], got {self.pan_limits_rad!r}")
         if -self.arm_root_y_m <= self.base_half_width_m - self.gripper_length_m:
@@ -85,6 +101,32 @@ class MobileParams(Validated):
                 f"beyond -base_half_width_m, got arm_root_y_m={self.arm_root_y_m!r}, "
                 f"gripper_length_m={self.gripper_length_m!r}, "
                 f"base_half_width_m={self.base_half_width_m!r}"
+            )
+
+    @property
+    def has_side_view(self) -> bool:
+        """Whether the body is drawn in the side view too (the opening needs it)."""
+        return bool(self.side_camera_m)
+
+    def _check_side_view(self) -> None:
+        boxes = {k: getattr(self, k) for k in SIDE_BOXES}
+        given = [k for k in (*SIDE_BOXES, "side_camera_m") if getattr(self, k)]
+        if not given:
+            return
+        missing = [k for k in (*SIDE_BOXES, "side_camera_m") if not getattr(self, k)]
+        if missing:
+            raise self.fail(f"needs every side-view field or none; {missing[0]} is missing")
+        for key, box in boxes.items():
+            if len(box) != 4 or not (box[0] < box[1] and 0 <= box[2] < box[3]):
+                raise self.fail(
+                    f"needs the side-view box {key} = [x_back, x_front, z_bottom, z_top] with "
+                    "x_back < x_front "
+                    f"and 0 <= z_bottom < z_top, got {list(box)!r}"
+                )
+        if len(self.side_camera_m) != 2 or not self.side_camera_m[1] > 0:
+            raise self.fail(
+                "needs the side-view camera side_camera_m = [x, z] with z > 0, got "
+                f"{list(self.side_camera_m)!r}"
             )
 
     @property

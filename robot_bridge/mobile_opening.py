@@ -10,10 +10,12 @@ with the stowed arm, and the head with its pan-tilt camera; the helmet
 (`head_extension_m`) is a box on top of the head. Every part is a shape of one
 position-controlled (kinematic) pymunk body, as `robot_bridge.mobile.DriveByScene`'s arm is;
 contact of any of them with the lintel, found by pymunk's shape query, is the failure.
-The figures (`SIDE_VIEW`) are MuJoCo Menagerie's ``hello_robot_stretch/stretch.xml`` body
-tree (link_mast, link_head, link_head_pan, link_head_tilt, realsense, camera_rgb, link_lift)
-and the base of ``hello_robot_stretch.toml``; the shapes' extents around those frames
-(the meshes are not read) are this model's choices, in `SIDE_VIEW`'s comments.
+The figures are the body's ``[side_view]`` (`robot_bridge.drive.MobileParams`' ``side_*``
+fields; Stretch's, in ``hello_robot_stretch.toml``, are MuJoCo Menagerie's
+``hello_robot_stretch/stretch.xml`` body tree: link_mast, link_head, link_head_pan,
+link_head_tilt, realsense, camera_rgb, link_lift; the shapes' extents around those frames,
+the meshes not read, are this model's choices, in the file's comments). A body without a
+side view is refused by the opening in one line.
 
 The approach drives towards the lintel, the head tilted up by `elevation_deg`, and stops at
 the first camera frame in which the mark is at least that high in the image. The parallax
@@ -37,6 +39,7 @@ from cx_bodysize.pb import ParallaxParams
 from cx_bodysize.validation import check_int, check_number
 from robot_bridge.bodies import load_body
 from robot_bridge.camera import PinholeCamera
+from robot_bridge.drive import SIDE_BOXES
 from robot_bridge.ground_truth import bisect_boundary
 from robot_bridge.opening import (
     LINTEL_HEADROOM,
@@ -49,20 +52,11 @@ from robot_bridge.tasks.base import network_angles
 
 __all__ = [
     "BASELINE_M",
-    "SIDE_VIEW",
     "MobileOpeningScene",
     "body_lintel_range_m",
     "true_clearance_m",
 ]
 
-#: Stretch in the side view (m): boxes (x_back, x_front, z_bottom, z_top), the camera.
-SIDE_VIEW = {
-    "base": (-0.26, 0.08, 0.01, 0.19),  # base_back_m, base_front_m; top above the laser (0.166)
-    "mast": (-0.097, -0.037, 0.19, 1.358),  # link_mast at x -0.067, up to link_head (1.3584)
-    "lift": (-0.134, -0.074, 0.195, 0.315),  # link_lift at x -0.104, its lowest (0.695 - 0.5)
-    "head": (-0.097, 0.07, 1.27, 1.40),  # pan motor above link_head_pan (1.355), RealSense front
-    "camera": (0.045, 1.322),  # head_pan + head_tilt + realsense + camera_rgb offsets
-}
 #: The baseline E of the opening's parallax: a drive along the direction of travel (m), so
 #: that k over the body's lintels lies in the PB's range (1 to 5.45) at 20 deg.
 BASELINE_M = 0.17
@@ -91,6 +85,11 @@ class MobileOpeningScene(SceneBase):
         body=None,
     ) -> None:
         self.body = load_body("hello_robot_stretch" if body is None else body)
+        if self.body.kind != "mobile_manipulator" or not self.body.params.has_side_view:
+            raise ValueError(
+                f"the opening of a wheeled body needs its side view ([side_view] in its "
+                f"description); body {self.body.name} has none"
+            )
         self.behaviour = self.body.behaviour
         c = self.body.camera  # on its side: its long side (1280 px, 69.4 deg) is vertical
         self.camera_params = dataclasses.replace(
@@ -116,9 +115,10 @@ class MobileOpeningScene(SceneBase):
     def _build_space(self) -> None:
         self.space = pymunk.Space()
         self.robot = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        boxes = [SIDE_VIEW[k] for k in ("base", "mast", "lift", "head")]
+        p = self.body.params
+        boxes = [getattr(p, k) for k in SIDE_BOXES]
         if self.head_extension_m > 0:
-            back, front, _, top = SIDE_VIEW["head"]
+            back, front, _, top = p.side_head_m
             boxes.append((back, front, top, top + self.head_extension_m))
         self.shapes = [
             pymunk.Poly(self.robot, [(a, c), (b, c), (b, d), (a, d)]) for a, b, c, d in boxes
@@ -144,7 +144,7 @@ class MobileOpeningScene(SceneBase):
     # --- the senses and the drives ------------------------------------------------------------
     def camera_position(self) -> np.ndarray:
         """The camera in the side view, m (proprioception)."""
-        x, z = SIDE_VIEW["camera"]
+        x, z = self.body.params.side_camera_m
         return np.array([self.x_m + x, z])
 
     def detect(self):
@@ -251,7 +251,7 @@ def _lintel_range(body, helmets: tuple[float, ...]) -> tuple[float, float]:
     clear = max(_true_clearance(body, e) for e in helmets)
     hi = math.floor(100 * clear * (1 + LINTEL_HEADROOM) + 1e-6) / 100
     k_min = ParallaxParams().k_min
-    lo = math.ceil(100 * SIDE_VIEW["camera"][1]) / 100
+    lo = math.ceil(100 * body.params.side_camera_m[1]) / 100
     while not noise_free_k(body, lo, max(helmets)) >= k_min:  # at most (hi - lo) / 1 cm tries
         lo = round(lo + 0.01, 2)
         if lo > hi:

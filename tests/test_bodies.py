@@ -206,7 +206,7 @@ def test_the_parameter_classes_defaults_are_the_default_body_file():
 
 def test_a_mobile_bodys_parameter_classes_have_no_robots_figures():
     """MobileParams and DriveMotion take every figure from the description file (only the
-    tool, which a scene sets, has a default): catches a robot's numbers typed in code that
+    tool, which a scene sets, and the optional side view, empty, have defaults): catches a robot's numbers typed in code that
     drift from its file, as MobileParams' camera height once did (1.25 m against the file's
     1.27 m)."""
     from robot_bridge.drive import DriveMotion, MobileParams
@@ -215,12 +215,16 @@ def test_a_mobile_bodys_parameter_classes_have_no_robots_figures():
         MobileParams()
     with pytest.raises(TypeError, match="missing"):
         DriveMotion()
-    defaults = [
-        f.name
+    defaults = {
+        f.name: f.default
         for cls in (MobileParams, DriveMotion)
         for f in dataclasses.fields(cls)
         if f.default is not dataclasses.MISSING
-    ]
-    assert defaults == ["tool_length_m"]
+    }
+    # the tool (a scene sets it) and the optional side view (empty: none)
+    assert defaults.pop("tool_length_m") == 0.0
+    assert defaults == dict.fromkeys(
+        ("side_base_m", "side_mast_m", "side_lift_m", "side_head_m", "side_camera_m"), ()
+    )
     body = load_body("hello_robot_stretch")
     assert body.params.camera_height_m == 1.27 and body.params.tool_length_m == 0.0

@@ -9,8 +9,8 @@ import pytest
 
 from cx_bodysize.pb import ParallaxParams
 from cx_bodysize.validation import ParamError
+from robot_bridge.bodies import BodyError, from_document, load_body
 from robot_bridge.mobile_opening import (
-    SIDE_VIEW,
     MobileOpeningScene,
     body_lintel_range_m,
     noise_free_k,
@@ -19,7 +19,7 @@ from robot_bridge.mobile_opening import (
 from robot_bridge.tasks.opening import OpeningConfig, OpeningEnv, scene_class
 
 NAME = "hello_robot_stretch"
-HEAD_TOP = SIDE_VIEW["head"][3]
+HEAD_TOP = load_body(NAME).params.side_head_m[3]
 
 
 def _passes(h: float, helmet: float = 0.0) -> bool:
@@ -93,3 +93,35 @@ def test_the_env_renders_stretch_from_the_side():
     grey = (np.abs(frame[..., 0].astype(int) - frame[..., 1]) < 8) & (frame[..., 0] < 160)
     assert red.any(), "the mark is not drawn"
     assert grey.sum() > 200, "the robot and the lintel are not drawn"
+
+
+def test_the_side_view_is_data_and_a_body_without_one_is_refused(tmp_path):
+    """Stretch's side view is its description's ``[side_view]`` (the boxes the scene builds,
+    recorded in a run's description), and a wheeled body without one, or with a box turned
+    inside out, is refused in one line naming it: catches figures typed in code again, or a
+    body whose missing side view would build an empty robot that never touches a lintel."""
+    import dataclasses
+
+    body = load_body(NAME)
+    doc = body.document()
+    assert doc["side_view"]["side_head_m"] == [-0.097, 0.07, 1.27, 1.40]
+    scene = MobileOpeningScene(1.5, 0)
+    assert len(scene.shapes) == 4 and scene.camera_position()[1] == body.params.side_camera_m[1]
+    bare = {k: v for k, v in doc.items() if k != "side_view"}
+    no_view = from_document(bare)
+    assert not no_view.params.has_side_view
+    import tomli_w
+
+    path = tmp_path / "stretch_without_side_view.toml"
+    path.write_bytes(tomli_w.dumps(bare).encode())
+    with pytest.raises(ParamError, match="needs its side view .* has none"):
+        OpeningConfig(body=str(path))
+    with pytest.raises(ValueError, match="needs its side view"):
+        MobileOpeningScene(1.5, 0, body=no_view)
+    bad = dict(doc, side_view=dict(doc["side_view"], side_mast_m=[0.1, -0.1, 0.2, 1.3]))
+    with pytest.raises(BodyError, match=r"\[side_view\].*side_mast_m"):
+        from_document(bad)
+    part = dict(doc, side_view={k: v for k, v in doc["side_view"].items() if k != "side_lift_m"})
+    with pytest.raises(BodyError, match="missing side_view.side_lift_m"):
+        from_document(part)
+    assert dataclasses.replace(body.params, tool_length_m=0.0) == body.params

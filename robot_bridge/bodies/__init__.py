@@ -32,7 +32,7 @@ import tomllib
 from cx_bodysize.validation import ParamError, to_dict
 from robot_bridge.camera import CameraParams
 from robot_bridge.default_body import DEFAULT_BODY
-from robot_bridge.drive import DriveMotion, MobileParams
+from robot_bridge.drive import SIDE_BOXES, DriveMotion, MobileParams
 from robot_bridge.kinematics import HumanoidParams, JointLimits, Leans, Postures
 from robot_bridge.motion import BehaviourParams
 
@@ -126,6 +126,8 @@ _MOBILE_SECTIONS = {
     "end_effector": ("tool_radius_m",),
     "joints": ("pan_limits_rad",),
 }
+#: The optional section of a ``mobile_manipulator`` description: its side view (the opening).
+_MOBILE_SIDE_VIEW = (*SIDE_BOXES, "side_camera_m")
 _MOBILE_MOUNTS = {
     "camera": {"link": ("head",)},
     "end_effector": {"link": ("gripper",), "tool_attach": ("fingertips",)},
@@ -207,6 +209,8 @@ class Body:
         doc["camera"] |= camera
         if not mobile:
             doc["joints"] = p["limits"]
+        if mobile and self.params.has_side_view:
+            doc["side_view"] = {key: p[key] for key in _MOBILE_SIDE_VIEW}
         doc["motion"] = to_dict(self.behaviour)
         if not mobile:
             doc["postures"] = p["postures"]
@@ -275,7 +279,8 @@ def from_document(doc: Mapping[str, Any], *, source: str = "") -> Body:
     sections = (
         (*_MOBILE_SECTIONS, "motion") if mobile else (*_SECTIONS, "joints", "motion", "postures")
     )
-    _keys(doc, (*_TOP, *sections), (*_TOP, *sections), where, "body")
+    optional = ("side_view",) if mobile else ()
+    _keys(doc, (*_TOP, *sections, *optional), (*_TOP, *sections), where, "body")
     for key in ("name", "title", "kind"):
         if not isinstance(doc[key], str) or not doc[key]:
             raise _fail(where, f"{key} must be a non-empty string, got {doc[key]!r}")
@@ -379,13 +384,24 @@ def _body(doc: Mapping, params, camera: CameraParams, behaviour, source: str) ->
 def _mobile(doc: Mapping, where: str, source: str) -> Body:
     """The `Body` of a ``mobile_manipulator`` description (after the common checks)."""
     fields = _sections(doc, _MOBILE_SECTIONS, _MOBILE_MOUNTS, doc["kind"], where)
+    if "side_view" in doc:
+        table = _table(doc, "side_view", where)
+        _keys(table, _MOBILE_SIDE_VIEW, _MOBILE_SIDE_VIEW, where, "side_view")
+        fields.update(table)
     camera = _camera(doc, where)
     try:
         params = MobileParams(**fields)
     except (ParamError, TypeError) as exc:
         message = str(exc)
         field = message.split(" ", 1)[0].partition(".")[2]
-        section = next((s for s, keys in _MOBILE_SECTIONS.items() if field in keys), None)
+        section = next(
+            (
+                s
+                for s, keys in (*_MOBILE_SECTIONS.items(), ("side_view", _MOBILE_SIDE_VIEW))
+                if field in keys
+            ),
+            "side_view" if "side-view" in message else None,
+        )
         raise _fail(where, f"[{section}] {message}" if section else message) from None
     motion = _table(doc, "motion", where)
     names = [f.name for f in dataclasses.fields(DriveMotion)]

@@ -102,6 +102,11 @@ class OpeningConfig(HasBody, Validated):
     def __post_init__(self) -> None:
         super().__post_init__()  # the fields, then the body (HasBody)
         body = self.robot_body
+        if body.kind == "mobile_manipulator" and not body.params.has_side_view:
+            raise self.fail(
+                f"body = {self.body!r}: the opening of a wheeled body needs its side view "
+                f"([side_view] in its description); body {body.name} has none"
+            )
         if "crouched" in self.passes and not body.has("pass"):
             raise self.fail(
                 f"passes = {self.passes!r}: the crouched neuron needs a pass program (a "
