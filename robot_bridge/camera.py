@@ -30,6 +30,7 @@ pixels of the column at the principal point.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -94,6 +95,19 @@ class CameraParams(Validated):
     def focal_px(self) -> float:
         """Vertical focal length, px."""
         return (self.height_px / 2) / math.tan(math.radians(self.vfov_deg) / 2)
+
+
+@functools.cache
+def _compiled_lit_rows():
+    """``cx_lit_rows`` of the robot's compiled stepper library (`robot_bridge.stepper`), or
+    None where it is not had (no compiler, ``CX_BODYSIZE_FAST_STEP=0``): then numpy computes
+    the same counts."""
+    from robot_bridge import stepper
+
+    if not stepper.fast_step_enabled():
+        return None
+    built = stepper.library()
+    return None if built is None else built[0].cx_lit_rows
 
 
 class Detection(NamedTuple):
@@ -239,6 +253,14 @@ class PinholeCamera:
             return np.full(h, w), np.ones(h)  # the camera is inside the ball: all red
         centre = math.atan2(rel[1], rel[0]) - pitch
         cos_half = math.sqrt(1.0 - (radius / dist) ** 2)
+        compiled = _compiled_lit_rows()
+        if compiled is not None:  # the same operations in C, a look's numpy overhead saved
+            count, on_axis = np.empty(h), np.empty(h)
+            compiled(
+                h, w, self._cy, self._f, p.focal_x_px, math.sin(centre), math.cos(centre),
+                cos_half, count.ctypes.data, on_axis.ctypes.data,
+            )  # fmt: skip
+            return count, on_axis
         # The ray through a pixel centre, (x, y, 1) in units of the focal lengths (x to
         # the side, y up), meets the ball iff its angle to the ball's direction
         # (0, sin c, cos c) is at most asin(radius / dist):

@@ -110,6 +110,37 @@ void cx_step(const cx_api *api, void *space, double dt, long n_steps, int n_serv
     CX_CALL_END;
 }
 
+/* The quantised camera's rasterised ball (robot_bridge.camera.PinholeCamera._lit_columns),
+   row by row with the same operations in the same order as its numpy code, so that the
+   counts are the same bit for bit: per row, the lit pixels of the whole image (count) and
+   whether the column at the principal point is lit (on_axis, 0 or 1). */
+void cx_lit_rows(long h, long w, double cy, double f, double fx, double sin_c, double cos_c,
+                 double cos_half, double *count, double *on_axis)
+{
+    CX_CALL_BEGIN;
+    const double cx = (double)w / 2.0;
+    const long mid = w / 2;
+    for (long r = 0; r < h; r++) {
+        double y = (cy - ((double)r + 0.5)) / f;
+        double a = y * sin_c + cos_c;
+        double q = a / cos_half;
+        double x2 = a > 0 ? (q * q - 1.0) - y * y : -1.0;
+        double half_px = __builtin_sqrt(x2 > 0.0 ? x2 : 0.0) * fx;
+        if (!(x2 >= 0)) half_px = -1.0;
+        double first = __builtin_ceil((cx - 0.5) - half_px);
+        first = first > 0 ? first : 0;                      /* clip(.., 0, w) */
+        first = first < (double)w ? first : (double)w;
+        double last = __builtin_floor((cx - 0.5) + half_px);
+        last = last > -1 ? last : -1;                       /* clip(.., -1, w - 1) */
+        last = last < (double)(w - 1) ? last : (double)(w - 1);
+        double n = (last - first) + 1;
+        n = n > 0 ? n : 0;                                  /* clip(.., 0, None) */
+        count[r] = half_px >= 0 ? n : 0;
+        on_axis[r] = (first <= mid && mid <= last && count[r] > 0) ? 1.0 : 0.0;
+    }
+    CX_CALL_END;
+}
+
 /* Arm the crash handler (cx_bodysize.engine.crashes). */
 int cx_crash_report(const char *head, const char *tail, const char *record, const char *id)
 {
@@ -250,7 +281,7 @@ def _load(folder: str) -> tuple[ctypes.CDLL, _Api] | None:
     if compiler is None:
         _log.info("no C compiler: the robot steps in Python")
         return None
-    flags = ["-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math"]
+    flags = ["-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math", "-lm"]
     key = hashlib.sha256(
         (_SOURCE + " ".join(flags) + compiler + pymunk.version).encode()
     ).hexdigest()[:20]
@@ -298,8 +329,10 @@ def _load(folder: str) -> tuple[ctypes.CDLL, _Api] | None:
         shutil.rmtree(build, ignore_errors=True)
         return None
     crashes.arm(dll, "cx_crash_report", what, build, ident)
-    dll.cx_step.restype = None
     p, d = ctypes.c_void_p, ctypes.c_double
+    dll.cx_lit_rows.restype = None
+    dll.cx_lit_rows.argtypes = [ctypes.c_long, ctypes.c_long, *[d] * 6, p, p]
+    dll.cx_step.restype = None
     dll.cx_step.argtypes = [
         ctypes.POINTER(_Api), p, d, ctypes.c_long, ctypes.c_int,
         p, p, p, p, p, p, ctypes.c_long, p, d, d, p, ctypes.c_int, d,

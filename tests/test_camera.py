@@ -208,3 +208,40 @@ def test_the_camera_section_quotes_the_bodys_camera():
         f"`{cy:g} - f tan(psi)`",
     ):
         assert quoted in page, f"docs/robot.md does not say {quoted!r}"
+
+
+@pytest.mark.parametrize("body", ["darwin_op2", "robotis_op3", "hello_robot_stretch"])
+def test_the_compiled_rasteriser_counts_as_numpy_does(body, monkeypatch):
+    """The quantised camera's rows in C (``cx_lit_rows`` of the robot's stepper library) give
+    the counts numpy gives, bit for bit, on every body's camera: balls near and far, at the
+    image's edges, partly out of it, behind the camera and around it. Catches a clip bound
+    or an operation changed (a count off at a chord's end); a reordering that moves a value
+    by an ulp shows only where a chord's end falls on a pixel's centre, which whole runs
+    compared file for file cover (tests/test_stepper.py, the reproduce checks)."""
+    from robot_bridge import camera as camera_module
+    from robot_bridge import stepper
+    from robot_bridge.bodies import load_body
+
+    if stepper.library() is None:
+        pytest.skip("no C compiler: the camera counts in numpy")
+    params = dataclasses.replace(load_body(body).camera, quantise=True)
+    cam = PinholeCamera(params, 0.0, np.random.default_rng(0))
+    rng = np.random.default_rng(7)
+    cases = []
+    for _ in range(600):
+        cam_xy = rng.uniform(-0.2, 0.2, 2)
+        pitch = rng.uniform(-4.0, 4.0)  # any direction, unwrapped
+        angle = pitch + rng.normal(0.0, math.radians(params.vfov_deg) / 1.5)
+        d = float(np.exp(rng.uniform(np.log(0.02), np.log(4.0))))
+        ball = cam_xy + d * np.array([math.cos(angle), math.sin(angle)])
+        cases.append((cam_xy, pitch, ball, float(rng.choice([0.012, 0.035, 0.2]))))
+    assert camera_module._compiled_lit_rows() is not None
+    compiled = [cam._lit_columns(*c) for c in cases]
+    monkeypatch.setattr(camera_module, "_compiled_lit_rows", lambda: None)
+    lit = 0
+    for c, got in zip(cases, compiled, strict=True):
+        want = cam._lit_columns(*c)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+        lit += bool(want[0].any())
+    assert 100 < lit < 600  # lit balls and unlit ones are both compared
