@@ -325,6 +325,7 @@ def render_scaling(fig: dict) -> str:
     first, last = rows[0], rows[-1]
     big = sizes[-1]
     single = [r["single_standalone_ms"] for r in rows]
+    n90 = next(r for r in rows if r["n"] == 90)  # the default network
     lines += [
         "",
         f"- From N = {first['n']} to {last['n']} ({last['n'] / first['n']:.1f}x the neurons), "
@@ -341,10 +342,8 @@ def render_scaling(fig: dict) -> str:
         f"{first[f'batch_{big}_ms_per_estimate']:.3f} to {last[f'batch_{big}_ms_per_estimate']:.3f}"
         f" ms ({last[f'batch_{big}_ms_per_estimate'] / first[f'batch_{big}_ms_per_estimate']:.1f}x),"
         " as the arithmetic (2N + 1 neurons a step) grows.",
-        f"- At N = 90 a batch of {big} costs "
-        f"{rows[[r['n'] for r in rows].index(90)][f'batch_{big}_ms_per_estimate']:.3f} ms an estimate"
-        f" against {rows[[r['n'] for r in rows].index(90)]['single_standalone_ms']:.2f} ms for a "
-        "single decision.",
+        f"- At N = 90 a batch of {big} costs {n90[f'batch_{big}_ms_per_estimate']:.3f} ms an "
+        f"estimate against {n90['single_standalone_ms']:.2f} ms for a single decision.",
         "",
         "<!-- scaling:end -->",
     ]

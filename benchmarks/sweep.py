@@ -34,7 +34,9 @@ import time
 from pathlib import Path
 
 
-def _timed_sweep(spec, workers: int, out: Path) -> dict:
+def _timed_sweep(spec, workers: int, out: Path) -> tuple[dict, list[float]]:
+    """The sweep's figures on a cluster of ``workers``, and each task's own time (s), in the
+    table's order."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -58,7 +60,7 @@ def _timed_sweep(spec, workers: int, out: Path) -> dict:
         client.close()
         cluster.close()
     tasks = result.table["task_s"].astype(float)
-    return {
+    figures = {
         "workers": workers,
         "wall_s": wall,
         "tasks": int(len(tasks)),
@@ -67,6 +69,7 @@ def _timed_sweep(spec, workers: int, out: Path) -> dict:
         "failed": int(result.failed),
         "builds": int(result.builds),
     }
+    return figures, tasks.tolist()
 
 
 def _greedy_makespan(times: list[float], workers: int) -> float:
@@ -93,14 +96,7 @@ def _study(args) -> dict:
         # warm every body's builds (the network, the stepper, the bodies' k-curves' caches)
         warm = SweepSpec("catch", (999,), grid=(("body", bodies),))
         run_sweep(warm, None, out_dir=Path(tmp) / "warm", say=lambda s: None)
-        runs = {}
-        for workers in (1, 2):
-            out = Path(tmp) / f"n{workers}"
-            runs[workers] = _timed_sweep(spec, workers, out)
-            import pandas as pd
-
-            table = pd.read_csv(out / "results.csv")
-            runs[workers]["task_s"] = [float(t) for t in table["task_s"]]
+        runs = {n: _timed_sweep(spec, n, Path(tmp) / f"n{n}") for n in (1, 2)}
     figures = {
         "machine": platform.platform(),
         "cpu": _cpu(),
@@ -111,9 +107,9 @@ def _study(args) -> dict:
             "tool_length_m": list(tools),
         },
     }
-    one_overhead = (runs[1]["wall_s"] - runs[1]["task_s_sum"]) / runs[1]["tasks"]
-    for workers, run in runs.items():
-        times = run.pop("task_s")
+    one = runs[1][0]
+    one_overhead = (one["wall_s"] - one["task_s_sum"]) / one["tasks"]
+    for workers, (run, times) in runs.items():
         ideal = run["task_s_sum"] / workers
         run["wall_over_sum_per_worker"] = run["wall_s"] / ideal
         run["tasks_per_hour_per_core"] = 3600.0 / run["task_s_mean"]
@@ -160,8 +156,8 @@ def main(argv: list[str] | None = None) -> int:
 
     spec = SweepSpec(args.experiment, tuple(range(1000, 1000 + args.runs)))
     with tempfile.TemporaryDirectory() as tmp:
-        one = _timed_sweep(spec, 1, Path(tmp) / "one")
-        two = _timed_sweep(spec, 2, Path(tmp) / "two")
+        one, _ = _timed_sweep(spec, 1, Path(tmp) / "one")
+        two, _ = _timed_sweep(spec, 2, Path(tmp) / "two")
     overhead = (one["wall_s"] - one["task_s_sum"]) / one["tasks"]
     figures = {
         "machine": platform.platform(),
