@@ -658,3 +658,30 @@ def test_the_memory_figures_are_the_benchmarks():
     assert f"was {python.pop()} MB at 1,000, 10,000 and 100,000 estimates alike" in section
     assert f"peaked at {bench['binary_peak_mb']:.1f} MB" in section
     assert f"{bench['peak_memory_mb']:.0f} MB in all" in section
+
+
+def test_the_performance_prose_quotes_no_figure_of_an_earlier_run():
+    """Outside its generated blocks and the paragraphs that tests above hold to a committed
+    JSON, docs/performance.md's "Engines", "What makes a decision cheap", "Cost against N"
+    and "Where the time goes" quote no measured figure (a time, a ratio, a share, a size):
+    such a figure, typed from one run of earlier code, cannot be compared with a fresh run
+    and drifts silently (issue 30). Catches a figure pasted into the prose; parameters of
+    the model (dt, the window, a physics step) are named below."""
+    import re
+
+    page = (ROOT / "docs" / "performance.md").read_text(encoding="utf-8")
+    page = re.sub(r"<!-- (\w+):start -->.*?<!-- \1:end -->", "", page, flags=re.S)
+    sections = re.split(r"^(## .*)$", page, flags=re.M)
+    checked = (
+        "## Engines",
+        "## What makes a decision cheap",
+        "## Cost against N",
+        "## Where the time goes",
+    )
+    parameters = {"2 ms", "0.1 ms", "100 ms", "0.2 ms", "75 ms", "4 mV", "1 cm"}
+    figure = re.compile(r"\d[\d,.]*\s?(?:s|ms|us|µs|x|×|%|MB|GB|kB|mV|cm|mm)\b(?!\s\d)")
+    found = []
+    for title, body in zip(sections[1::2], sections[2::2], strict=True):
+        if title.startswith(checked):
+            found += [(title, m) for m in figure.findall(body) if m.strip() not in parameters]
+    assert not found, f"docs/performance.md quotes figures no command regenerates: {found}"
