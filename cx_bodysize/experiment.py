@@ -320,6 +320,11 @@ class Experiment:
     nwb : bool
         Whether its results can be written as NWB (its :meth:`run` then puts an
         ``"nwb"`` function in ``Result.data`` returning a :class:`~cx_bodysize.io.NWBContent`).
+    docs_report : str
+        The dotted name of its report module, which holds its sections and figures of the
+        generated documentation pages (``SECTIONS`` and ``FIGURES``, see
+        :mod:`cx_bodysize.pages`); ``""``: none. A name, not an import: only
+        ``docs/generate.py`` imports it.
     """
 
     name: str = ""
@@ -330,6 +335,7 @@ class Experiment:
     summary_type: type[Summary] | None = None
     key_figures: tuple[str, ...] = ()
     nwb: bool = False
+    docs_report: str = ""
 
     def __repr__(self) -> str:
         return f"<Experiment {self.name!r}: {self.title}>"

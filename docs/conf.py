@@ -213,19 +213,26 @@ def _own_and_reexported(modname: str) -> tuple[list[str], list[str]]:
 
 
 #: The internals: modules a user of the package does not call (engines, caches, the command
-#: line's parser, helpers of the experiments). ``api.md`` leaves them out and
+#: line's parser, helpers of the experiments, the experiments' parts of the generated pages
+#: and their formatting). ``api.md`` leaves them out and
 #: ``api_internals.md`` documents only them.
 INTERNAL_MODULES = (
     "cx_bodysize.engine",
     "cx_bodysize.standalone",
     "cx_bodysize.cli",
     "cx_bodysize.validation",
+    "cx_bodysize.pages",
+    "cx_bodysize.report_format",
     "robot_bridge.experiments.common",
     "robot_bridge.stepper",
 )
 
 
 def _internal(modname: str) -> bool:
+    """One of `INTERNAL_MODULES` or inside one, or an experiment's report module (named
+    ``report`` or ``*_report``: its parts of the generated pages, see cx_bodysize.pages)."""
+    if modname.rpartition(".")[2].endswith("report"):
+        return True
     return any(modname == m or modname.startswith(m + ".") for m in INTERNAL_MODULES)
 
 
