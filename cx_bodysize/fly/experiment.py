@@ -417,6 +417,7 @@ class GapExperiment(Experiment):
     config_type = GapConfig
     title = "Drosophila gap climbing: light- and dark-reared, small and large, PB blocked two ways (Section II)"
     order = 40
+    docs_report = "cx_bodysize.fly.report"
     tables = {"attempts": tuple(ATTEMPT_COLUMNS), "development": tuple(DEVELOPMENT_COLUMNS)}
     summary_type = GapSummary
     #: The figures a sweep sums up: each condition's 50% boundary (mm).
