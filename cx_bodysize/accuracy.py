@@ -203,6 +203,7 @@ class AccuracyExperiment(Experiment):
     config_type = AccuracyConfig
     title = "the PB parallax network's decoded k against Eq. 1 (Section III, Eq. 1 and 2)"
     order = 10
+    docs_report = "cx_bodysize.accuracy_report"
     tables = {"trials": TRIAL_COLUMNS}
     summary_type = ParallaxSummary
     nwb = True

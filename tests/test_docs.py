@@ -486,31 +486,25 @@ def test_result_pages_are_what_their_generator_writes_from_a_fresh_run():
         )
 
 
-def _generate_module():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("docs_generate", DOCS / "generate.py")
-    generate = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(generate)
-    return generate
-
-
 def test_the_distances_typed_beside_the_code_are_measured():
     """docs/model.md and the docstrings of ``LoopParams`` and ``network_angles`` quote, rounded,
     distances that docs/robot.md's generated "Measured" section measures on noise-free scenes
-    (``docs/generate.py``: ``distance_at_px``, ``sign_flip_m``). A change of the camera,
-    the postures or the loop's image-size settings that moves one makes this fail until the
-    prose is read again (the sign change was typed as 13 cm; it is at 16)."""
+    (``robot_bridge.experiments.catch_report``: ``distance_at_px``, ``sign_flip_m``). A
+    change of the camera, the postures or the loop's image-size settings that moves one makes
+    this fail until the prose is read again (the sign change was typed as 13 cm; it is at 16)."""
+    import pandas as pd
+
     from cx_bodysize.model import DEFAULT_PB_PARAMS as pb
     from cx_bodysize.output import DecisionParams
+    from cx_bodysize.pages import k_per_mV
+    from robot_bridge.experiments.catch_report import robot_figures, sign_flip_m
     from robot_bridge.tasks.base import network_angles
     from robot_bridge.tasks.catch import LoopParams
 
-    generate = _generate_module()
-    rf = generate.robot_figures()
+    rf = robot_figures()
     model = " ".join((DOCS / "model.md").read_text(encoding="utf-8").split())
     loop = " ".join(inspect.getdoc(LoopParams).split())
-    flips = {round(100 * generate.sign_flip_m(tool)) for tool in (0.0, 0.12)}
+    flips = {round(100 * sign_flip_m(tool)) for tool in (0.0, 0.12)}
     assert len(flips) == 1, flips
     flip = f"nearer than about {flips.pop()} cm"
     assert flip in model and flip in " ".join(inspect.getdoc(network_angles).split()), flip
@@ -522,7 +516,8 @@ def test_the_distances_typed_beside_the_code_are_measured():
         assert far in text and f"{past} the network's k_max = {pb.k_max:g}" in text, far
     plain = pb.gain_step * (pb.n - 1) / DecisionParams().g_D
     assert f"= {plain:.2f} in k per mV" in model
-    assert f"measured, by about {generate.k_per_mV():.0f} (below)" in model
+    slope = k_per_mV(pd.read_csv(DOCS / "data" / "vth_boundary.csv"))
+    assert f"measured, by about {slope:.0f} (below)" in model
 
 
 def test_the_sweep_speed_figures_are_those_of_the_committed_benchmark():

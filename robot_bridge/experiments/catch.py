@@ -303,6 +303,7 @@ class CatchExperiment(RecordsBody, Experiment):
         "catch trials: learn the reach with and without the 12 cm tool (Fig. 5b, 8b; Fig. 5a, 8a)"
     )
     order = 20
+    docs_report = "robot_bridge.experiments.catch_report"
     tables = {"trials": TRIAL_COLUMNS}
     summary_type = CatchSummary
     #: The figures a sweep sums up.
