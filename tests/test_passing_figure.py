@@ -1,35 +1,32 @@
 """docs/img/passing_three_tasks.png and its sentences in docs/multiple_outputs.md, held to
 the sweep tables they come from (docs/data/opening.csv, gap_robot.csv, gap.csv).
 
-The pooled curves are ``docs/generate.py``'s (`pooled_opening_curves`, `pooled_gap_curves`,
-`fly_limits_mm`); the checks would fail with the columns mixed up (attempts for contacts,
-one pass for the other) or the limits taken from the wrong column.
+The pooled curves are the report modules' that ``docs/generate.py`` draws the figure with
+(`pooled_opening_curves` and `passing_figure` of ``robot_bridge.experiments.opening_report``,
+`pooled_gap_curves` of ``gap_robot_report``, `fly_limits_mm` and `pooled_fly_curves` of
+``cx_bodysize.fly.report``); the checks would fail with the columns mixed up (attempts for
+contacts, one pass for the other) or the limits taken from the wrong column.
 """
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from cx_bodysize.fly.report import fly_limits_mm, pooled_fly_curves
+from robot_bridge.experiments.gap_robot_report import pooled_gap_curves
+from robot_bridge.experiments.opening_report import passing_figure, pooled_opening_curves
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "data"
 
 
 @pytest.fixture(scope="module")
-def generate():
-    spec = importlib.util.spec_from_file_location("docs_generate", ROOT / "docs" / "generate.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-@pytest.fixture(scope="module")
-def opening(generate):
-    return generate.pooled_opening_curves(pd.read_csv(DATA / "opening.csv"))
+def opening():
+    return pooled_opening_curves(pd.read_csv(DATA / "opening.csv"))
 
 
 def _cm(h: float) -> str:
@@ -65,15 +62,15 @@ def test_the_opening_curves_are_the_tables_counts(opening):
             assert opening[o]["attempt"][i] * 20 == t[f"attempts_{o}_by_mm.{mm}"].sum()
 
 
-def test_the_gap_curves_and_the_flys_limits(generate):
+def test_the_gap_curves_and_the_flys_limits():
     t = pd.read_csv(DATA / "gap_robot.csv")
-    p = generate.pooled_gap_curves(t)[0.97]  # the default stride (GapRobotConfig)
+    p = pooled_gap_curves(t)[0.97]  # the default stride (GapRobotConfig)
     stride = t.loc[t["stride_reach_fraction"] == 0.97, "true_stride_m"].median()
     w = p["widths_m"]
     assert np.all(p["attempt"][w < 0.8 * stride] == 1)
     assert np.all(p["attempt"][w > 1.2 * stride] == 0)
     assert np.all(p["failure"] <= p["attempt"])
-    limits = generate.fly_limits_mm(pd.read_csv(DATA / "gap.csv"))
+    limits = fly_limits_mm(pd.read_csv(DATA / "gap.csv"))
     assert 3.5 < limits["light_small"] < limits["light_large"] < 5.5  # mm, the larger fly's
 
 
@@ -106,16 +103,16 @@ def test_the_pages_sentence_is_the_tables(opening):
     assert sentence in page, sentence
 
 
-def test_the_flys_curves_are_its_tables_counts(generate):
+def test_the_flys_curves_are_its_tables_counts():
     """The fly's panel, pooled over docs/data/gap.csv: every fly attempts the narrowest gaps
     and none the widest, failures are attempts that fell (rare well inside the limit, all a
     millimetre beyond it), the larger fly attempts at least
     as often at every width, and the pooled fractions are the counts summed over the seeds;
     catches attempts and failures swapped, or the two sizes."""
     t = pd.read_csv(DATA / "gap.csv")
-    flies = generate.pooled_fly_curves(t)
+    flies = pooled_fly_curves(t)
     small, large = flies["light_small"], flies["light_large"]
-    limits = generate.fly_limits_mm(t)
+    limits = fly_limits_mm(t)
     for name, c in flies.items():
         g = c["gaps_mm"]
         assert c["runs"] == 20
@@ -131,9 +128,9 @@ def test_the_flys_curves_are_its_tables_counts(generate):
     assert small["attempt"][3] * n == t[f"conditions.light_small.attempts_by_um.{um}"].sum()
 
 
-def test_the_figure_is_drawn_from_the_tables(generate, tmp_path):
+def test_the_figure_is_drawn_from_the_tables(tmp_path):
     path = tmp_path / "passing.png"
-    generate.passing_figure(
+    passing_figure(
         pd.read_csv(DATA / "gap.csv"),
         pd.read_csv(DATA / "gap_robot.csv"),
         pd.read_csv(DATA / "opening.csv"),

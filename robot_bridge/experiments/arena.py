@@ -309,6 +309,7 @@ class ArenaExperiment(RecordsBody, Experiment):
     config_type = ArenaConfig
     title = "the top-view arena with EB memory and FB steering (Fig. 5a, 7, 8a)"
     order = 50
+    docs_report = "robot_bridge.experiments.arena_report"
 
     def warm_up_config(self, config: ArenaConfig) -> ArenaConfig:
         """One ball, no Fig. 7: the same EB, FB and PB code (the arena's first run on a new

@@ -247,6 +247,7 @@ class GapRobotExperiment(RecordsBody, Experiment):
         "by Eq. 3 from its strides (the paper's conclusion; the fly's gap climbing)"
     )
     order = 27
+    docs_report = "robot_bridge.experiments.gap_robot_report"
     tables = {"strides": STRIDE_COLUMNS}
     summary_type = GapRobotSummary
     nwb = True

@@ -89,6 +89,7 @@ class OpeningExperiment(RecordsBody, Experiment):
     """The robot under lintels (``cx-bodysize opening``): two neurons for body occupancy."""
 
     name, config_type, order, nwb = "opening", OpeningConfig, 28, True
+    docs_report = "robot_bridge.experiments.opening_report"
     title = "beyond the paper: passing under a lintel upright or crouched (the paper's door)"
     tables = {"passes": COLUMNS}
     key_figures = tuple(f"{a}_{o}" for a in ("error", "approaches_to_adopt") for o in PASS)

@@ -266,6 +266,7 @@ class PlanExperiment(RecordsBody, Experiment):
         "Eq. 3 (the paper's conclusion)"
     )
     order = 25
+    docs_report = "robot_bridge.experiments.plan_report"
     tables = {"plan": PLAN_BASE_COLUMNS}
     summary_type = PlanSummary
     nwb = True
