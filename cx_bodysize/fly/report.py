@@ -22,6 +22,7 @@ from cx_bodysize.report_format import f2, seeds_of, table
 
 __all__ = ["fly_limits_mm", "pooled_fly_curves"]
 
+#: The conditions of docs/fly.md's measured table, in its order.
 FLY_CONDITIONS = (
     "light_small",
     "light_large",
@@ -30,8 +31,7 @@ FLY_CONDITIONS = (
     "pb_blocked",
     "pb_tnt",
 )
-
-
+#: What each condition is, as the table says.
 FLY_LABELS = {
     "light_small": "light-reared, small",
     "light_large": "light-reared, large",

@@ -40,7 +40,6 @@ __all__ = [
 #: The tools of the reach sweep whose boundaries the step of Eq. 3 is measured at (m).
 STEP_TOOLS_M = (0.0, 0.06, 0.12)
 
-
 #: Half the span (m) over which k(d) is differenced at a reach: the body's k(d) is not
 #: smooth (the head tracks the ball), so a local slope would be noisy.
 K_SPAN_M = 0.04
@@ -107,7 +106,7 @@ def robot_figures() -> dict:
 
 def eq3_step(delta_v_th: float, k_per_mv: float) -> tuple[float, float, float, float]:
     """One step of Eq. 3 (``delta_v_th``, mV) as a move of the robot's boundary, given how
-    far the boundary moves in k per mV (``k_per_mv``, k per mV: `cx_bodysize.pages.k_per_mV`):
+    far the boundary moves in k per mV (``k_per_mv``, k per mV: :func:`~cx_bodysize.pages.k_per_mV`):
     in k, the least and most ground distance (m) at the reaches of ``STEP_TOOLS_M``, and the
     largest fraction of a reach it is."""
     rf = robot_figures()
