@@ -12,8 +12,9 @@ loop and ``cpSpaceStep``) and the reach's tip-path targets
 (``robot_bridge.camera.PinholeCamera.look``: rendering and detecting the ball) and the
 brain (``cx_bodysize.model.BodySizeModel.decide``: the PB network and the decision
 neuron). The rest is the loop's logic and the evaluation. Each body's catch experiment is
-run (every shipped body unless ``--body`` names some; a wheeled body's physics is pymunk's
-own ``Space.step``), and its learning phase's wall time per decision (``learn_wall_s /
+run (every shipped body unless ``--body`` names some; a wheeled body's physics is its
+arm's compiled loop, ``robot_bridge.stepper.ArmStepper.extend``, and pymunk's own
+``Space.step`` where it steps in Python), and its learning phase's wall time per decision (``learn_wall_s /
 trials``, the median run) is set against Darwin-OP2's (issue 33, target 5). Prints each
 run's seconds and shares; ``--json`` writes them with the CPU (``docs/performance.md``, "Where the time
 goes", quotes that file, and ``tests/test_docs.py`` holds the page to it).
@@ -64,8 +65,10 @@ def main(argv: list[str]) -> int:
 
     for body in bodies:  # warm: builds, caches, the compiled stepper, each body's truth
         run_catch(CatchConfig(tool_length_m=0.12, body=body), 0, figures=False)
-    # the physics: the compiled steps (humanoids), pymunk's own (a wheeled body's scene)
+    # the physics: the compiled steps (humanoids), the arm's (a wheeled body's scene), and
+    # pymunk's own where a scene steps in Python
     stepper.Stepper.step = timed("steps", stepper.Stepper.step)
+    stepper.ArmStepper.extend = timed("steps", stepper.ArmStepper.extend)
     pymunk.Space.step = timed("steps", pymunk.Space.step)
     behaviours.tip_path_targets = timed("tip path", behaviours.tip_path_targets)
     camera.PinholeCamera.look = timed("camera", camera.PinholeCamera.look)

@@ -30,6 +30,7 @@ import numpy as np
 import pymunk
 
 from cx_bodysize.validation import check_int, check_number
+from robot_bridge import stepper
 from robot_bridge.bodies import Body, load_body
 from robot_bridge.camera import CameraParams, Detection, PinholeCamera
 from robot_bridge.drive import DriveMotion, MobileParams
@@ -145,6 +146,7 @@ class DriveByScene(SceneBase):
         self.step_rng = np.random.default_rng(step_ss)
         self.camera.rng = np.random.default_rng(cam_ss)
         self.time_s = 0.0
+        self._arm_stepper: stepper.ArmStepper | None = None
         self.pose = [0.0, 0.0, 0.0]  # x, y (m), heading (rad)
         self.pan_rad = -math.radians(self.behaviour.place_bearing_deg)
         self.extension_m = 0.0
@@ -406,11 +408,25 @@ class DriveByScene(SceneBase):
         return alpha, beta, E
 
     def _extend(self, target_m: float) -> None:
-        """Telescope the arm to ``target_m`` at the arm's speed, in the physics."""
+        """Telescope the arm to ``target_m`` at the arm's speed, in the physics: in C
+        (`robot_bridge.stepper.ArmStepper`, the same state bit for bit) where it can be,
+        else step by step in Python; at most `_arm_step_limit` steps."""
         speed = self.behaviour.arm_speed_m_s
         ball = self.world.ball
         decay = math.exp(-self.ball_params.rolling_decay_per_s * self.dt_s)
+        start = self.extension_m
+        limit = _arm_step_limit(abs(target_m - start), speed * self.dt_s)
+        taken = 0
         while abs(target_m - self.extension_m) > 1e-12:
+            if taken >= limit:
+                raise RuntimeError(
+                    f"the arm did not get from {start} m to {target_m} m in {limit} steps of "
+                    f"{self.dt_s} s at {speed} m/s: it is {self.extension_m} m out"
+                )
+            done = self._compiled_extend(target_m, speed, decay, limit - taken)
+            if done is not None:
+                taken += done
+                continue
             step = min(speed * self.dt_s, abs(target_m - self.extension_m))
             sign = 1.0 if target_m > self.extension_m else -1.0
             h = self.pose[2]
@@ -422,7 +438,32 @@ class DriveByScene(SceneBase):
             ball.velocity = (ball.velocity[0] * decay, ball.velocity[1] * decay)
             ball.angular_velocity *= decay
             self.time_s += self.dt_s
+            taken += 1
         self._place_arm()
+
+    def _compiled_extend(self, target_m: float, speed: float, decay: float, max_steps: int):
+        """At most ``max_steps`` steps of `_extend`'s loop in C; the steps taken, or None
+        where they cannot be had (no library, ``CX_BODYSIZE_FAST_STEP=0``, a space whose
+        ``step`` does more than ``cpSpaceStep``): then the loop goes on in Python."""
+        arm = self._arm_stepper
+        if arm is None or (arm.space, arm.arm, arm.ball) != (self.space, self.arm, self.world.ball):
+            arm = self._arm_stepper = stepper.ArmStepper(self.space, self.arm, self.world.ball)
+        h = self.pose[2]
+        done = arm.extend(
+            self.dt_s,
+            speed,
+            target_m,
+            math.sin(h),
+            math.cos(h),
+            decay,
+            self.extension_m,
+            self.time_s,
+            max_steps,
+        )
+        if done is None:
+            return None
+        taken, self.extension_m, self.time_s = done
+        return taken
 
     def reach(self) -> None:
         """Extend the arm fully and take it back in (the ball is not judged)."""
@@ -470,6 +511,18 @@ class DriveByScene(SceneBase):
     def is_upright(self) -> bool:
         """A wheeled base does not fall: always True."""
         return True
+
+
+def _arm_step_limit(distance_m: float, step_m: float) -> int:
+    """The most physics steps `DriveByScene._extend` takes over ``distance_m`` (m) at
+    ``step_m`` (m) a step: the full steps and a partial one, and one more for the rounding
+    of the extension summed step by step."""
+    if not (step_m > 0 and math.isfinite(step_m) and math.isfinite(distance_m)):
+        raise ValueError(
+            f"the arm's step must be a finite distance > 0 over a finite distance, got "
+            f"{step_m!r} m over {distance_m!r} m"
+        )
+    return math.ceil(distance_m / step_m) + 2
 
 
 def _touches(body, params, ball_params, motion, dt_s, d) -> bool:

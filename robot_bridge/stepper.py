@@ -18,6 +18,14 @@ pointers pymunk holds:
   (as `darwin.DarwinOP.translate`, through ``cpBodyGetPosition``/``cpBodySetPosition`` as
   pymunk's ``Body.position`` does).
 
+:class:`ArmStepper` does the same for a wheeled body's telescoping arm, the loop of
+`robot_bridge.mobile.DriveByScene._extend` (``cx_extend``): at each step the kinematic arm's
+velocity ``(v sin h, -v cos h)`` with ``v = sign * min(speed * dt, |target - extension|) /
+dt``, ``cpSpaceStep``, the extension moved by ``sign * step``, the ball's velocity and spin
+times ``exp(-rolling_decay * dt)`` (at every step, as the Python loop does) and the clock
+advanced by ``dt``, while ``|target - extension| > 1e-12`` and at most the steps the scene
+allows (``mobile._arm_step_limit``).
+
 The operations are those of the Python code, in the same order, in double precision with
 no fused multiply-adds, so a scene steps to the same state bit for bit
 (``tests/test_stepper.py`` compares whole catch trials). The C source is compiled once per
@@ -53,7 +61,7 @@ from pymunk._chipmunk import ffi, lib
 
 from cx_bodysize.engine import crashes
 
-__all__ = ["Stepper", "fast_step_enabled", "library"]
+__all__ = ["ArmStepper", "Stepper", "fast_step_enabled", "library"]
 
 _log = logging.getLogger(__name__)
 
@@ -108,6 +116,42 @@ void cx_step(const cx_api *api, void *space, double dt, long n_steps, int n_serv
         }
     }
     CX_CALL_END;
+}
+
+/* The telescoping arm of a wheeled body (robot_bridge.mobile.DriveByScene._extend), with
+   the same operations in the same order: while |target - extension| > 1e-12, at most
+   max_steps steps, each the arm's velocity set, a physics step, the extension moved and the
+   ball's velocity and spin times decay. state: the extension (m) and the clock (s), read
+   and written back. The steps taken. */
+long cx_extend(const cx_api *api, void *space, void *arm, void *ball, double dt,
+               double speed, double target, double sin_h, double cos_h, double decay,
+               long max_steps, double *state)
+{
+    CX_CALL_BEGIN;
+    double extension = state[0], time_s = state[1];
+    long i = 0;
+    for (; i < max_steps; i++) {
+        double left = __builtin_fabs(target - extension);
+        if (!(left > 1e-12))
+            break;
+        double full = speed * dt;
+        double step = left < full ? left : full;           /* min(speed * dt, left) */
+        double sign = target > extension ? 1.0 : -1.0;
+        double v = sign * step / dt;
+        cx_vect arm_v = {v * sin_h, -v * cos_h};
+        api->body_set_velocity(arm, arm_v);
+        api->space_step(space, dt);
+        extension += sign * step;
+        cx_vect b = api->body_velocity(ball);
+        cx_vect damped = {b.x * decay, b.y * decay};
+        api->body_set_velocity(ball, damped);
+        api->body_set_angular_velocity(ball, api->body_angular_velocity(ball) * decay);
+        time_s += dt;
+    }
+    state[0] = extension;
+    state[1] = time_s;
+    CX_CALL_END;
+    return i;
 }
 
 /* The quantised camera's rasterised ball (robot_bridge.camera.PinholeCamera._lit_columns),
@@ -332,6 +376,8 @@ def _load(folder: str) -> tuple[ctypes.CDLL, _Api] | None:
     p, d = ctypes.c_void_p, ctypes.c_double
     dll.cx_lit_rows.restype = None
     dll.cx_lit_rows.argtypes = [ctypes.c_long, ctypes.c_long, *[d] * 6, p, p]
+    dll.cx_extend.restype = ctypes.c_long
+    dll.cx_extend.argtypes = [ctypes.POINTER(_Api), p, p, p, *[d] * 6, ctypes.c_long, p]
     dll.cx_step.restype = None
     dll.cx_step.argtypes = [
         ctypes.POINTER(_Api), p, d, ctypes.c_long, ctypes.c_int,
@@ -344,6 +390,19 @@ def _load(folder: str) -> tuple[ctypes.CDLL, _Api] | None:
 def library() -> tuple[ctypes.CDLL, _Api] | None:
     """The compiled stepper (built on first use), or None where it cannot be had."""
     return _load(str(_cache_folder()))
+
+
+def _plain(space: pymunk.Space) -> bool:
+    """Whether ``pymunk.Space.step`` on ``space`` would be only ``cpSpaceStep`` (no bodies
+    to check, nothing added or removed later, no post-step callbacks, not threaded)."""
+    s = space
+    return not (
+        s.threaded
+        or s._bodies_to_check
+        or s._add_later
+        or s._remove_later
+        or s._post_step_callbacks
+    )
 
 
 class Stepper:
@@ -372,14 +431,8 @@ class Stepper:
         self._ball_ptr = _address(ball._body) if ball is not None else None
 
     def _can(self) -> bool:
-        s = self.space
-        return not (
-            s.threaded
-            or s._bodies_to_check
-            or s._add_later
-            or s._remove_later
-            or s._post_step_callbacks
-            or [v.gain for v in self.servos] != self._gains
+        return _plain(self.space) and not (
+            [v.gain for v in self.servos] != self._gains
             or [v.max_speed for v in self.servos] != self._max_speeds
         )
 
@@ -435,3 +488,63 @@ class Stepper:
         for servo, value in zip(self.servos, targets[min(n, len(targets)) - 1], strict=True):
             servo.target = float(value)  # where the Python loop would have left them
         return True
+
+
+class ArmStepper:
+    """Compiled steps of a wheeled body's telescoping arm (``cx_extend``): the loop of
+    `robot_bridge.mobile.DriveByScene._extend` in C, the kinematic ``arm`` and the rolling
+    ``ball`` of ``space``.
+
+    The heading does not change during the loop: its sine and cosine are Python's
+    (``math.sin``, ``math.cos``), computed once by the caller. :meth:`extend` returns None
+    (having done nothing) when it cannot step the scene exactly as the Python loop would.
+    """
+
+    def __init__(self, space: pymunk.Space, arm: pymunk.Body, ball: pymunk.Body) -> None:
+        self.space, self.arm, self.ball = space, arm, ball
+        self._space_ptr = _address(space._space)
+        self._arm_ptr = _address(arm._body)
+        self._ball_ptr = _address(ball._body)
+        self._library: tuple | bool | None = None  # loaded at the first use
+        self._state = (ctypes.c_double * 2)()
+
+    def extend(
+        self,
+        dt: float,
+        speed: float,
+        target: float,
+        sin_h: float,
+        cos_h: float,
+        decay: float,
+        extension: float,
+        time_s: float,
+        max_steps: int,
+    ) -> tuple[int, float, float] | None:
+        """At most ``max_steps`` steps of ``dt`` s of the arm from ``extension`` (m) towards
+        ``target`` (m) at ``speed`` (m/s), heading ``h`` given as ``sin_h``, ``cos_h``, the
+        ball's velocity and spin times ``decay`` after each, ``time_s`` (s) advanced by
+        ``dt`` a step: the steps taken, the extension and the clock; None if not here."""
+        if not fast_step_enabled() or max_steps < 1:
+            return None
+        if self._library is None:
+            self._library = library() or False
+        if not self._library or not _plain(self.space):
+            return None
+        dll, api = self._library
+        state = self._state
+        state[0], state[1] = float(extension), float(time_s)
+        n = dll.cx_extend(
+            ctypes.byref(api),
+            self._space_ptr,
+            self._arm_ptr,
+            self._ball_ptr,
+            float(dt),
+            float(speed),
+            float(target),
+            float(sin_h),
+            float(cos_h),
+            float(decay),
+            int(max_steps),
+            state,
+        )
+        return int(n), state[0], state[1]

@@ -116,3 +116,91 @@ def test_motor_programs_computed_at_once_set_the_targets_of_step_by_step(monkeyp
         _reach_and_walk(scene)
         states[at_once] = _state(scene)
     assert states[True] == states[False]
+
+
+def _arm_state(scene) -> list[tuple]:
+    bodies = (scene.arm, scene.world.ball)
+    return [(tuple(b.position), b.angle, tuple(b.velocity), b.angular_velocity) for b in bodies] + [
+        (scene.time_s, scene.extension_m, tuple(scene.pose), scene.pan_rad)
+    ]
+
+
+def _arm_runs(monkeypatch, run) -> dict:
+    """``run(scene)`` on a fresh Stretch scene with the compiled steps on and off: each
+    state after it, and the steps taken in C with them on (the C loop must have run)."""
+    from robot_bridge.mobile import DriveByScene
+
+    compiled = []
+    extend = stepper.ArmStepper.extend
+
+    def counted(self, *args):
+        done = extend(self, *args)
+        compiled.append(0 if done is None else done[0])
+        return done
+
+    monkeypatch.setattr(stepper.ArmStepper, "extend", counted)
+    states = {}
+    for flag in ("1", "0"):
+        monkeypatch.setenv("CX_BODYSIZE_FAST_STEP", flag)
+        compiled.clear()
+        scene = DriveByScene(0.12, 0.35, seed=207)
+        states[flag] = (run(scene), _arm_state(scene))
+        states[f"{flag} in C"] = sum(compiled)
+    assert states["0 in C"] == 0
+    return states
+
+
+@needs_stepper
+def test_a_wheeled_body_s_arm_telescopes_to_the_same_state_compiled_and_in_python(monkeypatch):
+    """`DriveByScene._extend` in C (`cx_extend`) against its Python loop: catch attempts
+    whose reaches push the ball, a sidestep and the arm's own reach test (the ball abeam of
+    the gripper, pushed along the arm), the same state bit for bit."""
+
+    def run(scene):
+        outcomes, moved = [], []
+        for _ in range(3):
+            scene.acquire_parallax()
+            start = scene.world.ball_position()
+            outcomes.append(scene.attempt_catch())
+            moved.append(float(np.linalg.norm(scene.world.ball_position() - start)))
+            scene.approach(1)
+        p = scene.params
+        ball = scene.world.ball
+        ball.position = tuple(scene._to_world(p.arm_x_m, p.tip_retracted_y_m - 0.3))
+        scene.space.reindex_shapes_for_body(ball)
+        start = scene.world.ball_position()
+        scene.reach()
+        moved.append(float(np.linalg.norm(scene.world.ball_position() - start)))
+        return outcomes, moved
+
+    states = _arm_runs(monkeypatch, run)
+    outcomes, moved = states["1"][0]
+    assert moved[-1] > 0.05 and any(m > 1e-3 for m in moved[:-1])  # the arm hit the ball
+    assert states["1 in C"] > 10000  # (a reach is 5200 steps of 2 ms)
+    assert states["1"] == states["0"]
+
+
+@needs_stepper
+def test_a_wheeled_body_s_arm_stops_at_its_step_limit_compiled_and_in_python(monkeypatch):
+    """The arm's loop is bounded (`mobile._arm_step_limit`): past it, C and Python alike
+    stop after the same steps and say so in one line."""
+    from robot_bridge import mobile
+
+    assert mobile._arm_step_limit(0.52, 0.1 * 0.002) == 2600 + 2
+    with pytest.raises(ValueError, match="the arm's step must be a finite distance > 0"):
+        mobile._arm_step_limit(0.52, 0.0)
+    monkeypatch.setattr(mobile, "_arm_step_limit", lambda distance, step: 25)
+
+    def run(scene):
+        with pytest.raises(RuntimeError, match=r"did not get from 0\.0 m to .* in 25 steps") as e:
+            scene.reach()
+        return str(e.value)
+
+    states = _arm_runs(monkeypatch, run)
+    assert states["1 in C"] == 24  # the first step in Python (pymunk checks new bodies)
+    assert states["1"] == states["0"]
+    clock = 0.0
+    for _ in range(25):
+        clock += 0.002
+    time_s, extension_m = states["1"][1][-1][:2]
+    assert time_s == clock and 0 < extension_m < 0.52
