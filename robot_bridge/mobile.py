@@ -515,8 +515,8 @@ class DriveByScene(SceneBase):
 
 def _arm_step_limit(distance_m: float, step_m: float) -> int:
     """The most physics steps `DriveByScene._extend` takes over ``distance_m`` (m) at
-    ``step_m`` (m) a step: the full steps and a partial one, and one more for the rounding
-    of the extension summed step by step."""
+    ``step_m`` (m) a step: the full steps and a partial one (the ceiling), and two more for
+    the rounding of the extension summed step by step."""
     if not (step_m > 0 and math.isfinite(step_m) and math.isfinite(distance_m)):
         raise ValueError(
             f"the arm's step must be a finite distance > 0 over a finite distance, got "
