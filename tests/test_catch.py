@@ -21,11 +21,11 @@ def result(seed: int, tool: float, noise_px: float = 0.5):
     return run_catch(config, seed, figures=False)
 
 
-def settled(trace, tail=10, tol=0.2):
-    """The last ``tail`` values of V_th lie within ``tol`` mV of each other (V_th is a sum of
-    Eq. 3's 0.1 mV steps, so two steps apart can differ by 0.2 plus a rounding error)."""
+def settled(trace, tail=10, steps=2):
+    """The last ``tail`` values of V_th lie within ``steps`` of Eq. 3's step of each other
+    (V_th is a sum of the config's ``delta_v_th`` steps, plus a rounding error)."""
     t = np.asarray(trace[-tail:])
-    return float(t.max() - t.min()) <= tol + 1e-9
+    return float(t.max() - t.min()) <= steps * CatchConfig().delta_v_th + 1e-9
 
 
 def test_same_balls_with_and_without_tool():
@@ -53,8 +53,9 @@ def test_learns_the_reach_in_every_unseen_run(seed, tool):
     assert r["v_th_final"] > r["v_th_start"]
     assert settled(r["v_th_trace"]), r["v_th_trace"][-10:]
     # Reach: the learned decision boundary, in metres on the ground. Every run ends within
-    # two steps of Eq. 3 of the true reach (20%), and nine in ten within 10% (below).
-    assert abs(r["learned_reach_error"]) <= 0.20, (r["learned_reach_m"], r["true_reach_m"])
+    # about three steps of Eq. 3 of the true reach (one 0.05 mV step is at most about 5% of
+    # the shortest reach, docs/reproduction.md), and nine in ten within 10% (below).
+    assert abs(r["learned_reach_error"]) <= 0.15, (r["learned_reach_m"], r["true_reach_m"])
     # Testing: the frozen model decides right on the grid, and it closes at least half of
     # the gap that the better of the never-reach and always-reach baselines leaves.
     test = r.data["test"]
@@ -113,7 +114,8 @@ def test_a_tool_given_is_adopted_and_a_tool_taken_is_given_up(seed, before, afte
 
 
 def test_every_trial_is_recorded_and_learning_uses_only_the_camera(tmp_path):
-    r = run_catch(CatchConfig(tool_length_m=0.12, balls=2, max_trials=40), 11, tmp_path)
+    config = CatchConfig(tool_length_m=0.12, balls=2, max_trials=40)
+    r = run_catch(config, 11, tmp_path)
     rows = r.trial_rows
     assert len(rows) == r["trials"]
     lines = (tmp_path / "trials.csv").read_text().splitlines()
@@ -127,7 +129,8 @@ def test_every_trial_is_recorded_and_learning_uses_only_the_camera(tmp_path):
     v = [r["v_th_start"]] + [row["v_th"] for row in rows]
     for row, before, after in zip(rows, v[:-1], v[1:], strict=True):
         step = round(after - before, 9)
-        expected = {"incorrect_attempt": 0.1, "incorrect_give_up": -0.1}.get(row["outcome"], 0.0)
+        dv = config.delta_v_th
+        expected = {"incorrect_attempt": dv, "incorrect_give_up": -dv}.get(row["outcome"], 0.0)
         assert step == pytest.approx(expected)
     for name in (
         "summary.json",

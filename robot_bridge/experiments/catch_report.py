@@ -251,8 +251,7 @@ def _catch_trials(i: PageInputs) -> list[str]:
     ]
 
 
-def _reach(i: PageInputs) -> list[str]:
-    t = i.table("reach")
+def _reach_rows(t) -> list[list]:
     rows = []
     for tool, g in t.groupby("tool_length_m"):
         err = g["learned_reach_error"].astype(float)
@@ -270,6 +269,25 @@ def _reach(i: PageInputs) -> list[str]:
                 f"{g['balls_caught'].min():.0f}",
             ]
         )
+    return rows
+
+
+REACH_HEADER = [
+    "tool",
+    "runs",
+    "within 10%",
+    "median abs. error",
+    "range of errors",
+    "true reach (m)",
+    "median V_th (mV)",
+    "median attempts",
+    "median decisions",
+    "fewest balls caught",
+]
+
+
+def _reach(i: PageInputs) -> list[str]:
+    t, fresh = i.table("reach"), i.table("reach_fresh")
     noise = i.sweep_base("reach")["centroid_noise_px"]
     return [
         f"## The learned reach on every seed ({len(set(t['seed']))} seeds, {noise} px camera noise)",
@@ -278,21 +296,17 @@ def _reach(i: PageInputs) -> list[str]:
         "table is `docs/data/reach.csv`). The learned reach is the frozen model's decision boundary "
         "converted to metres through the camera's own k(d).",
         "",
-        *table(
-            [
-                "tool",
-                "runs",
-                "within 10%",
-                "median abs. error",
-                "range of errors",
-                "true reach (m)",
-                "median V_th (mV)",
-                "median attempts",
-                "median decisions",
-                "fewest balls caught",
-            ],
-            rows,
-        ),
+        *table(REACH_HEADER, _reach_rows(t)),
+        "",
+        f"Seeds {seeds_of(t)} had shown that Eq. 3's earlier step (0.1 mV) left the median error "
+        "without the tool over 5% (`git show d5f5d62:docs/data/reach.csv`), before the step was "
+        "chosen again on the tuning seeds "
+        '(docs/model.md, "Eq. 3\'s step"), so they are not untouched by that choice. Seeds '
+        f"{seeds_of(fresh)} had never been run before it: `cx-bodysize sweep --file "
+        "sweeps/reach_fresh.toml --out sweeps/reach_fresh` (`docs/data/reach_fresh.csv`, "
+        f"{i.sweep_base('reach_fresh')['centroid_noise_px']} px camera noise), its clean check.",
+        "",
+        *table(REACH_HEADER, _reach_rows(fresh)),
         "",
     ]
 
@@ -377,6 +391,40 @@ def _not_reproduced(i: PageInputs) -> list[str]:
     ]
 
 
+def _paper_step(delta_v_th: float, paper_dv: float) -> str:
+    """How the step compares with the one we read in the paper's counts."""
+    if abs(delta_v_th - paper_dv) < 1e-9:
+        return "the step we read in the paper's counts, in our units"
+    return f"against the {paper_dv:.2f} we read in the paper's units"
+
+
+def _step_tuning(t) -> str:
+    """The sentence on how Eq. 3's step was chosen, from ``docs/data/eq3_step_tuning.csv``
+    (``sweeps/eq3_step_tuning.toml``: the tuning seeds, two steps, with and without the
+    tool)."""
+    parts = []
+    for tool, g in t.groupby("tool_length_m"):
+        by = g.groupby("delta_v_th")
+        err = by["learned_reach_error"].apply(lambda e: e.abs().median())
+        att = by["attempts"].median()
+        steps = list(err.index)
+        parts.append(
+            f"{'without the tool' if tool == 0 else f'with the {100 * tool:.0f} cm tool'} "
+            + " and ".join(f"{pct1(err[s])}" for s in steps)
+            + " median |error|, "
+            + " and ".join(f"{att[s]:g}" for s in steps)
+            + " attempts"
+        )
+    steps = " and ".join(f"{s:g}" for s in sorted(t["delta_v_th"].unique()))
+    return (
+        f"The step was chosen on the tuning seeds {seeds_of(t)} alone "
+        "(`docs/data/eq3_step_tuning.csv`, `cx-bodysize sweep --file "
+        f'sweeps/eq3_step_tuning.toml`; docs/model.md, "Eq. 3\'s step"): at {steps} mV, '
+        + "; ".join(parts)
+        + "."
+    )
+
+
 def _differences(i: PageInputs) -> list[str]:
     t, n, paper_t, paper_n, paper_failed_t, paper_failed_n, paper_dv = _paper(i)
     cfg = t["config"]
@@ -392,16 +440,21 @@ def _differences(i: PageInputs) -> list[str]:
         f"{f2(n['learned_reach_k'])} without. Those k depend on the camera geometry of our side-view "
         "robot, which is not the paper's Webots model, and on the drive's scale, which the paper does "
         "not give. So the order of the two values carries over, not the values.",
-        f"- **More attempts.** One step of Eq. 3 here (dV_th = {cfg['delta_v_th']:g} mV, against "
-        f"the {paper_dv:.2f} we read in the paper's units) moves the boundary by {step_k:.2f} in k "
-        f"({slope:.2f} in k per mV: the slope of `docs/data/vth_boundary.csv`, `python "
-        f"benchmarks/vth_boundary.py`), {100 * step_lo_m:.1f}-{100 * step_hi_m:.1f} cm on the "
-        "ground at the true reach of the "
+        f"- **Eq. 3's step, and more attempts.** One step of Eq. 3 here (dV_th = "
+        f"{cfg['delta_v_th']:g} mV; {_paper_step(cfg['delta_v_th'], paper_dv)}) moves the "
+        f"boundary by {step_k:.2f} in k ({slope:.2f} in k per mV: the slope of "
+        "`docs/data/vth_boundary.csv`, `python benchmarks/vth_boundary.py`), "
+        f"{100 * step_lo_m:.1f}-{100 * step_hi_m:.1f} cm on the ground at the true reach of the "
         + ", ".join(f"{100 * x:.0f}" for x in STEP_TOOLS_M)
         + f" cm tools (the noise-free camera's k over +-{100 * K_SPAN_M:.0f} cm of each reach, "
-        f"by `python docs/generate.py`), at most {pct1(step_of_reach)} of a reach: fine enough "
-        "to learn the reach to a few per cent on every seed (above), at the cost of more "
-        "failed attempts than the paper's coarser learning.",
+        f"by `python docs/generate.py`), at most {pct1(step_of_reach)} of a reach. "
+        + _step_tuning(i.table("eq3_step_tuning"))
+        + (
+            " Our V_th settles further from its start than the paper's, in steps no larger, so "
+            "it takes more failed attempts than the paper's (above)."
+            if t["v_th_final"] > paper_t["v_th_final"] and cfg["delta_v_th"] <= paper_dv + 1e-9
+            else ""
+        ),
         "- **Exploration.** A silent decision is followed by an exploratory attempt with "
         f"probability {cfg['explore_prob']:g}, but only where the ball looks near (a standing "
         f"image of at least {rf['near_ball_px']:g} px, `LoopParams.near_ball_px`: closer than "

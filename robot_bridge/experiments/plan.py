@@ -73,7 +73,9 @@ class PlanConfig(CatchConfig):
     tool_length_m, d_min_m, d_max_m, test_lo_m, test_hi_m, test_step_m, test_exclusion_m, switch_tool_length_m : float, m
         As in :class:`CatchConfig`.
     delta_v_th : float, mV
-        Eq. 3's dV_th, for every neuron.
+        Eq. 3's dV_th, for every neuron: 0.1 mV, the catch's step until it was chosen again
+        (docs/model.md, "Eq. 3's step"). At 0.05 mV the farthest neuron did not settle
+        within the plan's learning balls (docs/multiple_outputs.md), so the plan keeps 0.1.
     centroid_noise_px : float, px
         Camera noise on the ball's image centre.
     step_noise, frames_per_look, loop
@@ -107,6 +109,7 @@ class PlanConfig(CatchConfig):
     """
 
     balls: int = param(40, ge=1, le=MAX_BALLS)
+    delta_v_th: float = param(0.1, gt=0)  # mV
     explore_prob: float = param(0.25, ge=0, le=1)
     plan_steps: int = param(3, ge=0, le=100)
     test_balls: int = param(10, ge=1, le=MAX_BALLS)

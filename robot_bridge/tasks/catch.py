@@ -129,7 +129,11 @@ class RobotConfig(HasBody, Validated):
     balls : int, in [1, 10000]
         Balls to present (paper: 10).
     delta_v_th : float, mV
-        Eq. 3's dV_th.
+        Eq. 3's dV_th: 0.05, our reading of the paper's step (docs/reproduction.md). One
+        step moves the boundary by about 0.05 in k, under 5% of the shortest shipped reach,
+        so the step alone does not keep a learned reach from a 5% median error (0.1 mV,
+        the default of 0.2.0, could: one step was up to 9.6% of a reach; docs/model.md,
+        "Eq. 3's step").
     explore_prob : float, in [0, 1]
         Probability of an exploratory attempt after a silent decision while the ball looks
         near (:class:`~cx_bodysize.plasticity.PlasticityParams`; far balls are never
@@ -142,7 +146,7 @@ class RobotConfig(HasBody, Validated):
     tool_length_m: float = param(0.12, ge=0, le=0.2)  # m
     body: str = "darwin_op2"
     balls: int = param(10, ge=1, le=MAX_BALLS)
-    delta_v_th: float = param(0.1, gt=0)  # mV
+    delta_v_th: float = param(0.05, gt=0)  # mV
     explore_prob: float = param(0.5, ge=0, le=1)
     loop: LoopParams = field(default_factory=LoopParams)
 
