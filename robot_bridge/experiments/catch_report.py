@@ -556,7 +556,7 @@ def _camera_distances(widest_reach_m: float) -> list[str]:
     ]
     return [
         "Where the camera's image sizes and angles change the loop, by bisection on "
-        "noise-free scenes (`distance_at_px`, `sign_flip_m` in `docs/generate.py`):",
+        "noise-free scenes (`distance_at_px`, `sign_flip_m` in `robot_bridge/experiments/catch_report.py`, run by `python docs/generate.py`):",
         "",
         *table(["what", "distance from the toes (m)", "there"], rows),
         "",
