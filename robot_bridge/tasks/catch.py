@@ -132,7 +132,7 @@ class RobotConfig(HasBody, Validated):
         Eq. 3's dV_th: 0.05, our reading of the paper's step (docs/reproduction.md). One
         step moves the boundary by about 0.05 in k, under 5% of the shortest shipped reach,
         so the step alone does not keep a learned reach from a 5% median error (0.1 mV,
-        the default of 0.2.0, could: one step was up to 9.6% of a reach; docs/model.md,
+        the earlier default, could: one step was up to 9.6% of a reach; docs/model.md,
         "Eq. 3's step").
     explore_prob : float, in [0, 1]
         Probability of an exploratory attempt after a silent decision while the ball looks
