@@ -54,6 +54,8 @@ def reproduction_head(i: PageInputs) -> list[str]:
         "```bash",
         "cx-bodysize reproduce --out results                    # seed 0, every experiment",
         "cx-bodysize sweep --file sweeps/reach.toml --out sweeps/reach",
+        "cx-bodysize sweep --file sweeps/reach_fresh.toml --out sweeps/reach_fresh",
+        "cx-bodysize sweep --file sweeps/eq3_step_tuning.toml --out sweeps/eq3_step_tuning",
         "cx-bodysize sweep --file sweeps/adoption.toml --out sweeps/adoption",
         "cx-bodysize sweep --file sweeps/tool_removed.toml --out sweeps/tool_removed",
         "cx-bodysize sweep --file sweeps/plan.toml --out sweeps/plan",
@@ -64,7 +66,10 @@ def reproduction_head(i: PageInputs) -> list[str]:
         "",
         f"The loop's settings and Eq. 3's step were chosen on the tuning seeds {TUNING_SEEDS} "
         f'(docs/model.md, "Closed loop"); the 20-seed tables below use seeds {seeds_of(i.table("reach"))}, '
-        "which no setting was tuned on. The tests check other seeds again.",
+        "which no setting was tuned on. Eq. 3's step was chosen again, on the tuning seeds, after "
+        "these seeds had shown its earlier value short of the reach criterion (docs/model.md, "
+        f'"Eq. 3\'s step"), so seeds {seeds_of(i.table("reach_fresh"))}, never run before that, '
+        "are its clean check. The tests check other seeds again.",
         "",
     ]
 
