@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import importlib
 import json
-import shutil
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -120,7 +119,9 @@ class PageInputs:
                 self.data.mkdir(exist_ok=True)
                 made = None if self.sweeps is None else self.sweeps / name / "results.csv"
                 if made is not None and made.is_file():
-                    shutil.copyfile(made, path)
+                    from cx_bodysize.io import atomic_write_bytes
+
+                    atomic_write_bytes(path, made.read_bytes())
             if not path.is_file():
                 how = (
                     f"`{MADE_BY[name]}` first"

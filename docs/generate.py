@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import re
-import shutil
 import sys
 from pathlib import Path
 
@@ -35,6 +34,7 @@ DATA = DOCS / "data"
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 from cx_bodysize.experiment import _BUILTIN, ENTRY_POINT_GROUP, experiments  # noqa: E402
+from cx_bodysize.io import atomic_write_bytes, atomic_write_text  # noqa: E402
 from cx_bodysize.pages import TUNING_SEEDS, MissingResults, PageInputs, report_parts  # noqa: E402
 from cx_bodysize.report_format import seeds_of, table  # noqa: E402
 
@@ -296,7 +296,7 @@ def write_figures(i: PageInputs) -> None:
     drawn."""
     for fig in report_parts(experiments())[1]:
         if fig.copy_of:
-            shutil.copyfile(i.results / fig.copy_of, DOCS / "img" / fig.name)
+            atomic_write_bytes(DOCS / "img" / fig.name, (i.results / fig.copy_of).read_bytes())
         else:
             fig.draw(i, DOCS / "img" / fig.name)
 
@@ -314,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         written = {name: linkify(text) for name, text in pages(i).items()}
         for name, text in written.items():
-            (DOCS / name).write_text(text)
+            atomic_write_text(DOCS / name, text)
             print(f"wrote docs/{name}")
         write_figures(i)
     except MissingResults as exc:
