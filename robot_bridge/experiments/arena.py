@@ -113,9 +113,7 @@ class ArenaConfig(RobotConfig):
     balls : int
         Red balls to catch (paper: 10).
     delta_v_th, explore_prob : float
-        Eq. 3's dV_th (mV) and the exploration probability. The arena keeps 0.1 mV, the
-        catch's step until it was chosen again (docs/model.md, "Eq. 3's step"): its own
-        runs were not made again at 0.05 mV.
+        Eq. 3's dV_th (mV) and the exploration probability.
     loop : LoopParams
         The closed loop's action sizes (its ``min_ball_px`` is the arena's approach test).
     distractors : int, in [0, 100]
@@ -135,7 +133,6 @@ class ArenaConfig(RobotConfig):
         ``darwin_op2`` only: the top view is that robot's.
     """
 
-    delta_v_th: float = param(0.1, gt=0)  # mV
     distractors: int = param(0, ge=0, le=100)
     max_moves: int = param(300, ge=1, le=MAX_DECISIONS)
     min_ball_distance_m: float = param(0.5, gt=0)  # m

@@ -129,11 +129,7 @@ class RobotConfig(HasBody, Validated):
     balls : int, in [1, 10000]
         Balls to present (paper: 10).
     delta_v_th : float, mV
-        Eq. 3's dV_th: 0.05, our reading of the paper's step (docs/reproduction.md). One
-        step moves the boundary by about 0.05 in k, under 5% of the shortest shipped reach,
-        so the step alone does not keep a learned reach from a 5% median error (0.1 mV,
-        the earlier default, could: one step was up to 9.6% of a reach; docs/model.md,
-        "Eq. 3's step").
+        Eq. 3's dV_th (0.1; the catch's own is :class:`CatchConfig`'s).
     explore_prob : float, in [0, 1]
         Probability of an exploratory attempt after a silent decision while the ball looks
         near (:class:`~cx_bodysize.plasticity.PlasticityParams`; far balls are never
@@ -146,7 +142,7 @@ class RobotConfig(HasBody, Validated):
     tool_length_m: float = param(0.12, ge=0, le=0.2)  # m
     body: str = "darwin_op2"
     balls: int = param(10, ge=1, le=MAX_BALLS)
-    delta_v_th: float = param(0.05, gt=0)  # mV
+    delta_v_th: float = param(0.1, gt=0)  # mV
     explore_prob: float = param(0.5, ge=0, le=1)
     loop: LoopParams = field(default_factory=LoopParams)
 
@@ -176,6 +172,9 @@ class CatchConfig(RobotConfig):
         Balls to present (paper: 10).
     delta_v_th, explore_prob : float
         Eq. 3's dV_th (mV) and the exploration probability (see ``PlasticityParams``).
+        dV_th is 0.05 mV, our reading of the paper's step (docs/reproduction.md), chosen
+        on the tuning seeds 0-9 (docs/model.md, "Eq. 3's step"; what one step moves the
+        learned reach by is measured in docs/reproduction.md, "Where we differ, and why").
     loop : LoopParams
         The closed loop's action sizes.
     max_trials : int, in [1, 100000]
@@ -213,6 +212,7 @@ class CatchConfig(RobotConfig):
         body's true reach (``trials_to_adopt`` in the summary).
     """
 
+    delta_v_th: float = param(0.05, gt=0)  # mV
     max_trials: int = param(MAX_TRIALS, ge=1, le=MAX_DECISIONS)
     d_min_m: float = param(0.4, gt=0.05)  # m
     d_max_m: float = param(1.5, gt=0.05, le=5.0)  # m
