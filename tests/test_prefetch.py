@@ -8,7 +8,7 @@ import collections
 import numpy as np
 import pytest
 
-from cx_bodysize.engine import compiled, scheduler, select
+from cx_bodysize.engine import build, compiled, scheduler, select
 from cx_bodysize.engine.scheduler import BatchScheduler
 from cx_bodysize.pb import ParallaxNetwork, ParallaxParams
 
@@ -29,7 +29,7 @@ def new_machine(tmp_path, monkeypatch):
     monkeypatch.setenv("CX_BODYSIZE_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setenv("CX_BODYSIZE_PREFETCH", "1")
     monkeypatch.setattr(compiled.CompiledRunner, "_loaded", {})
-    monkeypatch.setattr(compiled, "_PREFETCH_FAILED", set())
+    monkeypatch.setattr(build, "_PREFETCH_FAILED", set())
     monkeypatch.setattr(scheduler, "DEMAND", collections.Counter())
     yield
     compiled.wait_for_prefetch(timeout=600)
@@ -41,7 +41,7 @@ def test_a_small_first_batch_builds_only_the_single_estimate_network(new_machine
     a, b = [0.5, 0.7, 0.9] * 10, [0.7, 0.9, 1.2] * 10  # 30 estimates: chunks of 16
     winners = net.run_batch(a, b).winner
     assert compiled.builds_made() >= 1 and _batch_sizes() == [1]
-    assert not any(t.is_alive() for t in compiled._PREFETCH_THREADS)
+    assert not any(t.is_alive() for t in build._PREFETCH_THREADS)
     net.estimate(0.6, 0.9)
     assert _batch_sizes() == [1]  # a single estimate starts no builds either
     reference = ParallaxNetwork(SMALL, engine="numpy").run_batch(a, b).winner
@@ -107,22 +107,22 @@ def test_chunks_build_in_the_background_once_asked_for_enough(new_machine, monke
     from cx_bodysize.output import DecisionNeuron
 
     go = threading.Event()
-    real = compiled._prefetch_one
+    real = build._prefetch_one
 
     def held(key, request):  # the background builds wait until the test lets them go
         go.wait(600)
         real(key, request)
 
-    monkeypatch.setattr(compiled, "_prefetch_one", held)
+    monkeypatch.setattr(build, "_prefetch_one", held)
     monkeypatch.setattr(scheduler, "BUILD_AFTER_ESTIMATES", 50)
     net = ParallaxNetwork(SMALL, engine="standalone", readout=DecisionNeuron())
     a, b = [0.5, 0.7, 0.9] * 10, [0.7, 0.9, 1.2] * 10  # 30 estimates: chunks of 16
     v = np.linspace(0.0, 6.0, 30)
     first = net.run_batch(a, b, v_th=v)  # 32 asked: below 50, nothing built in the background
-    assert _batch_sizes() == [1] and not compiled._PREFETCHING
+    assert _batch_sizes() == [1] and not build._PREFETCHING
     before = compiled.builds_made()
     second = net.run_batch(a, b, v_th=v)  # 64 asked: the 16 builds; this batch does not wait
-    assert compiled.builds_made() == before and compiled._PREFETCHING
+    assert compiled.builds_made() == before and build._PREFETCHING
     go.set()
     compiled.wait_for_prefetch(timeout=600)
     assert _batch_sizes() == [1, 16]
@@ -136,10 +136,10 @@ def test_chunks_build_in_the_background_once_asked_for_enough(new_machine, monke
 
 def test_a_failed_background_build_is_built_in_the_foreground(new_machine, monkeypatch):
     def fails(key, request):
-        compiled._PREFETCH_FAILED.add(key)
-        compiled._PREFETCHING.discard(key)
+        build._PREFETCH_FAILED.add(key)
+        build._PREFETCHING.discard(key)
 
-    monkeypatch.setattr(compiled, "_prefetch_one", fails)
+    monkeypatch.setattr(build, "_prefetch_one", fails)
     monkeypatch.setattr(scheduler, "BUILD_AFTER_ESTIMATES", 1)
     net = ParallaxNetwork(SMALL, engine="standalone")
     net.estimate(0.6, 0.9)

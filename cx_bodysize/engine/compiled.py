@@ -6,15 +6,13 @@ one compiled binary. Here, for any circuit that hands the engine a builder and a
 (:mod:`cx_bodysize.engine.network`):
 
 Build
-    :meth:`CompiledRunner.get` generates and compiles the network in a child process
-    (Brian2's device is global to a process; the caller's session keeps its own), into a
-    folder of the cache, :func:`cache_dir`. A build takes about 10 s and happens once per
-    machine for each network shape: the key is a digest of the builder's name and spec, the
-    versions of Python, Brian2 and NumPy, the compiler, and the source of the builder's
-    module and of every package module it imports (:func:`~cx_bodysize.engine.network.source_digest`).
-    Builds are made in a temporary folder and renamed into place, under an exclusive file
-    lock: two processes asking for the same build at once build it once, and a reader
-    never sees half a build. The child dies with its parent.
+    :meth:`CompiledRunner.get` gives the build of a builder's spec: loaded, or built and
+    cached. :mod:`cx_bodysize.engine.build` makes it, once per machine for each network
+    shape, in a child process (Brian2's device is global to a process; the caller's
+    session keeps its own), into a folder of the cache, :func:`cache_dir`, under a key
+    that digests the spec, the machine and the engine's sources, and under an exclusive
+    file lock: two processes asking for the same build at once build it once, and a
+    reader never sees half a build. What a build changes in Brian2's code is said there.
 Background builds
     :meth:`CompiledRunner.prefetch` builds a spec in a background thread (its child at a
     lower priority) while the caller goes on: a circuit asks for the sizes it will likely
@@ -50,46 +48,59 @@ Early stop
     A network whose builder names a ``stop_on`` monitor can end a single run in the time
     step that monitor's group first fires: a C++ function sets the binary's stop flag
     (``Network::_globally_stopped``).
-What a build changes
-    State variables are float32 (:data:`FLOAT`; spike times stay float64), and the state
-    updaters compute in float32 too (:func:`cx_bodysize.engine.codegen.single_precision_generator`); the binary writes
-    only the spike monitors at its end (:func:`~cx_bodysize.engine.codegen.write_only`); its run loop reads the CPU clock
-    once, not at every step (:func:`~cx_bodysize.engine.codegen.read_clock_once`); thresholds use the blocked
-    template in ``templates/threshold.cpp``. The last three leave every spike as it was; with
-    float32 too, the winners and decisions on the accuracy grid were those of the float64
-    runtime in every case (``tests/test_engines.py`` compares the engines).
 
-``python -m cx_bodysize.engine.compiled build REQUEST DIR`` is the child's entry point.
+The build machinery's names (``_ensure_built``, ``_key``, :func:`builds_made`, ...) are
+also importable from here, as the cache's are.
 """
 
 from __future__ import annotations
 
 import collections
 import contextlib
-import functools
-import hashlib
-import json
 import logging
 import os
-import platform
 import shutil
-import signal
 import subprocess
-import sys
 import tempfile
 import threading
-import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from cx_bodysize.engine import codegen, crashes, inprocess
-from cx_bodysize.engine.buildtime import (
-    drop_precompiled_header,
-    one_shot_makefile,
-    precompiled_header,
+from cx_bodysize.engine import build, codegen, crashes, inprocess
+from cx_bodysize.engine.build import (  # noqa: F401 - the build's names, also compiled's
+    _BUILD_JOBS,
+    _BUILD_TIMES,
+    _BUILD_TIMES_KEPT,
+    _BUILDS,
+    _FIRST_BUILD_TEXT,
+    _PREFETCH_FAILED,
+    _PREFETCH_THREADS,
+    _PREFETCHING,
+    _TEMPLATE,
+    _TOUCHED,
+    _background_build_child,
+    _background_child,
+    _build,
+    _die_with_parent,
+    _discard,
+    _ensure_built,
+    _inspect,
+    _key,
+    _logged_to_stderr,
+    _machine,
+    _notify,
+    _prefetch_one,
+    _record_build_time,
+    _sources,
+    _touch,
+    _usable,
+    _usual_build_text,
+    builds_made,
+    prefetch_enabled,
+    wait_for_prefetch,
 )
 from cx_bodysize.engine.cache import (  # noqa: F401 - the cache's names, also compiled's
     _KIND,
@@ -122,12 +133,10 @@ from cx_bodysize.engine.cache import (  # noqa: F401 - the cache's names, also c
     prune_cache,
 )
 from cx_bodysize.engine.codegen import FLOAT
-from cx_bodysize.engine.network import source_digest
 from cx_bodysize.engine.serve import (
     OUTPUT_FILE,
     SERVE_MAX_BATCH,
     ServerPool,
-    patch_main,
     serving_enabled,
 )
 
@@ -152,49 +161,6 @@ _log = logging.getLogger(__name__)
 #: At most this many builds keep servers loaded (the least recently used stops first).
 MAX_SERVED = 8
 _STOP_INPUT = codegen.STOP_INPUT
-_TEMPLATE = codegen.TEMPLATE
-_BUILDS = [0]  # builds made by this process
-
-
-def builds_made() -> int:
-    """How many compiled builds this process has made (for sweeps' reports)."""
-    return _BUILDS[0]
-
-
-# -- build keys ---------------------------------------------------------------------------------
-@functools.lru_cache(maxsize=1)
-def _machine() -> dict:
-    import brian2
-
-    cxx = os.environ.get("CXX", "g++")
-    try:
-        compiler = subprocess.run(
-            [cxx, "--version"], capture_output=True, text=True, timeout=30
-        ).stdout
-        compiler = compiler.splitlines()[0] if compiler else cxx
-    except (OSError, subprocess.SubprocessError):
-        compiler = cxx
-    # Not sys.executable: `python` and `python3` of one environment build the same binary.
-    return {
-        "python": platform.python_version(),
-        "brian2": brian2.__version__,
-        "numpy": np.__version__,
-        "machine": platform.machine(),
-        "compiler": compiler,
-        "float": FLOAT,
-    }
-
-
-@functools.lru_cache(maxsize=64)
-def _sources(modules: tuple[str, ...]) -> str:
-    return source_digest(list(modules), [Path(__file__), Path(codegen.__file__), _TEMPLATE])
-
-
-def _key(builder: str, spec: dict) -> tuple[str, dict]:
-    modules = tuple(sorted({builder.split(":")[0], *_factories(spec)}))
-    env = {**_machine(), "source": _sources(modules)}
-    text = json.dumps({"builder": builder, "spec": spec, "env": env}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:24], env
 
 
 class _BrokenBuild(Exception):
@@ -308,7 +274,7 @@ class CompiledRunner:
         """Whether a background build of ``spec`` is under way in this process (started by
         :meth:`prefetch`, not finished, not failed)."""
         key, _ = _key(builder, spec)
-        return key in _PREFETCHING and key not in _PREFETCH_FAILED
+        return key in build._PREFETCHING and key not in build._PREFETCH_FAILED
 
     @classmethod
     def prefetch(cls, builder: str, spec: dict) -> bool:
@@ -316,15 +282,15 @@ class CompiledRunner:
         if not is_plain(spec) or not prefetch_enabled():
             return False
         key, env = _key(builder, spec)
-        if key in cls._loaded or key in _PREFETCHING or key in _PREFETCH_FAILED:
+        if key in cls._loaded or key in build._PREFETCHING or key in build._PREFETCH_FAILED:
             return False
-        _PREFETCHING.add(key)
+        build._PREFETCHING.add(key)
         request = {"builder": builder, "spec": spec, "env": env}
         thread = threading.Thread(
-            target=_prefetch_one, args=(key, request), name=f"cx-prefetch-{key}", daemon=True
+            target=build._prefetch_one, args=(key, request), name=f"cx-prefetch-{key}", daemon=True
         )
         thread.start()
-        _PREFETCH_THREADS.append(thread)
+        build._PREFETCH_THREADS.append(thread)
         return True
 
     @property
@@ -567,393 +533,5 @@ class CompiledRunner:
             )
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child
-    """In a child process: be killed when the parent dies (Linux), so no orphan builds on."""
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
-def _background_child() -> None:  # pragma: no cover - runs in the child
-    """A background child (the warm-up): dies with its parent, yields the cores to the
-    foreground."""
-    _die_with_parent()
-    with contextlib.suppress(OSError):
-        os.nice(10)
-
-
-def _background_build_child() -> None:  # pragma: no cover - runs in the child
-    """A background build's child: dies with its parent, at the lowest priority, below the
-    foreground and below the warm-up (whose compiles the next experiment waits for)."""
-    _die_with_parent()
-    with contextlib.suppress(OSError):
-        os.nice(19)
-
-
-def _notify(message: str, level: int = logging.INFO, logger: logging.Logger = _log) -> None:
-    """Say what the user waits for (or a warning), wherever they look.
-
-    One record of ``logger`` (INFO unless ``level``; under ``cx_bodysize``: a log file gets
-    it), and the same line on stderr, which a terminal, a piped shell and Jupyter's output
-    area all show. Not on stderr when a logging handler already writes the record there
-    (``logging.basicConfig(level="INFO")``): said once; nor, below WARNING, when
-    ``CX_BODYSIZE_QUIET=1``. A warning that no handler takes is not logged (Python's
-    last-resort handler would print it a second time, bare).
-    """
-    if level < logging.WARNING or logger.hasHandlers():
-        logger.log(level, message)
-    quiet = os.environ.get("CX_BODYSIZE_QUIET", "") == "1" and level < logging.WARNING
-    if quiet or _logged_to_stderr(level, logger):
-        return
-    print(f"cx_bodysize: {message}", file=sys.stderr, flush=True)
-
-
-def _logged_to_stderr(level: int, logger: logging.Logger = _log) -> bool:
-    """Whether a record of ``level`` from ``logger`` reaches a handler that writes to
-    ``sys.stderr``."""
-    if not logger.isEnabledFor(level):
-        return False
-    at: logging.Logger | None = logger
-    while at is not None:
-        for h in at.handlers:
-            if (
-                type(h) is logging.StreamHandler
-                and getattr(h, "stream", None) is sys.stderr
-                and h.level <= level
-            ):
-                return True
-        at = at.parent if at.propagate else None
-    return False
-
-
-#: The durations of this machine's last foreground builds (s), in the cache.
-_BUILD_TIMES = "build_times.json"
-_BUILD_TIMES_KEPT = 20
-#: What a first build takes when this machine has made none yet: 11 s in the benchmark
-#: (``first_build_s`` of benchmarks/results/bench.json), 38 s on a user's new machine
-#: (issue 31), 48 s into an empty cache on this 2-core machine under load.
-_FIRST_BUILD_TEXT = "usually 10 to 60 s"
-
-
-def _usual_build_text(root: Path) -> str:
-    """How long a build usually takes here: the median of this machine's last builds."""
-    try:
-        times = [float(t) for t in json.loads((root / _BUILD_TIMES).read_text())]
-    except (OSError, ValueError, TypeError):
-        times = []
-    times = [t for t in times if np.isfinite(t) and t > 0]
-    if not times:
-        return _FIRST_BUILD_TEXT
-    usual = float(np.median(times))
-    usual_s = f"{usual:.0f}" if usual >= 10 else f"{usual:.1f}"
-    return f"usually about {usual_s} s here (median of {len(times)} earlier builds)"
-
-
-def _record_build_time(root: Path, seconds: float) -> None:
-    """Add a build's duration to the machine's record (best effort: a lost record only
-    makes the next notice's estimate older)."""
-    path = root / _BUILD_TIMES
-    with contextlib.suppress(OSError, ValueError, TypeError):
-        try:
-            times = list(json.loads(path.read_text()))
-        except (OSError, ValueError):
-            times = []
-        times = [*times, round(float(seconds), 1)][-_BUILD_TIMES_KEPT:]
-        tmp = path.with_name(f"{_BUILD_TIMES}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(times))
-        os.replace(tmp, path)
-
-
-def _ensure_built(
-    key: str,
-    request: dict,
-    broken_built_at: float | None = None,
-    rebuild: bool = False,
-    background: bool = False,
-) -> tuple[Path, dict]:
-    root = cache_dir()
-    root.mkdir(parents=True, exist_ok=True)
-    final = root / key
-    manifest = final / _MANIFEST
-
-    if not rebuild:
-        m = _usable(final)
-        if m is not None:
-            _touch(final)
-            return final, m
-    with _locked(root / f"{key}.lock"):
-        m, problem = _inspect(final)
-        # Built by another process while we waited; or, asked to rebuild a broken build,
-        # already rebuilt by another process (a newer build than the broken one).
-        if m is not None and (not rebuild or m.get("built_at") != broken_built_at):
-            _touch(final)
-            return final, m
-        for stale in _stale_build_folders(root, key):  # left by a killed builder
-            shutil.rmtree(stale, ignore_errors=True)
-        again = rebuild
-        if final.exists():  # damaged, incomplete or old: not a build
-            again = True
-            if problem is not None and not rebuild:  # (a rebuild's caller has said why)
-                _notify(
-                    f"compiled build {final} is damaged ({problem}): moving it aside and "
-                    "rebuilding it",
-                    level=logging.WARNING,
-                )
-            _discard(final, problem)
-        work = Path(tempfile.mkdtemp(prefix=f"{key}.build-", dir=root))
-        try:
-            (work / "request.json").write_text(json.dumps(request))
-            what = f"the compiled network {request['builder']} (batch {request['spec'].get('batch', 1)})"
-            if not background:
-                _notify(
-                    f"{'rebuilding' if again else 'building'} {what} once for this machine "
-                    f"({_usual_build_text(root)}); the first run of a new network shape waits "
-                    "for it ..."
-                )
-            t0 = time.perf_counter()
-            proc = subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "cx_bodysize.engine.compiled",
-                    "build",
-                    str(work / "request.json"),
-                    str(work),
-                ],
-                capture_output=True,
-                text=True,
-                preexec_fn=(_background_build_child if background else _die_with_parent)
-                if os.name == "posix"
-                else None,
-                # A background build compiles one file at a time: it takes what the
-                # foreground leaves of one core, not every core (make's -j).
-                env=dict(os.environ, **({_BUILD_JOBS: "1"} if background else {})),
-            )
-            if proc.returncode != 0 or not (work / _MANIFEST).is_file():
-                raise RuntimeError(
-                    f"compiled build failed (exit code {proc.returncode}); its last output:\n"
-                    f"{(proc.stdout + proc.stderr)[-3000:]}"
-                )
-            seconds = time.perf_counter() - t0
-            if background:
-                _log.info("built %s in the background in %.1f s", what, seconds)
-            else:
-                _notify(f"built {what} in {seconds:.1f} s, kept in {root} for later runs")
-                _record_build_time(root, seconds)
-            os.rename(work, final)
-            _BUILDS[0] += 1
-        except BaseException:
-            shutil.rmtree(work, ignore_errors=True)
-            raise
-    _touch(final)
-    with contextlib.suppress(OSError):
-        prune_cache()
-    return final, _read_manifest(manifest)
-
-
-def _inspect(final: Path) -> tuple[dict | None, str | None]:
-    """(its manifest, None) if the build folder ``final`` is a complete, usable build;
-    (None, why not) if it is damaged, incomplete or old; (None, None) if there is none."""
-    manifest = final / _MANIFEST
-    if not final.exists():
-        return None, None
-    if not manifest.is_file():
-        return None, f"{_MANIFEST} is missing"
-    try:
-        m = _read_manifest(manifest)
-    except ValueError as exc:
-        return None, str(exc)
-    problem = _problem(final, m)
-    return (m, None) if problem is None else (None, problem)
-
-
-def _usable(final: Path) -> dict | None:
-    """The manifest of the build folder ``final`` if it is a complete, usable build."""
-    return _inspect(final)[0]
-
-
-def _discard(final: Path, problem: str | None) -> None:
-    """Move a damaged build folder out of the way (a stale build folder: never used, and
-    removed by the next build of its key if it cannot be removed now), then remove it."""
-    aside = Path(tempfile.mkdtemp(prefix=f"{final.name}.build-damaged-", dir=final.parent))
-    try:
-        os.rename(final, aside)  # onto the empty folder
-    except OSError as exc:
-        shutil.rmtree(aside, ignore_errors=True)
-        raise RuntimeError(
-            f"compiled build {final} is damaged ({problem or 'it fails'}) and cannot be moved "
-            f"aside ({exc.strerror or exc}); delete that folder"
-        ) from None
-    shutil.rmtree(aside, ignore_errors=True)
-
-
 _SERVED: collections.OrderedDict[str, CompiledRunner] = collections.OrderedDict()
-#: The environment variable giving a build child make's number of parallel jobs.
-_BUILD_JOBS = "CX_BODYSIZE_BUILD_JOBS"
-_PREFETCHING: set[str] = set()
-#: Keys whose background build failed in this process (the foreground then builds them
-#: itself, and reports the failure).
-_PREFETCH_FAILED: set[str] = set()
 _LOADING = threading.Lock()
-_PREFETCH_THREADS: list[threading.Thread] = []
-
-
-def prefetch_enabled() -> bool:
-    """False when ``$CX_BODYSIZE_PREFETCH`` is ``0``."""
-    return os.environ.get("CX_BODYSIZE_PREFETCH", "1").strip() != "0"
-
-
-def _prefetch_one(key: str, request: dict) -> None:
-    """A background build: at low priority, quietly; a failure is left to the foreground
-    (which builds again, or reports it, when the build is needed)."""
-    try:
-        _ensure_built(key, request, background=True)
-    except Exception as exc:  # noqa: BLE001 - the foreground's own build will say it
-        _log.info("background build of %s failed: %s", request["builder"], exc)
-        _PREFETCH_FAILED.add(key)
-    finally:
-        _PREFETCHING.discard(key)
-
-
-def wait_for_prefetch(timeout: float | None = None) -> None:
-    """Wait for this process's background builds (tests, benchmarks)."""
-    for thread in list(_PREFETCH_THREADS):
-        thread.join(timeout)
-
-
-_TOUCHED: set[Path] = set()
-
-
-def _touch(build: Path) -> None:
-    """Mark a build used now (once per process), for pruning."""
-    if build in _TOUCHED:
-        return
-    _TOUCHED.add(build)
-    with contextlib.suppress(OSError):
-        (build / "last_used").touch()
-
-
-# -- the child process ------------------------------------------------------------------------
-def _build(request_path: str, directory: str) -> None:  # pragma: no cover - runs in the child
-    import brian2 as b2
-
-    from cx_bodysize.engine.network import load_builder
-
-    request = json.loads(Path(request_path).read_text())
-    b2.set_device("cpp_standalone", directory=directory, build_on_run=False)
-    b2.prefs.devices.cpp_standalone.openmp_threads = 0
-    jobs = os.environ.get(_BUILD_JOBS, "").strip()
-    if jobs.isdigit() and int(jobs) > 0:  # make's parallel jobs (not the binary: not in the key)
-        b2.prefs.devices.cpp_standalone.extra_make_args_unix = [f"-j{int(jobs)}"]
-    # Single-precision state: the step is bound by memory traffic, and float32 made it 1.35x
-    # faster with the same decisions as the float64 runtime (docs/performance.md).
-    b2.prefs.core.default_float_dtype = np.dtype(FLOAT).type
-    library = int(request["spec"].get("batch", 1)) == 1
-    if library:  # objects that link into cx_lib.so too (cx_bodysize.engine.inprocess)
-        b2.prefs.codegen.cpp.extra_compile_args_gcc = [
-            *b2.prefs.codegen.cpp.extra_compile_args_gcc,
-            "-fPIC",
-            "-fvisibility=hidden",
-        ]
-    built = load_builder(request["builder"])(request["spec"], codegen.code_object_class())
-    inputs = {}
-    for name, (group, var) in built.inputs.items():
-        variable = group.variables[var]
-        inputs[name] = {
-            "arg": f"{group.name}.{var}",
-            "size": 1 if variable.scalar else int(variable.size),
-            "dtype": np.dtype(variable.dtype).name,
-            "array": b2.device.get_array_name(variable),
-        }
-    if built.stop_on is not None:
-        source = built.monitors[built.stop_on].source
-        stopper = b2.NeuronGroup(
-            1, "stop_enabled : 1 (shared)\nhit : 1", clock=source.clock, name="engine_stopper"
-        )
-        syn = b2.Synapses(
-            source,
-            stopper,
-            on_pre="hit_post = cx_stop_run(stop_enabled_post)",
-            namespace={"cx_stop_run": codegen.stop_function()},
-            clock=source.clock,
-            name="engine_stop_synapses",
-        )
-        syn.connect(j="0")
-        built.network.add(stopper, syn)
-        inputs[_STOP_INPUT] = {
-            "arg": "engine_stopper.stop_enabled",
-            "size": 1,
-            "dtype": np.dtype(stopper.variables["stop_enabled"].dtype).name,
-            "array": b2.device.get_array_name(stopper.variables["stop_enabled"]),
-        }
-    built.network.run(built.duration, namespace={})  # names come from the groups' own namespaces
-    b2.device.build(directory=directory, compile=False, run=False, with_output=False)
-    serves = patch_main(Path(directory) / "main.cpp")
-    monitors = built.monitors
-    keep = [
-        b2.device.get_array_name(m.variables[v], access_data=False)
-        for m in monitors.values()
-        for v in ("i", "t")
-    ]
-    patched = codegen.write_only(Path(directory) / "objects.cpp", keep)
-    clock_once = codegen.read_clock_once(Path(directory) / "network.cpp")
-    lib_inputs = list(inputs)
-    if library:
-        library = inprocess.write_source(
-            Path(directory),
-            [inputs[name]["array"] for name in lib_inputs],
-            keep,
-        )
-    if library:
-        with open(Path(directory) / "makefile", "a") as f:
-            f.write(inprocess.link_rule())
-    pch = precompiled_header(Path(directory))
-    one_shot = one_shot_makefile(Path(directory))
-    b2.device.compile_source(directory, "gcc", debug=False, clean=False)
-    if library:
-        proc = subprocess.run(
-            ["make", inprocess.LIBRARY], cwd=directory, capture_output=True, text=True
-        )
-        library = proc.returncode == 0 and (Path(directory) / inprocess.LIBRARY).is_file()
-    drop_precompiled_header(Path(directory))
-    outputs = {
-        key: {
-            v: {
-                "file": b2.device.get_array_filename(m.variables[v]),
-                "dtype": np.dtype(m.variables[v].dtype).name,
-            }
-            for v in ("i", "t")
-        }
-        for key, m in monitors.items()
-    }
-    manifest = {
-        "kind": _KIND,
-        "builder": request["builder"],
-        "spec": request["spec"],
-        "env": request["env"],
-        "binary": "main",
-        "inputs": inputs,
-        "outputs": outputs,
-        "writes_only_monitors": patched,
-        "reads_cpu_clock_once": clock_once,
-        # In the process (cx_bodysize.engine.inprocess): the inputs in the library's order,
-        # and its outputs, (monitor, "i" or "t") in the order of `keep`.
-        "library": inprocess.LIBRARY if library else None,
-        "library_inputs": lib_inputs,
-        "library_outputs": [[key, v] for key in monitors for v in ("i", "t")],
-        "serves": serves,
-        "precompiled_header": pch,
-        "one_shot_makefile": one_shot,
-        "built_at": time.time(),
-    }
-    _write_manifest(Path(directory), manifest)  # with the files' sizes and sha256
-
-
-if __name__ == "__main__":  # pragma: no cover - run in a child process
-    if len(sys.argv) != 4 or sys.argv[1] != "build":
-        sys.exit("usage: python -m cx_bodysize.engine.compiled build REQUEST DIR")
-    _build(sys.argv[2], sys.argv[3])
