@@ -11,8 +11,10 @@ engine runs it:
 * :mod:`~cx_bodysize.engine.scheduler`: a batch of cases run in chunks, as the engine plans;
 * :mod:`~cx_bodysize.engine.runtime`: the runtime runner (built once, store/restore, early
   stop), for every engine and every network;
-* :mod:`~cx_bodysize.engine.compiled`: the compiled runner (``cpp_standalone`` builds in a
-  child process, cached per machine, one binary call per run), for plain-data specs;
+* :mod:`~cx_bodysize.engine.compiled`: the compiled runner (``cpp_standalone`` builds,
+  cached per machine, one binary call per run), for plain-data specs;
+* :mod:`~cx_bodysize.engine.build`: the compiled builds (their keys, made once in a child
+  process, checked, prefetched in the background);
 * :mod:`~cx_bodysize.engine.batching`: chunk plans and side-by-side chunks.
 
 :func:`runner` asks the engine of a setting for the runner of a builder and a spec. Adding a

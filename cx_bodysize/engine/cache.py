@@ -5,8 +5,9 @@ Builds are kept in :func:`cache_dir`, one folder a build key, each with a manife
 (``manifest.json``) that records the size and sha256 of every file a run reads;
 ``_problem`` says why a folder cannot be used (a missing, resized or changed file). The
 cache is pruned by age and size (:func:`prune_cache`), shown by :func:`cache_info`
-(``cx-bodysize cache info``) and emptied by :func:`clear_cache`. What builds and runs them
-is :mod:`cx_bodysize.engine.compiled`; this module knows no runner.
+(``cx-bodysize cache info``) and emptied by :func:`clear_cache`. What makes the builds is
+:mod:`cx_bodysize.engine.build`, what runs them :mod:`cx_bodysize.engine.compiled`; this
+module knows neither.
 """
 
 from __future__ import annotations

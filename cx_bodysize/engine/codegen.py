@@ -1,7 +1,8 @@
 """Code generation for the compiled engine: what cx_bodysize changes in Brian2's generated C++.
 
-The compiled runner (:mod:`cx_bodysize.engine.compiled`) builds a network with Brian2's
-``cpp_standalone`` device in a child process; this module holds what that build changes:
+The compiled engine's builds (:mod:`cx_bodysize.engine.build`, for the runner of
+:mod:`cx_bodysize.engine.compiled`) make a network with Brian2's ``cpp_standalone`` device
+in a child process; this module holds what that build changes:
 
 * :func:`code_object_class`: Brian2's standalone code objects with the blocked threshold
   template (``templates/threshold.cpp``) and state updaters that compute in the state's
@@ -10,7 +11,7 @@ The compiled runner (:mod:`cx_bodysize.engine.compiled`) builds a network with B
 * :func:`read_clock_once` and :func:`write_only`: two edits of the generated sources (the
   run loop reads the CPU clock once; the binary writes only the spike monitors).
 
-Every file here is part of a build's key (``cx_bodysize.engine.compiled._key``), so a
+Every file here is part of a build's key (``cx_bodysize.engine.build._key``), so a
 change here rebuilds.
 """
 
