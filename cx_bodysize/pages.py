@@ -54,7 +54,11 @@ __all__ = [
 #: "Closed loop"); the pages' sweep tables use none of them.
 TUNING_SEEDS = "0-9"
 #: The tables of ``docs/data/`` that no sweep makes, and the command that does.
-MADE_BY = {"vth_boundary": "python benchmarks/vth_boundary.py"}
+MADE_BY = {
+    "vth_boundary": "python benchmarks/vth_boundary.py",
+    # the record of Eq. 3's step's choice, made on the body of then (docs/model.md)
+    "eq3_step_choice": "git show a1c8941:docs/data/eq3_step_tuning.csv > docs/data/eq3_step_choice.csv",
+}
 
 
 class MissingResults(FileNotFoundError):

@@ -61,6 +61,7 @@ def reproduction_head(i: PageInputs) -> list[str]:
         "cx-bodysize sweep --file sweeps/plan.toml --out sweeps/plan",
         "cx-bodysize sweep --file sweeps/gap_robot.toml --out sweeps/gap_robot",
         "python benchmarks/vth_boundary.py                      # docs/data/vth_boundary.csv",
+        "git show a1c8941:docs/data/eq3_step_tuning.csv > docs/data/eq3_step_choice.csv  # the step's choice",
         "python docs/generate.py --sweeps sweeps                # copies each results.csv to docs/data/",
         "```",
         "",

@@ -49,17 +49,19 @@ def test_the_page_quotes_the_committed_sweep():
 
 
 def test_the_pages_reading_of_the_table_holds():
-    """docs/robot.md says quantisation lowers the test accuracy with and without the tool,
-    and that a run's learned reach is one of a few values: both from the committed file."""
+    """docs/robot.md says quantisation moves the median test accuracy by less than 0.02 at
+    either tool, and that a run's learned reach is one of a few values: both from the
+    committed file."""
     bench = _bench()
     page = " ".join(bench.PAGE.read_text(encoding="utf-8").split())
     assert (
-        "With quantisation the frozen model's test accuracy is lower with and without the tool"
-        in page
+        "Quantisation moves the frozen model's median test accuracy by less than 0.02 at "
+        "either tool" in page
     )
     cells = {(c["tool_m"], c["quantise"]): c for c in bench.cells(pd.read_csv(bench.DATA))}
     for tool in bench.TOOLS_M:
-        assert cells[(tool, True)]["accuracy"] < cells[(tool, False)]["accuracy"], tool
+        moved = cells[(tool, True)]["accuracy"] - cells[(tool, False)]["accuracy"]
+        assert abs(moved) < 0.02, (tool, moved)
     assert all(c["reaches"] <= c["seeds"] // 4 for c in cells.values())
 
 

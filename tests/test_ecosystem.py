@@ -250,7 +250,8 @@ def test_the_cx_agent_makes_the_trials_of_run_catch(small_config):
     from robot_bridge.experiments.catch import run_catch
 
     seed = 5
-    reference = run_catch(small_config, seed, figures=False).trial_rows
+    result = run_catch(small_config, seed, figures=False)
+    reference = result.trial_rows
     env, agent = CatchEnv(small_config), CXAgent()
     obs, info = env.reset(seed=seed)
     outcomes, v_th, rewards = [], [], []
@@ -266,7 +267,8 @@ def test_the_cx_agent_makes_the_trials_of_run_catch(small_config):
         done = terminated or truncated
     assert outcomes == [r["outcome"] for r in reference]
     assert v_th == [r["v_th"] for r in reference]
-    assert sum(r == 1.0 for r in rewards) == small_config.balls
+    # a reward of 1 for every ball the run caught (within its max_trials)
+    assert sum(r == 1.0 for r in rewards) == result.summary["balls_caught"] >= 1
 
 
 def test_the_env_follows_gymnasiums_conventions(small_config):

@@ -54,12 +54,18 @@ def test_the_fresh_seeds_are_new():
 
 
 def test_eq3s_step_was_chosen_on_the_tuning_seeds_alone():
-    """The tuning table holds the tuning seeds only, both steps, and the default step is
-    the one with the smaller median |error| without the tool there."""
+    """The choice's table (eq3_step_choice.csv, made on the body of then) holds the tuning
+    seeds only, both steps, and the default step is the one with the smaller median |error|
+    without the tool there; today's rerun of that sweep (eq3_step_tuning.csv) holds the
+    tuning seeds only too, and the same two steps."""
     from robot_bridge.tasks.catch import CatchConfig
 
-    t = _table("eq3_step_tuning")
+    t = _table("eq3_step_choice")
     assert set(t["seed"]) <= TUNING and (t["status"] == "done").all()
     bare = t[t["tool_length_m"] == 0.0]
     median = bare.groupby("delta_v_th")["learned_reach_error"].apply(lambda e: e.abs().median())
     assert CatchConfig().delta_v_th == median.idxmin(), median.to_dict()
+    now = _table("eq3_step_tuning")
+    assert set(now["seed"]) <= TUNING and (now["status"] == "done").all()
+    assert set(now["delta_v_th"]) == set(t["delta_v_th"])
+    assert set(map(int, now["seed"])) == set(map(int, t["seed"]))

@@ -398,10 +398,8 @@ def _paper_step(delta_v_th: float, paper_dv: float) -> str:
     return f"against the {paper_dv:.2f} we read in the paper's units"
 
 
-def _step_tuning(t) -> str:
-    """The sentence on how Eq. 3's step was chosen, from ``docs/data/eq3_step_tuning.csv``
-    (``sweeps/eq3_step_tuning.toml``: the tuning seeds, two steps, with and without the
-    tool)."""
+def _step_medians(t) -> str:
+    """Per tool, each step's median |error| and median attempts, of a tuning table."""
     parts = []
     for tool, g in t.groupby("tool_length_m"):
         by = g.groupby("delta_v_th")
@@ -415,12 +413,26 @@ def _step_tuning(t) -> str:
             + " and ".join(f"{att[s]:g}" for s in steps)
             + " attempts"
         )
-    steps = " and ".join(f"{s:g}" for s in sorted(t["delta_v_th"].unique()))
+    return "; ".join(parts)
+
+
+def _step_tuning(choice, now) -> str:
+    """The sentence on how Eq. 3's step was chosen, from ``docs/data/eq3_step_choice.csv``
+    (``sweeps/eq3_step_tuning.toml`` at a1c8941, on the body of then: the tuning seeds, two
+    steps, with and without the tool), and what the same sweep gives on today's body
+    (``docs/data/eq3_step_tuning.csv``)."""
+    steps = " and ".join(f"{s:g}" for s in sorted(choice["delta_v_th"].unique()))
     return (
-        f"The step was chosen on the tuning seeds {seeds_of(t)} alone "
-        "(`docs/data/eq3_step_tuning.csv`, `cx-bodysize sweep --file "
-        f'sweeps/eq3_step_tuning.toml`; docs/model.md, "Eq. 3\'s step"): at {steps} mV, '
-        + "; ".join(parts)
+        f"The step was chosen on the tuning seeds {seeds_of(choice)} alone, on `darwin_op2` "
+        "before it took the ROBOTIS OP2 description's masses (`docs/data/eq3_step_choice.csv`: "
+        "`cx-bodysize sweep --file sweeps/eq3_step_tuning.toml` at a1c8941; docs/model.md, "
+        f'"Eq. 3\'s step"): at {steps} mV, '
+        + _step_medians(choice)
+        + ". It was not chosen again for the corrected body: Eq. 3's settings are the brain's, "
+        "fixed before that body as before ROBOTIS OP3's and Hello Robot Stretch's. On it the "
+        "same sweep (`docs/data/eq3_step_tuning.csv`) gives, at "
+        f"{' and '.join(f'{s:g}' for s in sorted(now['delta_v_th'].unique()))} mV, "
+        + _step_medians(now)
         + "."
     )
 
@@ -448,7 +460,7 @@ def _differences(i: PageInputs) -> list[str]:
         + ", ".join(f"{100 * x:.0f}" for x in STEP_TOOLS_M)
         + f" cm tools (the noise-free camera's k over +-{100 * K_SPAN_M:.0f} cm of each reach, "
         f"by `python docs/generate.py`), at most {pct1(step_of_reach)} of a reach. "
-        + _step_tuning(i.table("eq3_step_tuning"))
+        + _step_tuning(i.table("eq3_step_choice"), i.table("eq3_step_tuning"))
         + (
             " Our V_th settles further from its start than the paper's, in steps no larger, so "
             "it takes more failed attempts than the paper's (above)."
