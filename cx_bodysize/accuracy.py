@@ -34,9 +34,11 @@ __all__ = [
     "EXPERIMENT",
 ]
 
-#: Columns of ``trials.csv``: angles (deg), Eq. 1's k, the decoded k, the 0-based layer-2
-#: winner (-1: none), how many layer-2 neurons fired and the winner's time (ms).
-TRIAL_COLUMNS = ("alpha_deg", "beta_deg", "k_eq1", "k_est", "winner", "n_winners", "winner_time_ms")
+#: Columns of ``trials.csv``: angles (deg), Eq. 1's k, the decoded k (``k``, as in the
+#: robot tables; ``k_est`` before 0.2.0, which :func:`cx_bodysize.io.read_table` reads
+#: still), the 0-based layer-2 winner (-1: none), how many layer-2 neurons fired and the
+#: winner's time (ms).
+TRIAL_COLUMNS = ("alpha_deg", "beta_deg", "k_eq1", "k", "winner", "n_winners", "winner_time_ms")
 
 
 @dataclass(frozen=True)
@@ -117,7 +119,7 @@ def nwb_content(rows: list[dict], n: int, window_ms: float, dt_ms: float):
             {
                 "start_time": i * w,
                 "stop_time": (i + 1) * w,
-                **{c: float(r[c]) for c in ("alpha_deg", "beta_deg", "k_eq1", "k_est")},
+                **{c: float(r[c]) for c in ("alpha_deg", "beta_deg", "k_eq1", "k")},
                 "winner": int(r["winner"]),
                 "n_winners": int(r["n_winners"]),
                 "winner_time_ms": float(r["winner_time_ms"]),
@@ -129,7 +131,7 @@ def nwb_content(rows: list[dict], n: int, window_ms: float, dt_ms: float):
         "alpha_deg": "angle to the target at t1, deg",
         "beta_deg": "angle to the target at t2, deg",
         "k_eq1": "k = D/E of Eq. 1 for the angles (the truth)",
-        "k_est": "k decoded from the PB's layer-2 winner (NaN without one)",
+        "k": "k decoded from the PB's layer-2 winner (NaN without one)",
         "winner": "0-based index of the first layer-2 neuron to fire (-1: none)",
         "n_winners": "layer-2 neurons that fired in the winner's time step",
         "winner_time_ms": "time of the winner's spike within the case's window, ms",

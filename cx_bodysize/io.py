@@ -35,6 +35,8 @@ __all__ = [
     "write_json",
     "read_json",
     "write_csv",
+    "OLD_COLUMN_NAMES",
+    "read_table",
     "read_toml",
     "write_toml",
     "ensure_out_dir",
@@ -328,6 +330,59 @@ def _csv_row(row: Mapping[str, Any], columns: Sequence[str]) -> dict[str, Any]:
     return {c: to_jsonable(row.get(c)) for c in columns}
 
 
+#: The old names of per-trial table columns and their names since cx_bodysize 0.2.0: the
+#: fly's ``attempts.csv`` and ``development.csv`` and the PB accuracy's ``trials.csv`` took
+#: the robot tables' vocabulary (``k``, the PB's decoded D/E; ``v_th``, mV; ``attempted``;
+#: ``explore``). :func:`read_table` still reads a table of the old names, for one release.
+OLD_COLUMN_NAMES = {
+    "k_est": "k",
+    "v_th_mV": "v_th",
+    "attempt": "attempted",
+    "explored": "explore",
+}
+
+
+def read_table(source):
+    """A per-trial table (a CSV file or a ``pandas.DataFrame``) in the current column names.
+
+    The tables of ``cx-bodysize reproduce`` written before cx_bodysize 0.2.0 name some
+    columns otherwise (:data:`OLD_COLUMN_NAMES`: ``k_est``, ``v_th_mV``, ``attempt``,
+    ``explored``); each is renamed to its new name (``k``, ``v_th``, ``attempted``,
+    ``explore``) with a ``FutureWarning`` naming the old and the new name. A column whose
+    new name is already there is left as it is. The old names are read until the next
+    release.
+
+    Parameters
+    ----------
+    source : path-like or pandas.DataFrame
+        A CSV file (read with ``pandas.read_csv``) or a table already read (never changed
+        in place: a renamed copy is returned, or the table itself if nothing is renamed).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The table, its old column names renamed.
+    """
+    import warnings
+
+    import pandas as pd
+
+    table = source if isinstance(source, pd.DataFrame) else pd.read_csv(source)
+    renames = {
+        old: new
+        for old, new in OLD_COLUMN_NAMES.items()
+        if old in table.columns and new not in table.columns
+    }
+    for old, new in renames.items():
+        warnings.warn(
+            f"the column {old!r} is named {new!r} since cx_bodysize 0.2.0; the old name is "
+            "read until the next release",
+            FutureWarning,
+            stacklevel=2,
+        )
+    return table.rename(columns=renames) if renames else table
+
+
 def read_toml(path: str | os.PathLike) -> dict[str, Any]:
     """Read a TOML file.
 
@@ -568,7 +623,7 @@ def write_nwb(
             if name in NWB_BOOLEAN_TRIAL_COLUMNS:
                 text = (
                     f"{text}; written as a boolean: True for 1, False for 0 and where there "
-                    "was no attempt (the attempted or attempt column says which)"
+                    "was no attempt (the attempted column says which)"
                 )
             nwbfile.add_trial_column(name=name, description=text)
         for row in content.trials:
@@ -631,7 +686,7 @@ def write_nwb(
 
 #: Trial columns written as booleans. An experiment gives them as bools or 0/1, and as None
 #: or NaN for a trial without an attempt, which is written False: the table's
-#: ``attempted`` (the fly's ``attempt``) says whether there was one, so nothing is lost.
+#: ``attempted`` says whether there was one, so nothing is lost.
 NWB_BOOLEAN_TRIAL_COLUMNS = ("success",)
 
 #: nwbinspector checks that a simulation cannot honestly satisfy, skipped by

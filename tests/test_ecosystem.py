@@ -418,7 +418,7 @@ def test_a_parallax_run_writes_an_nwb_file_of_its_cases(tmp_path):
     try:
         trials = nwb.trials.to_dataframe()
         assert len(trials) == 12
-        assert list(trials["k_est"]) == pytest.approx(list(r.batch.k), nan_ok=True)
+        assert list(trials["k"]) == pytest.approx(list(r.batch.k), nan_ok=True)
         units = nwb.units.to_dataframe()
         n_winners = int(sum(w >= 0 for w in r.batch.winner))
         assert sum(len(s) for s in units["spike_times"]) == n_winners

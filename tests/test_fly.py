@@ -196,6 +196,15 @@ def test_light_reared_flies_learn_from_failed_attempts(brain):
     assert set(res.outcome.ravel()) <= {"incorrect_attempt", "correct_give_up"}
 
 
+def test_development_result_explored_is_a_deprecated_alias_of_explore(brain):
+    """The robot tables' name ``explore`` since 0.2.0; ``explored`` still reads, warning."""
+    params = DevelopmentParams(trials=3)
+    res = develop(brain, GapArena(), *_pop(2, Rearing.LIGHT), params)
+    assert res.explore.shape == (3, 2) and res.explore.dtype == bool
+    with pytest.warns(FutureWarning, match="explore"):
+        assert res.explored is res.explore
+
+
 def test_dark_reared_flies_feel_outcomes_but_learn_nothing_from_them(brain):
     """Catches Eq. 3 acting on outcomes without a PB estimate (the old dark drift, whose end
     point depended on how often the body succeeded): in the dark the PB has no winner, the
@@ -405,11 +414,11 @@ def test_attempts_csv_has_one_row_per_approach(tiny_run):
         mine = [r for r in rows if r["condition"] == name]
         for gi, gap in enumerate(TINY.gaps_mm):
             at = [r for r in mine if float(r["gap_mm"]) == gap]
-            attempts = sum(r["attempt"] == "True" for r in at)
-            fails = sum(r["attempt"] == "True" and r["success"] == "False" for r in at)
+            attempts = sum(r["attempted"] == "True" for r in at)
+            fails = sum(r["attempted"] == "True" and r["success"] == "False" for r in at)
             assert attempts / len(at) == pytest.approx(c["attempt_rate"][gi])
             assert fails == c["failures"][gi]
-            assert all(r["success"] == "" for r in at if r["attempt"] == "False")
+            assert all(r["success"] == "" for r in at if r["attempted"] == "False")
 
 
 def test_same_seed_same_result(tiny_run):

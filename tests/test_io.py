@@ -256,3 +256,44 @@ def test_resume_keeps_a_run_written_rounded_and_reruns_one_rewritten_since(noisy
     again = run_and_write(noisy, _Noisy(n=3), 1, out, resume=True, say=said.append)
     assert not again.resumed and any("summary.json" in line for line in said), said
     assert json.loads((out / "summary.json").read_text())["trace"] == [0.1, 0.2, 0.3]
+
+
+# -- the old column names ------------------------------------------------------------------
+def test_read_table_renames_an_old_vocabulary_table_and_warns(tmp_path):
+    import warnings
+
+    import pandas as pd
+
+    from cx_bodysize.io import OLD_COLUMN_NAMES, read_table
+
+    old = tmp_path / "attempts.csv"
+    old.write_text("fly,v_th_mV,k_est,attempt,explored\n0,-59.5,2.5,True,False\n")
+    with pytest.warns(FutureWarning) as said:
+        t = read_table(old)
+    assert list(t.columns) == ["fly", "v_th", "k", "attempted", "explore"]
+    assert t["v_th"].tolist() == [-59.5] and t["k"].tolist() == [2.5]
+    messages = [str(w.message) for w in said if issubclass(w.category, FutureWarning)]
+    assert len(messages) == len(OLD_COLUMN_NAMES)
+    for o, n in OLD_COLUMN_NAMES.items():
+        assert any(f"'{o}'" in m and f"'{n}'" in m for m in messages), (o, n)
+    # A DataFrame reads the same, and is not changed in place.
+    frame = pd.read_csv(old)
+    with pytest.warns(FutureWarning):
+        assert list(read_table(frame).columns) == list(t.columns)
+    assert "k_est" in frame.columns
+
+    new = tmp_path / "new.csv"
+    new.write_text("fly,v_th,k,attempted,explore\n0,-59.5,2.5,True,False\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        back = read_table(new)
+    assert back.equals(t)
+
+
+def test_the_tables_written_use_no_old_column_name():
+    from cx_bodysize.accuracy import TRIAL_COLUMNS
+    from cx_bodysize.fly.experiment import ATTEMPT_COLUMNS, DEVELOPMENT_COLUMNS
+    from cx_bodysize.io import OLD_COLUMN_NAMES
+
+    for columns in (TRIAL_COLUMNS, ATTEMPT_COLUMNS, DEVELOPMENT_COLUMNS):
+        assert not set(columns) & set(OLD_COLUMN_NAMES), columns

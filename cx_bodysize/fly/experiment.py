@@ -70,39 +70,40 @@ MAX_TEST_APPROACHES = 1_000_000
 MAX_DEVELOPMENT_DECISIONS = 1_000_000
 
 #: Columns of ``attempts.csv``, one row per test approach: the fly's condition, index,
-#: rearing, body length (mm), crossing limit (mm, its median reach) and V_th (mV); the gap
-#: (mm), the trial, the baseline E (mm), Eq. 1's k, the PB's k, whether it attempted and
-#: whether it crossed.
+#: rearing, body length (mm), crossing limit (mm, its median reach) and V_th (``v_th``, mV);
+#: the gap (mm), the trial, the baseline E (mm), Eq. 1's k, the PB's k (``k``), whether it
+#: attempted and whether it crossed. The robot tables' names (before 0.2.0 ``v_th_mV``,
+#: ``k_est`` and ``attempt``: :func:`cx_bodysize.io.read_table` reads those still).
 ATTEMPT_COLUMNS = [
     "condition",
     "fly",
     "rearing",
     "body_length_mm",
     "limit_mm",
-    "v_th_mV",
+    "v_th",
     "gap_mm",
     "trial",
     "baseline_mm",
     "k_eq1",
-    "k_est",
-    "attempt",
+    "k",
+    "attempted",
     "success",
 ]
 #: Columns of ``development.csv``, one row per development decision: condition, fly, round,
 #: gap (mm), baseline E (mm), the PB's k, fired, explored, crossed, the Outcome value and
-#: V_th (mV) after the round.
+#: V_th (mV) after the round (before 0.2.0 ``k_est``, ``explored`` and ``v_th_mV``).
 DEVELOPMENT_COLUMNS = [
     "condition",
     "fly",
     "round",
     "gap_mm",
     "baseline_mm",
-    "k_est",
+    "k",
     "fired",
-    "explored",
+    "explore",
     "success",
     "outcome",
-    "v_th_mV",
+    "v_th",
 ]
 
 
@@ -637,9 +638,9 @@ NWB_TRIAL_COLUMNS = {
     "gap_mm": "the gap's width, mm",
     "baseline_mm": "the parallax baseline E walked before the edge, mm",
     "k": "the PB network's decoded k = D/E (NaN out of range)",
-    "attempt": "whether the decision neuron fired (the fly attempts)",
+    "attempted": "whether the decision neuron fired (the fly attempts)",
     "success": "1 if the attempt crossed, 0 if not, NaN without an attempt",
-    "v_th_mV": "the fly's V_th after development, mV",
+    "v_th": "the fly's V_th after development, mV",
 }
 
 
@@ -661,10 +662,10 @@ def gap_nwb_content(rows: list[dict], history: dict, step_s: float):
                 "fly": int(r["fly"]),
                 "gap_mm": float(r["gap_mm"]),
                 "baseline_mm": float(r["baseline_mm"]),
-                "k": float(r["k_est"]),
-                "attempt": bool(r["attempt"]),
+                "k": float(r["k"]),
+                "attempted": bool(r["attempted"]),
                 "success": success,
-                "v_th_mV": float(r["v_th_mV"]),
+                "v_th": float(r["v_th"]),
             }
         )
     series = {
@@ -767,13 +768,13 @@ def _write_rows(
                         "rearing": rearing.value,
                         "body_length_mm": fly.body_length_mm,
                         "limit_mm": fly.limit_mm,
-                        "v_th_mV": dev.v_th[i],
+                        "v_th": dev.v_th[i],
                         "gap_mm": gap,
                         "trial": t,
                         "baseline_mm": baseline[i, gi, t],
                         "k_eq1": k_eq1[gi, t],
-                        "k_est": k_est[i, gi, t],
-                        "attempt": attempt[i, gi, t],
+                        "k": k_est[i, gi, t],
+                        "attempted": attempt[i, gi, t],
                         "success": success[i, gi, t] if attempt[i, gi, t] else None,
                     }
 
@@ -782,19 +783,19 @@ def _write_rows(
     def dev_rows():
         for r in range(dev.gap_mm.shape[0]):
             for i in np.flatnonzero(np.isfinite(dev.gap_mm[r])):
-                attempted = dev.fired[r, i] or dev.explored[r, i]
+                attempted = dev.fired[r, i] or dev.explore[r, i]
                 yield {
                     "condition": names[i],
                     "fly": int(i),
                     "round": r + 1,
                     "gap_mm": dev.gap_mm[r, i],
                     "baseline_mm": dev.baseline_mm[r, i],
-                    "k_est": dev.k[r, i],
+                    "k": dev.k[r, i],
                     "fired": dev.fired[r, i],
-                    "explored": dev.explored[r, i],
+                    "explore": dev.explore[r, i],
                     "success": dev.success[r, i] if attempted else None,
                     "outcome": dev.outcome[r, i],
-                    "v_th_mV": dev.v_th_history[r + 1, i],
+                    "v_th": dev.v_th_history[r + 1, i],
                 }
 
     ctx.table("development", DEVELOPMENT_COLUMNS).extend(dev_rows())

@@ -25,6 +25,7 @@ gives every sighted fly a decision and one gives every blind fly its own.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -125,8 +126,11 @@ class DevelopmentResult:
     k : ndarray, shape (trials, n_flies)
         The PB estimate of D/E (dimensionless); NaN in the dark (no winner), and then the
         round changes no V_th.
-    fired, explored, success : ndarray of bool, shape (trials, n_flies)
+    fired, explore, success : ndarray of bool, shape (trials, n_flies)
         Decision, exploratory attempt, and crossing success (False when not attempted).
+    explored : ndarray of bool
+        Deprecated (read-only, warns): ``explore``'s name before cx_bodysize 0.2.0, read
+        until the next release.
     outcome : ndarray of str, shape (trials, n_flies)
         The :class:`~cx_bodysize.plasticity.Outcome` value, "" where nothing happened.
     """
@@ -137,9 +141,19 @@ class DevelopmentResult:
     baseline_mm: np.ndarray
     k: np.ndarray
     fired: np.ndarray
-    explored: np.ndarray
+    explore: np.ndarray
     success: np.ndarray
     outcome: np.ndarray
+
+    @property
+    def explored(self) -> np.ndarray:
+        """Deprecated: ``explore`` (its name before cx_bodysize 0.2.0)."""
+        warnings.warn(
+            "DevelopmentResult.explored is deprecated; use DevelopmentResult.explore",
+            FutureWarning,
+            stacklevel=2,
+        )
+        return self.explore
 
 
 def approach_speeds(fly: FlyParams, z) -> np.ndarray:
@@ -207,7 +221,7 @@ def develop(
         "baseline_mm": np.full(shape, np.nan),
         "k": np.full(shape, np.nan),
         "fired": np.zeros(shape, bool),
-        "explored": np.zeros(shape, bool),
+        "explore": np.zeros(shape, bool),
         "success": np.zeros(shape, bool),
         "outcome": np.full(shape, "", dtype=object),
     }
@@ -254,6 +268,6 @@ def develop(
                 v_th[i] = v_th[i] + kept[i] * change
             res["outcome"][r, i] = outcome.value
         res["gap_mm"][r], res["baseline_mm"][r], res["k"][r] = gap, baseline, k
-        res["fired"][r], res["explored"][r], res["success"][r] = fired, explored, success
+        res["fired"][r], res["explore"][r], res["success"][r] = fired, explored, success
         history[r + 1] = v_th
     return DevelopmentResult(v_th=v_th.copy(), v_th_history=history, **res)
