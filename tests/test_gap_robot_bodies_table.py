@@ -63,3 +63,15 @@ def test_the_same_settings_learn_each_bodys_own_gap():
         own = (mine["learned_gap_m"] / mine["true_stride_m"] - 1).abs().median()
         theirs = (mine["learned_gap_m"] / other["true_stride_m"].iloc[0] - 1).abs().median()
         assert own < theirs
+
+
+def test_the_page_says_how_far_apart_the_bodies_v_th_ends():
+    """docs/bodies.md says the two bodies' median V_th end one Eq. 3 step apart: from the
+    tables and the gap crossing's step."""
+    from robot_bridge.experiments.gap_robot import GapRobotConfig
+
+    page = " ".join((ROOT / "docs" / "bodies.md").read_text(encoding="utf-8").split())
+    t = tables()
+    apart = abs(t["ROBOTIS OP3"]["v_th_final"].median() - t["Darwin-OP2"]["v_th_final"].median())
+    assert abs(apart - GapRobotConfig().delta_v_th) < 1e-9, apart
+    assert "V_th ends at medians one step apart on the two bodies" in page

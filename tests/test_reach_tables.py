@@ -69,3 +69,17 @@ def test_eq3s_step_was_chosen_on_the_tuning_seeds_alone():
     assert set(now["seed"]) <= TUNING and (now["status"] == "done").all()
     assert set(now["delta_v_th"]) == set(t["delta_v_th"])
     assert set(map(int, now["seed"])) == set(map(int, t["seed"]))
+
+
+def test_model_md_names_the_adoption_tables_unadopted_seed():
+    """docs/model.md says a tool given mid-run is adopted within 60 attempts on all but one
+    seed of adoption.csv, and that seed's V_th fell least: both from the table."""
+    page = " ".join((ROOT / "docs" / "model.md").read_text(encoding="utf-8").split())
+    t = _table("adoption")
+    a = t["switch.attempts_to_adopt"]
+    late = t[a.isna() | (a > 60)]
+    assert len(late) == 1, late["seed"].tolist()
+    seed = int(late["seed"].iloc[0])
+    assert t["v_th_final"].idxmax() == late.index[0] and t["v_th_final"].nunique() > 1
+    assert "adopted within 60 attempts on all but one seed of the adoption table" in page
+    assert f"seed {seed}'s V_th had not fallen as far as the others'" in page
