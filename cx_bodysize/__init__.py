@@ -32,6 +32,7 @@ _LAZY = {
     "Decision": "cx_bodysize.model",
     "DecisionBatch": "cx_bodysize.model",
     "MultiOutputModel": "cx_bodysize.model",
+    "OutputModel": "cx_bodysize.model",
     "MultiDecision": "cx_bodysize.model",
     "EllipsoidBody": "cx_bodysize.eb",
     "EBParams": "cx_bodysize.eb",

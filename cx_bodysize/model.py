@@ -1,8 +1,11 @@
-"""BodySizeModel: the PB parallax network, the decision neuron and Eq. 3, as one object.
+"""The body-size model: the PB parallax network, output neurons and Eq. 3, as one object.
 
 This is the body-size model of the paper's Fig. 3: parallax angles in, a reach/no-reach
 decision out, and a threshold V_th learned from the outcome of the robot's own actions.
-It knows nothing of robots: ``robot_bridge.loop`` feeds it angles and outcomes.
+It knows nothing of robots: the agent (``robot_bridge.agent``) feeds it angles and
+outcomes. One model (:class:`OutputModel`) with two faces: :class:`BodySizeModel`, the
+paper's one decision neuron with scalar attributes, and :class:`MultiOutputModel`, any
+number of named output neurons (the paper's conclusion), with attributes by name.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ __all__ = [
     "DEFAULT_PB_PARAMS",
     "MultiDecision",
     "MultiOutputModel",
+    "OutputModel",
 ]
 
 #: The decision network. The decision neuron fires up to ~30 ms after the layer-2 winner
@@ -48,7 +52,11 @@ __all__ = [
 #: 63 ms in a 200 ms window, so a decision runs for 75 ms. dt = 0.2 ms gave the same
 #: decisions as 0.05 ms in 99.9% of those cases (``benchmarks/window_dt.py``).
 DEFAULT_PB_PARAMS = ParallaxParams(window_ms=75.0, dt_ms=0.2)
+#: The file kind of 0.x's BodySizeModel (still read); both models now save ``_MULTI_KIND``.
 _KIND = "body_size_model"
+_MULTI_KIND = "multi_output_model"
+#: The name of a BodySizeModel's one decision neuron in files.
+SINGLE = "reach"
 
 
 @dataclass(frozen=True)
@@ -329,8 +337,243 @@ _FIELDS = (
 )
 
 
-class BodySizeModel:
+class OutputModel:
+    """The one model behind :class:`BodySizeModel` and :class:`MultiOutputModel`.
+
+    One PB network and named output neurons, each a decision neuron with its own V_th and
+    its own Eq. 3; one network run decides for all of them. Both public classes are this
+    model: :class:`BodySizeModel` is its one-neuron case (the paper's decision neuron,
+    named ``"reach"``), with scalar attributes (``v_th`` a float, ``fired`` a bool) and a
+    decision run that can stop at the first output spike; :class:`MultiOutputModel` is the
+    case of any number of neurons, with attributes by name. They share the network, Eq. 3,
+    the decision boundaries, copying, and one save format (:meth:`save` writes a
+    ``multi_output_model`` file for both; either class loads the other's files, and the
+    ``body_size_model`` files of 0.x still load).
+
+    Not made directly: construct one of the two classes.
+    """
+
+    #: The class name that labels this model's values in errors.
+    _label = "OutputModel"
+
+    def _init_core(self, names, pb_params, decision_params, plasticity, readout, seed, engine):
+        """The state every model has, by output neuron (``decision_params`` and
+        ``plasticity`` are dicts by name here)."""
+        self.names = names
+        self.pb_params = pb_params
+        self._dec = decision_params
+        self._plast = plasticity
+        self.readout = readout
+        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        self._engine = engine
+        self._net: ParallaxNetwork | None = None
+
+    def _share(self, network: ParallaxNetwork | None) -> None:
+        """Use an already built network, if it has this model's PB and readout."""
+        if network is None:
+            return
+        if (
+            not isinstance(network, ParallaxNetwork)
+            or network.params != self.pb_params
+            or getattr(network, "readout", None) != self.readout
+        ):
+            raise ValueError(
+                f"network must be a ParallaxNetwork with this model's pb_params and a "
+                f"{type(self.readout).__name__} readout with its decision_params, got {network!r}"
+            )
+        self._net = network
+
+    @property
+    def network(self) -> ParallaxNetwork:
+        """The PB network with this model's output neurons as its readout (built on first
+        use)."""
+        if self._net is None:
+            self._net = ParallaxNetwork(self.pb_params, engine=self._engine, readout=self.readout)
+        return self._net
+
+    # -- the state by output neuron (each class keeps its own face of it) -------------------
+    def _v_by_name(self) -> dict:
+        raise NotImplementedError
+
+    def _trials_by_name(self) -> dict:
+        raise NotImplementedError
+
+    def _set_state(self, v_th: dict, trials: dict) -> None:
+        raise NotImplementedError
+
+    def _fires_2d(self, alphas, betas, v_th) -> np.ndarray:
+        """Whether each output neuron fires, shape (n, M)."""
+        raise NotImplementedError
+
+    # -- Eq. 3 and the boundaries, once ---------------------------------------------------
+    def _eq3(self, name: str, fired: bool, attempted: bool, success: bool | None) -> Outcome:
+        """Eq. 3 for neuron ``name``: the outcome's case, the new V_th, one more trial."""
+        outcome = classify(fired, attempted, success)
+        v, n = dict(self._v_by_name()), dict(self._trials_by_name())
+        v[name] = update_threshold(v[name], outcome, self._plast[name])
+        n[name] += 1
+        self._set_state(v, n)
+        return outcome
+
+    def _boundaries(self, v_th, alpha: float) -> dict:
+        """Each neuron's decision boundary in k = D/E (one batched run): midway between
+        its last firing and first silent k on the network's own grid (one k between each
+        pair of gains); NaN if it fires nowhere, the network's k_max if everywhere."""
+        p = self.pb_params
+        ks = p.gains[:-1] + p.gain_step / 2
+        ks = ks[np.sin(alpha) / ks < 1]
+        betas = alpha + np.arcsin(np.sin(alpha) / ks)
+        fired = self._fires_2d(np.full(ks.size, alpha), betas, v_th)
+        out = {}
+        for j, name in enumerate(self.names):
+            f = fired[:, j]
+            if not f.any():
+                out[name] = math.nan
+            elif f.all():
+                out[name] = float(p.k_max)
+            else:
+                out[name] = float(ks[int(np.flatnonzero(f).max())] + p.gain_step / 2)
+        return out
+
+    def _like(self, network: ParallaxNetwork | None) -> OutputModel:
+        """A fresh model of the same parameters, sharing ``network``."""
+        raise NotImplementedError
+
+    def copy(self):
+        """An independent copy (V_th, trials, RNG state); the built network is shared."""
+        new = self._like(self._net)
+        new._set_state(dict(self._v_by_name()), dict(self._trials_by_name()))
+        new.rng.bit_generator.state = self.rng.bit_generator.state
+        return new
+
+    # -- one save format ------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """Everything needed to continue learning, by output neuron: the names, every V_th,
+        the trials, the parameters and the RNG state (the ``multi_output_model`` format)."""
+        v, n = self._v_by_name(), self._trials_by_name()
+        return {
+            "names": list(self.names),
+            "v_th": {k: v[k] for k in self.names},
+            "trials": {k: n[k] for k in self.names},
+            "pb_params": to_dict(self.pb_params),
+            "decision_params": {k: to_dict(self._dec[k]) for k in self.names},
+            "plasticity": {k: to_dict(self._plast[k]) for k in self.names},
+            "rng_state": self.rng.bit_generator.state,
+        }
+
+    def _check_savable(self, context: str) -> None:
+        raise NotImplementedError
+
+    def save(self, path: str | Path) -> Path:
+        """Write the model as JSON (schema-tagged, the ``multi_output_model`` format),
+        atomically.
+
+        Raises
+        ------
+        ValueError
+            If the state could not be loaded again: a V_th not a finite number within
+            +-1000 mV, a trial count not a whole number in [0, 10**12], or the generator
+            not a PCG64 (the one :meth:`BodySizeModel.load` and
+            :meth:`MultiOutputModel.load` restore); nothing is written then.
+        """
+        context = f"cannot save {_safe_repr(self)}"
+        self._check_savable(context)
+        _check_rng_state(self.rng.bit_generator.state, self._label, context)
+        return write_json(path, self.to_dict(), kind=_MULTI_KIND)
+
+    @classmethod
+    def _read(cls, path: str | Path, want: list | None, engine: str | None) -> dict:
+        """A model file of either kind, checked strictly, as plain state by neuron:
+        ``names``, ``pb``, ``dec``, ``plast``, ``v_th``, ``trials``, ``rng_state``.
+
+        A ``body_size_model`` file (0.x) is one neuron, named ``want[0]`` when one name is
+        wanted and ``"reach"`` otherwise."""
+        where = repr(str(path))
+        data = _read_model_file(path, (_MULTI_KIND, _KIND))
+        label = cls._label
+        if data["kind"] == _KIND:
+            _check_fields(data, _FIELDS, where)
+            name = want[0] if want and len(want) == 1 else "reach"
+            if want is not None and want != [name]:
+                raise ValueError(f"{where} holds one output neuron (a BodySizeModel), not {want}")
+            tables = {
+                "v_th": {name: data["v_th"]},
+                "trials": {name: data["trials"]},
+                "decision_params": {name: data["decision_params"]},
+                "plasticity": {name: data["plasticity"]},
+            }
+            found, labels = [name], {name: ""}
+        else:
+            _check_fields(data, ("names", *_FIELDS), where)
+            try:
+                found = list(_check_names(data["names"], f"{label}.names"))
+            except ValueError as exc:
+                raise type(exc)(f"{where}: {exc}") from None
+            if want is not None and want != found:
+                raise ValueError(f"{where} holds the output neurons {found}, not {want}")
+            for key in ("v_th", "trials", "decision_params", "plasticity"):
+                by_name = data[key]
+                if not isinstance(by_name, dict):
+                    raise ParamTypeError(
+                        f"{where}: {label}.{key} must be a table by output neuron, "
+                        f"got {_short(by_name)}"
+                    )
+                extra = [n for n in by_name if n not in found]
+                missing = [n for n in found if n not in by_name]
+                if extra or missing:
+                    what = f"the extra neuron {extra[0]!r}" if extra else f"no {missing[0]!r}"
+                    raise ParamError(
+                        f"{where}: {label}.{key} must name exactly the output neurons "
+                        f"{found}, got {list(by_name)} ({what})"
+                    )
+            tables = {key: data[key] for key in ("v_th", "trials", "decision_params", "plasticity")}
+            labels = {n: f"[{n!r}]" for n in found}
+        body = data["kind"] == _KIND
+        state = {
+            "names": found,
+            "pb": from_dict_strict(
+                ParallaxParams, data["pb_params"], source=where, prefix="pb_params."
+            ),
+            "dec": {
+                n: from_dict_strict(
+                    DecisionParams,
+                    tables["decision_params"][n],
+                    source=where,
+                    prefix="decision_params." if body else f"decision_params.{n}.",
+                )
+                for n in found
+            },
+            "plast": {
+                n: from_dict_strict(
+                    PlasticityParams,
+                    tables["plasticity"][n],
+                    source=where,
+                    prefix="plasticity." if body else f"plasticity.{n}.",
+                )
+                for n in found
+            },
+            "v_th": {
+                n: _check_v_th(tables["v_th"][n], f"{label}.v_th{labels[n]}", where) for n in found
+            },
+            "trials": {
+                n: _check_trials(tables["trials"][n], f"{label}.trials{labels[n]}", where)
+                for n in found
+            },
+            "rng_state": _check_rng_state(data["rng_state"], label, where),
+            "where": where,
+        }
+        return state
+
+    def _restore(self, state: dict) -> None:
+        self._set_state(state["v_th"], state["trials"])
+        _set_rng_state(self.rng, state["rng_state"], self._label, state["where"])
+
+
+class BodySizeModel(OutputModel):
     """The learned body model: distance by parallax, and a threshold learned by Eq. 3.
+
+    The one-neuron case of the model (:class:`OutputModel`): its decision neuron is the
+    paper's, named ``"reach"`` in files, and its attributes are scalars.
 
     Parameters
     ----------
@@ -351,6 +594,9 @@ class BodySizeModel:
         End each :meth:`decide` run once the decision neuron has fired (the decision is
         final then); silent decisions run the whole window. Turn off to record full spike
         trains, e.g. for rasters. ``docs/performance.md`` has the measured effect.
+    name : str
+        The decision neuron's name in files (default ``"reach"``; a one-neuron
+        :class:`MultiOutputModel` file keeps its own when loaded).
 
     Examples
     --------
@@ -358,6 +604,8 @@ class BodySizeModel:
     >>> d = model.decide(0.9, 1.3)            # doctest: +SKIP
     >>> outcome = model.learn(d, success=False)   # fired but not taken: V_th rises
     """
+
+    _label = "BodySizeModel"
 
     def __init__(
         self,
@@ -369,50 +617,52 @@ class BodySizeModel:
         engine: str | None = None,
         network: ParallaxNetwork | None = None,
         stop_early: bool = True,
+        name: str = SINGLE,
     ) -> None:
         self.stop_early = check_bool("BodySizeModel", "stop_early", stop_early)
-        self.pb_params = DEFAULT_PB_PARAMS if pb_params is None else pb_params
-        self.decision_params = DecisionParams() if decision_params is None else decision_params
-        self.plasticity = PlasticityParams() if plasticity is None else plasticity
-        for name, value, cls in (
-            ("pb_params", self.pb_params, ParallaxParams),
-            ("decision_params", self.decision_params, DecisionParams),
-            ("plasticity", self.plasticity, PlasticityParams),
+        (name,) = _check_names((name,), "BodySizeModel.name")
+        pb = DEFAULT_PB_PARAMS if pb_params is None else pb_params
+        dec = DecisionParams() if decision_params is None else decision_params
+        plast = PlasticityParams() if plasticity is None else plasticity
+        for label, value, cls in (
+            ("pb_params", pb, ParallaxParams),
+            ("decision_params", dec, DecisionParams),
+            ("plasticity", plast, PlasticityParams),
         ):
             if not isinstance(value, cls):
-                raise ValueError(f"{name} must be {cls.__name__}, got {value!r}")
-        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-        self._engine = engine
-        self._net: ParallaxNetwork | None = None
-        if network is not None:
-            readout = getattr(network, "readout", None)
-            if (
-                not isinstance(network, ParallaxNetwork)
-                or network.params != self.pb_params
-                or not isinstance(readout, DecisionNeuron)
-                or readout.params != self.decision_params
-            ):
-                raise ValueError(
-                    "network must be a ParallaxNetwork with this model's pb_params and a "
-                    f"DecisionNeuron readout with its decision_params, got {network!r}"
-                )
-            self._net = network
-        self.v_th = float(self.plasticity.v_th_init)
+                raise ValueError(f"{label} must be {cls.__name__}, got {value!r}")
+        self.decision_params = dec
+        self.plasticity = plast
+        self._init_core((name,), pb, {name: dec}, {name: plast}, DecisionNeuron(dec), seed, engine)
+        self._share(network)
+        self.v_th = float(plast.v_th_init)
         self.trials = 0
 
     def __repr__(self) -> str:
         return f"BodySizeModel(v_th={self.v_th:.3f} mV, trials={self.trials})"
 
-    @property
-    def network(self) -> ParallaxNetwork:
-        """The PB network with the decision neuron as its readout (built on first use)."""
-        if self._net is None:
-            self._net = ParallaxNetwork(
-                self.pb_params,
-                engine=self._engine,
-                readout=DecisionNeuron(self.decision_params),
-            )
-        return self._net
+    def _v_by_name(self) -> dict:
+        return {self.names[0]: self.v_th}
+
+    def _trials_by_name(self) -> dict:
+        return {self.names[0]: self.trials}
+
+    def _set_state(self, v_th: dict, trials: dict) -> None:
+        (self.v_th,), (self.trials,) = v_th.values(), trials.values()
+
+    def _fires_2d(self, alphas, betas, v_th) -> np.ndarray:
+        return self.fires_batch(alphas, betas, v_th)[:, None]
+
+    def _like(self, network):
+        return BodySizeModel(
+            self.pb_params,
+            self.decision_params,
+            self.plasticity,
+            engine=self._engine,
+            network=network,
+            stop_early=self.stop_early,
+            name=self.names[0],
+        )
 
     def decide(
         self,
@@ -494,10 +744,7 @@ class BodySizeModel:
             raise ValueError("this decision called for an attempt: give success=True or False")
         if not decision.reach and success is not None:
             raise ValueError(f"no attempt was called for, but success={success!r} was given")
-        outcome = classify(decision.fired, decision.reach, success)
-        self.v_th = update_threshold(self.v_th, outcome, self.plasticity)
-        self.trials += 1
-        return outcome
+        return self._eq3(self.names[0], decision.fired, decision.reach, success)
 
     def decide_batch(self, alphas, betas, v_th: float | None = None) -> DecisionBatch:
         """Many decisions in one batched network run, as :meth:`decide` would make them
@@ -541,98 +788,45 @@ class BodySizeModel:
         Evaluated on the network's own grid (one k between each pair of gains), with one
         batched run. NaN if it fires nowhere; the network's k_max if it fires everywhere.
         """
-        p = self.pb_params
-        ks = p.gains[:-1] + p.gain_step / 2
-        ks = ks[np.sin(alpha) / ks < 1]
-        betas = alpha + np.arcsin(np.sin(alpha) / ks)
-        fired = self.fires_batch(np.full(ks.size, alpha), betas, v_th)
-        if not fired.any():
-            return math.nan
-        if fired.all():
-            return float(p.k_max)
-        last = int(np.flatnonzero(fired).max())
-        return float(ks[last] + p.gain_step / 2)
+        return self._boundaries(v_th, alpha)[self.names[0]]
 
     def copy(self) -> BodySizeModel:
         """An independent copy (V_th, trials, RNG state); the built network is shared."""
-        new = BodySizeModel(
-            self.pb_params,
-            self.decision_params,
-            self.plasticity,
-            engine=self._engine,
-            network=self._net,
-            stop_early=self.stop_early,
-        )
-        new.v_th, new.trials = self.v_th, self.trials
-        new.rng.bit_generator.state = self.rng.bit_generator.state
-        return new
+        return super().copy()
 
-    # -- files ---------------------------------------------------------------------------
-    def to_dict(self) -> dict:
-        """Everything needed to continue learning: parameters, V_th, trials, RNG state."""
-        return {
-            "v_th": self.v_th,
-            "trials": self.trials,
-            "pb_params": to_dict(self.pb_params),
-            "decision_params": to_dict(self.decision_params),
-            "plasticity": to_dict(self.plasticity),
-            "rng_state": self.rng.bit_generator.state,
-        }
-
-    def save(self, path: str | Path) -> Path:
-        """Write the model as JSON (schema-tagged), atomically.
-
-        Raises
-        ------
-        ValueError
-            If the state could not be loaded again: V_th not a finite number within
-            +-1000 mV, the trial count not a whole number in [0, 10**12], or the generator
-            not a PCG64 (the one :meth:`load` restores); nothing is written then.
-        """
-        context = f"cannot save {_safe_repr(self)}"
+    def _check_savable(self, context: str) -> None:
         _check_v_th(self.v_th, "BodySizeModel.v_th", context)
         _check_trials(self.trials, "BodySizeModel.trials", context)
-        _check_rng_state(self.rng.bit_generator.state, "BodySizeModel", context)
-        return write_json(path, self.to_dict(), kind=_KIND)
 
     @classmethod
     def load(cls, path: str | Path, *, engine: str | None = None) -> BodySizeModel:
-        """Read a model written by :meth:`save`, strictly.
+        """Read a model written by :meth:`save` (or by a one-neuron
+        :class:`MultiOutputModel`, or a ``body_size_model`` file of 0.x), strictly.
 
         The file must hold every field :meth:`save` writes and no other (every parameter
-        too: none takes its default), each key once, V_th a finite number within
-        +-1000 mV, the trial count in [0, 10**12] and a valid PCG64 ``rng_state``.
+        too: none takes its default), each key once, exactly one output neuron, V_th a
+        finite number within +-1000 mV, the trial count in [0, 10**12] and a valid PCG64
+        ``rng_state``.
 
         Raises
         ------
         ValueError
-            For a missing, unreadable, corrupt or foreign file, or invalid contents,
-            naming the file, the field and the value (``TypeError``, also a
-            ``ValueError``, for a value of the wrong type).
+            For a missing, unreadable, corrupt or foreign file, a file of more than one
+            output neuron, or invalid contents, naming the file, the field and the value
+            (``TypeError``, also a ``ValueError``, for a value of the wrong type).
         """
-        data = _read_model_file(path, (_KIND,))
-        return cls._from_data(data, repr(str(path)), engine)
-
-    @classmethod
-    def _from_data(cls, data: dict, where: str, engine: str | None) -> BodySizeModel:
-        _check_fields(data, _FIELDS, where)
-        pb = from_dict_strict(ParallaxParams, data["pb_params"], source=where, prefix="pb_params.")
-        dec = from_dict_strict(
-            DecisionParams, data["decision_params"], source=where, prefix="decision_params."
-        )
-        plast = from_dict_strict(
-            PlasticityParams, data["plasticity"], source=where, prefix="plasticity."
-        )
-        v_th = _check_v_th(data["v_th"], "BodySizeModel.v_th", where)
-        trials = _check_trials(data["trials"], "BodySizeModel.trials", where)
-        _check_rng_state(data["rng_state"], "BodySizeModel", where)
-        model = cls(pb, dec, plast, engine=engine)
-        model.v_th, model.trials = v_th, trials
-        _set_rng_state(model.rng, data["rng_state"], "BodySizeModel", where)
+        state = cls._read(path, None, engine)
+        if len(state["names"]) != 1:
+            raise ValueError(
+                f"{state['where']} holds the output neurons {state['names']}; a BodySizeModel "
+                "has one (load it with MultiOutputModel.load)"
+            )
+        (name,) = state["names"]
+        model = cls(state["pb"], state["dec"][name], state["plast"][name], engine=engine, name=name)
+        model._restore(state)
         return model
 
 
-# -- several output neurons ------------------------------------------------------------------
 _MULTI_KIND = "multi_output_model"
 
 
@@ -696,7 +890,7 @@ def _per_neuron(value, names: tuple, cls: type, what: str) -> dict:
     raise ValueError(f"{what} must be {cls.__name__} or a dict of them by name, got {value!r}")
 
 
-class MultiOutputModel:
+class MultiOutputModel(OutputModel):
     """One PB and several named output neurons, each with its own V_th and its own Eq. 3.
 
     The paper's conclusion names the extension: "multiple output neurons that can be
@@ -705,7 +899,8 @@ class MultiOutputModel:
     (its own V_th, its own drive from the PB winner, see :class:`~cx_bodysize.output.OutputNeurons`);
     one network run decides for all of them, and each learns only from the outcomes of the
     actions it led to (:meth:`learn`). What the neurons mean is the body's business: the
-    model only names them.
+    model only names them. It is the model (:class:`OutputModel`) with its state by name;
+    :class:`BodySizeModel` is its one-neuron case.
 
     Parameters
     ----------
@@ -731,6 +926,8 @@ class MultiOutputModel:
     the other neurons' decisions short.
     """
 
+    _label = "MultiOutputModel"
+
     def __init__(
         self,
         names,
@@ -744,51 +941,56 @@ class MultiOutputModel:
     ) -> None:
         from cx_bodysize.output import OutputNeurons
 
-        self.names = _check_names(names, "MultiOutputModel.names")
-        self.pb_params = DEFAULT_PB_PARAMS if pb_params is None else pb_params
-        if not isinstance(self.pb_params, ParallaxParams):
-            raise ValueError(f"pb_params must be ParallaxParams, got {self.pb_params!r}")
-        self.decision_params = _per_neuron(
+        names = _check_names(names, "MultiOutputModel.names")
+        pb = DEFAULT_PB_PARAMS if pb_params is None else pb_params
+        if not isinstance(pb, ParallaxParams):
+            raise ValueError(f"pb_params must be ParallaxParams, got {pb!r}")
+        dec = _per_neuron(
             DecisionParams() if decision_params is None else decision_params,
-            self.names,
+            names,
             DecisionParams,
             "decision_params",
         )
-        self.plasticity = _per_neuron(
+        plast = _per_neuron(
             PlasticityParams() if plasticity is None else plasticity,
-            self.names,
+            names,
             PlasticityParams,
             "plasticity",
         )
-        self.readout = OutputNeurons(self.names, [self.decision_params[n] for n in self.names])
-        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-        self._engine = engine
-        self._net: ParallaxNetwork | None = None
-        if network is not None:
-            if (
-                not isinstance(network, ParallaxNetwork)
-                or network.params != self.pb_params
-                or getattr(network, "readout", None) != self.readout
-            ):
-                raise ValueError(
-                    "network must be a ParallaxNetwork with this model's pb_params and its "
-                    f"OutputNeurons readout, got {network!r}"
-                )
-            self._net = network
-        self.v_th = {n: float(self.plasticity[n].v_th_init) for n in self.names}
+        readout = OutputNeurons(names, [dec[n] for n in names])
+        self._init_core(names, pb, dec, plast, readout, seed, engine)
+        self.decision_params = dec
+        self.plasticity = plast
+        self._share(network)
+        self.v_th = {n: float(plast[n].v_th_init) for n in names}
         #: Eq. 3 updates applied to each neuron (its trials).
-        self.trials = dict.fromkeys(self.names, 0)
+        self.trials = dict.fromkeys(names, 0)
 
     def __repr__(self) -> str:
         v = ", ".join(f"{n}={self.v_th[n]:.3f}" for n in self.names)
         return f"MultiOutputModel(v_th: {v} mV)"
 
-    @property
-    def network(self) -> ParallaxNetwork:
-        """The PB network with the output neurons as its readout (built on first use)."""
-        if self._net is None:
-            self._net = ParallaxNetwork(self.pb_params, engine=self._engine, readout=self.readout)
-        return self._net
+    def _v_by_name(self) -> dict:
+        return self.v_th
+
+    def _trials_by_name(self) -> dict:
+        return self.trials
+
+    def _set_state(self, v_th: dict, trials: dict) -> None:
+        self.v_th, self.trials = v_th, trials
+
+    def _fires_2d(self, alphas, betas, v_th) -> np.ndarray:
+        return self.fires_batch(alphas, betas, v_th)
+
+    def _like(self, network):
+        return MultiOutputModel(
+            self.names,
+            self.pb_params,
+            self.decision_params,
+            self.plasticity,
+            engine=self._engine,
+            network=network,
+        )
 
     def _check_name(self, name: str) -> str:
         if not isinstance(name, str):
@@ -869,10 +1071,7 @@ class MultiOutputModel:
             raise ParamTypeError(
                 f"MultiOutputModel.learn.decision must be a MultiDecision, got {decision!r}"
             )
-        outcome = classify(decision.fired[name], attempted, success)
-        self.v_th[name] = update_threshold(self.v_th[name], outcome, self.plasticity[name])
-        self.trials[name] += 1
-        return outcome
+        return self._eq3(name, decision.fired[name], attempted, success)
 
     def fires_batch(self, alphas, betas, v_th=None) -> np.ndarray:
         """Whether each output neuron fires for many angle pairs: bool, shape (n, M).
@@ -887,54 +1086,13 @@ class MultiOutputModel:
     def boundary_k(self, v_th=None, alpha: float = math.radians(45.0)) -> dict:
         """Each neuron's decision boundary in k = D/E, as :meth:`BodySizeModel.boundary_k`
         (one batched run for all of them): a dict by name."""
-        p = self.pb_params
-        ks = p.gains[:-1] + p.gain_step / 2
-        ks = ks[np.sin(alpha) / ks < 1]
-        betas = alpha + np.arcsin(np.sin(alpha) / ks)
-        fired = self.fires_batch(np.full(ks.size, alpha), betas, v_th)
-        out = {}
-        for j, name in enumerate(self.names):
-            f = fired[:, j]
-            if not f.any():
-                out[name] = math.nan
-            elif f.all():
-                out[name] = float(p.k_max)
-            else:
-                out[name] = float(ks[int(np.flatnonzero(f).max())] + p.gain_step / 2)
-        return out
+        return self._boundaries(v_th, alpha)
 
     def copy(self) -> MultiOutputModel:
         """An independent copy (V_th, trials, RNG state); the built network is shared."""
-        new = MultiOutputModel(
-            self.names,
-            self.pb_params,
-            self.decision_params,
-            self.plasticity,
-            engine=self._engine,
-            network=self._net,
-        )
-        new.v_th, new.trials = dict(self.v_th), dict(self.trials)
-        new.rng.bit_generator.state = self.rng.bit_generator.state
-        return new
+        return super().copy()
 
-    # -- files -------------------------------------------------------------------------------
-    def to_dict(self) -> dict:
-        """Everything needed to continue learning: parameters, every V_th, trials, RNG."""
-        return {
-            "names": list(self.names),
-            "v_th": dict(self.v_th),
-            "trials": dict(self.trials),
-            "pb_params": to_dict(self.pb_params),
-            "decision_params": {n: to_dict(self.decision_params[n]) for n in self.names},
-            "plasticity": {n: to_dict(self.plasticity[n]) for n in self.names},
-            "rng_state": self.rng.bit_generator.state,
-        }
-
-    def save(self, path: str | Path) -> Path:
-        """Write the model as JSON (schema-tagged), atomically; refuses a state that could
-        not be loaded again (a V_th not finite or past +-1000 mV, a trial count not in
-        [0, 10**12], a generator other than PCG64), writing nothing."""
-        context = f"cannot save {_safe_repr(self)}"
+    def _check_savable(self, context: str) -> None:
         for key in ("v_th", "trials"):
             got = getattr(self, key)
             if not isinstance(got, dict) or sorted(got) != sorted(self.names):
@@ -945,13 +1103,12 @@ class MultiOutputModel:
         for name in self.names:
             _check_v_th(self.v_th[name], f"MultiOutputModel.v_th[{name!r}]", context)
             _check_trials(self.trials[name], f"MultiOutputModel.trials[{name!r}]", context)
-        _check_rng_state(self.rng.bit_generator.state, "MultiOutputModel", context)
-        return write_json(path, self.to_dict(), kind=_MULTI_KIND)
 
     @classmethod
     def load(cls, path: str | Path, *, names=None, engine: str | None = None) -> MultiOutputModel:
-        """Read a model written by :meth:`save`, or a one-neuron :class:`BodySizeModel` file
-        (as one output neuron, named ``names[0]`` or ``"reach"``), strictly.
+        """Read a model written by :meth:`save` or by :class:`BodySizeModel` (one output
+        neuron; a ``body_size_model`` file of 0.x names it ``names[0]`` or ``"reach"``),
+        strictly.
 
         The file must hold every field :meth:`save` writes and no other, each key once;
         ``v_th``, ``trials``, ``decision_params`` and ``plasticity`` one entry for each of
@@ -971,69 +1128,10 @@ class MultiOutputModel:
             ``ValueError``, for a value of the wrong type).
         """
         want = None if names is None else list(_check_names(names, "MultiOutputModel.load.names"))
-        where = repr(str(path))
-        data = _read_model_file(path, (_MULTI_KIND, _KIND))
-        if data["kind"] == _KIND:
-            single = BodySizeModel._from_data(data, where, engine)
-            name = want[0] if want and len(want) == 1 else "reach"
-            if want is not None and want != [name]:
-                raise ValueError(f"{where} holds one output neuron (a BodySizeModel), not {want}")
-            model = cls(
-                [name], single.pb_params, single.decision_params, single.plasticity, engine=engine
-            )
-            model.v_th[name], model.trials[name] = single.v_th, single.trials
-            model.rng.bit_generator.state = single.rng.bit_generator.state
-            return model
-        _check_fields(data, ("names", *_FIELDS), where)
+        state = cls._read(path, want, engine)
         try:
-            found = list(_check_names(data["names"], "MultiOutputModel.names"))
-        except ValueError as exc:
-            raise type(exc)(f"{where}: {exc}") from None
-        if want is not None and want != found:
-            raise ValueError(f"{where} holds the output neurons {found}, not {want}")
-        for key in ("v_th", "trials", "decision_params", "plasticity"):
-            by_name = data[key]
-            if not isinstance(by_name, dict):
-                raise ParamTypeError(
-                    f"{where}: MultiOutputModel.{key} must be a table by output neuron, "
-                    f"got {_short(by_name)}"
-                )
-            extra = [n for n in by_name if n not in found]
-            missing = [n for n in found if n not in by_name]
-            if extra or missing:
-                what = f"the extra neuron {extra[0]!r}" if extra else f"no {missing[0]!r}"
-                raise ParamError(
-                    f"{where}: MultiOutputModel.{key} must name exactly the output neurons "
-                    f"{found}, got {list(by_name)} ({what})"
-                )
-        pb = from_dict_strict(ParallaxParams, data["pb_params"], source=where, prefix="pb_params.")
-        dec = {
-            n: from_dict_strict(
-                DecisionParams,
-                data["decision_params"][n],
-                source=where,
-                prefix=f"decision_params.{n}.",
-            )
-            for n in found
-        }
-        plast = {
-            n: from_dict_strict(
-                PlasticityParams, data["plasticity"][n], source=where, prefix=f"plasticity.{n}."
-            )
-            for n in found
-        }
-        v_th = {
-            n: _check_v_th(data["v_th"][n], f"MultiOutputModel.v_th[{n!r}]", where) for n in found
-        }
-        trials = {
-            n: _check_trials(data["trials"][n], f"MultiOutputModel.trials[{n!r}]", where)
-            for n in found
-        }
-        _check_rng_state(data["rng_state"], "MultiOutputModel", where)
-        try:
-            model = cls(found, pb, dec, plast, engine=engine)
+            model = cls(state["names"], state["pb"], state["dec"], state["plast"], engine=engine)
         except ValueError as exc:  # e.g. neurons of different types
-            raise type(exc)(f"{where}: {exc}") from None
-        model.v_th, model.trials = v_th, trials
-        _set_rng_state(model.rng, data["rng_state"], "MultiOutputModel", where)
+            raise type(exc)(f"{state['where']}: {exc}") from None
+        model._restore(state)
         return model

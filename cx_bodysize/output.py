@@ -174,6 +174,12 @@ class DecisionNeuron:
     def __repr__(self) -> str:
         return f"DecisionNeuron({self.params!r})"
 
+    def __eq__(self, other) -> bool:
+        return isinstance(other, DecisionNeuron) and other.params == self.params
+
+    def __hash__(self) -> int:
+        return hash(self.params)
+
     def to_spec(self) -> dict:
         """This readout as plain data, for compiled builds (:meth:`from_spec` reads it back)."""
         return {"factory": "cx_bodysize.output:DecisionNeuron", "params": to_dict(self.params)}

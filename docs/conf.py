@@ -241,6 +241,7 @@ MAIN_CLASSES = (
     "cx_bodysize.pb.ParallaxNetwork",
     "cx_bodysize.model.BodySizeModel",
     "cx_bodysize.model.MultiOutputModel",
+    "cx_bodysize.model.OutputModel",
     "cx_bodysize.output.DecisionNeuron",
     "cx_bodysize.output.OutputNeurons",
     "cx_bodysize.cx.CentralComplex",
@@ -257,6 +258,12 @@ MAIN_CLASSES = (
     "robot_bridge.loop.CatchLoop",
     "robot_bridge.arena.TopViewArena",
 )
+#: Main classes whose pages list what they inherit too: the two faces of the one model
+#: (their files, copies and network are OutputModel's).
+OPTIONS_OF = {
+    "cx_bodysize.model.BodySizeModel": "   :inherited-members:",
+    "cx_bodysize.model.MultiOutputModel": "   :inherited-members:",
+}
 #: The folder of the generated API pages, and the first line of each, by which
 #: `_write_api_pages` knows its own pages (and removes those of a module that is gone).
 API_DIR = "api"
@@ -283,6 +290,7 @@ def _api_pages() -> dict[str, str]:
                     f".. py:currentmodule:: {modname}",
                     "",
                     f".. autoclass:: {modname}.{name}",
+                    *([OPTIONS_OF[cls]] if (cls := f"{modname}.{name}") in OPTIONS_OF else []),
                     "```",
                 ]
                 pages[f"{API_DIR}/{modname}.{name}.md"] = "\n".join([_GENERATED, "", *body, ""])

@@ -28,15 +28,13 @@ from __future__ import annotations
 
 import math
 
-from cx_bodysize.model import BodySizeModel, MultiOutputModel
+from cx_bodysize.model import BodySizeModel, OutputModel
 from cx_bodysize.plasticity import Outcome, classify
 
 __all__ = ["NO_OPTION", "BodySizeAgent", "action_of", "option_of"]
 
 #: The action that takes none of the options.
 NO_OPTION = 0
-#: The name under which a one-neuron model's decision neuron is recorded.
-SINGLE = "reach"
 
 
 def action_of(option: int | None, explore: bool = False) -> int:
@@ -70,7 +68,7 @@ class BodySizeAgent:
     """
 
     def __init__(self, model, *, learn: bool = True, near_px: float | None = None) -> None:
-        if not isinstance(model, BodySizeModel | MultiOutputModel):
+        if not isinstance(model, OutputModel):
             raise TypeError(
                 f"BodySizeAgent.model must be a BodySizeModel or a MultiOutputModel, got {model!r}"
             )
@@ -80,7 +78,7 @@ class BodySizeAgent:
         self.learn_on = learn
         self.near_px = near_px
         self.single = isinstance(model, BodySizeModel)
-        self.names = (SINGLE,) if self.single else tuple(model.names)
+        self.names = tuple(model.names)
         self.reset()
 
     def reset(self) -> None:
@@ -91,7 +89,7 @@ class BodySizeAgent:
 
     # -- one trial --------------------------------------------------------------------
     def _fired(self, d) -> dict:
-        return {SINGLE: d.fired} if self.single else dict(d.fired)
+        return {self.names[0]: d.fired} if self.single else dict(d.fired)
 
     def act(self, observation) -> int:
         """The action for an observation ``(alpha, beta, E_m, size_px, usable)`` (rad, rad,
@@ -161,7 +159,7 @@ class BodySizeAgent:
         neuron), ``neuron`` (acted on, None for none), ``explore``, ``attempted``,
         ``success``, ``outcome`` and ``v_th`` (by neuron, after learning)."""
         v = self.model.v_th
-        return {**self._record, "v_th": {SINGLE: v} if self.single else dict(v)}
+        return {**self._record, "v_th": {self.names[0]: v} if self.single else dict(v)}
 
     def freeze(self) -> None:
         """Stop learning and exploring (the test phase of a protocol)."""

@@ -16,18 +16,41 @@ import numpy as np
 import pytest
 
 from cx_bodysize.cli import main
+from cx_bodysize.io import write_json
 from cx_bodysize.model import BodySizeModel, MultiOutputModel
 from cx_bodysize.output import DecisionParams
 from cx_bodysize.plasticity import PlasticityParams
+from cx_bodysize.validation import to_dict
 
 
-def _single(tmp_path, name="model.json"):
+def _single_model():
     model = BodySizeModel(
         plasticity=PlasticityParams(delta_v_th=0.2, v_th_init=1.0), seed=3, engine="numpy"
     )
     model.v_th, model.trials = 1.7, 12
     model.rng.random()
-    return model, model.save(tmp_path / name)
+    return model
+
+
+def _write_0x(model, path):
+    """``model`` as a ``body_size_model`` file, the format of 0.x (scalar fields), which
+    both classes still read."""
+    data = {
+        "v_th": model.v_th,
+        "trials": model.trials,
+        "pb_params": to_dict(model.pb_params),
+        "decision_params": to_dict(model.decision_params),
+        "plasticity": to_dict(model.plasticity),
+        "rng_state": model.rng.bit_generator.state,
+    }
+    return write_json(path, data, kind="body_size_model")
+
+
+def _single(tmp_path, name="model.json"):
+    """A one-neuron model and its file in the 0.x format: the strictness checks below read
+    that format (the one format both classes save now is checked with ``_multi``)."""
+    model = _single_model()
+    return model, _write_0x(model, tmp_path / name)
 
 
 def _multi(tmp_path, names=("steps0", "steps1"), name="multi.json"):
@@ -97,6 +120,40 @@ def test_a_one_neuron_file_loads_as_a_multi_output_model(tmp_path):
     _, path = _single(tmp_path)
     assert MultiOutputModel.load(path).v_th == {"reach": 1.7}
     assert MultiOutputModel.load(path, names=("passable",)).trials == {"passable": 12}
+    # Today's file names its neuron, so another name is refused.
+    new = _single_model().save(tmp_path / "new.json")
+    assert MultiOutputModel.load(new).v_th == {"reach": 1.7}
+    with pytest.raises(ValueError, match=r"holds the output neurons \['reach'\], not"):
+        MultiOutputModel.load(new, names=("passable",))
+
+
+def test_one_save_format_for_both_models(tmp_path):
+    """A BodySizeModel saves the file a one-neuron MultiOutputModel saves, byte for byte,
+    and each class loads the other's file to the same state."""
+    one = _single_model()
+    multi = MultiOutputModel(
+        ("reach",), one.pb_params, one.decision_params, one.plasticity, engine="numpy"
+    )
+    multi.v_th, multi.trials = {"reach": one.v_th}, {"reach": one.trials}
+    multi.rng.bit_generator.state = one.rng.bit_generator.state
+    a = one.save(tmp_path / "one.json").read_bytes()
+    b = multi.save(tmp_path / "multi.json").read_bytes()
+    assert a == b and json.loads(a)["kind"] == "multi_output_model"
+    back = BodySizeModel.load(tmp_path / "multi.json")
+    assert (back.v_th, back.trials, back.plasticity) == (1.7, 12, one.plasticity)
+    assert back.rng.random(3).tolist() == one.copy().rng.random(3).tolist()
+    # A BodySizeModel keeps a loaded neuron's name, and saves it again.
+    named = MultiOutputModel(["passable"], engine="numpy")
+    named.v_th["passable"] = 0.4
+    kept = BodySizeModel.load(named.save(tmp_path / "passable.json"))
+    assert kept.names == ("passable",) and kept.v_th == 0.4
+    assert json.loads(kept.save(tmp_path / "again.json").read_text())["names"] == ["passable"]
+
+
+def test_a_body_size_model_refuses_a_file_of_several_neurons(tmp_path):
+    _, path = _multi(tmp_path)
+    with pytest.raises(ValueError, match=_error(path) + r" holds the output neurons "):
+        BodySizeModel.load(path)
 
 
 # -- a model whose file could not be loaded is never written -------------------------------------
@@ -165,7 +222,8 @@ def test_a_multi_output_state_that_could_not_be_loaded_is_not_saved(tmp_path):
             r": unknown key 'pb_params.N' for ParallaxParams",
         ),
         (lambda d: d.update(schema=True), r" has schema True; this version reads schema 1$"),
-        (lambda d: d.update(kind="multi_output_model"), r" holds a 'multi_output_model'"),
+        (lambda d: d.update(kind="multi_output_model"), r" lacks the field 'names'"),
+        (lambda d: d.update(kind="parallax"), r" holds a 'parallax', not a 'multi_output_model'"),
     ],
 )
 def test_a_file_missing_a_field_or_with_an_unknown_one_is_refused(tmp_path, change, match):

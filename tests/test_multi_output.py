@@ -237,10 +237,10 @@ def test_a_model_of_several_outputs_saves_and_loads_and_one_neuron_files_still_l
     one.v_th = 2.5
     single = MultiOutputModel.load(one.save(tmp_path / "one.json"))
     assert single.names == ("reach",) and single.v_th == {"reach": 2.5}
-    with pytest.raises(ValueError, match="one output neuron"):
+    with pytest.raises(ValueError, match=r"holds the output neurons \['reach'\]"):
         MultiOutputModel.load(tmp_path / "one.json", names=NAMES)
-    assert BodySizeModel.load(tmp_path / "one.json").v_th == 2.5  # today's files, today's class
-    with pytest.raises(ValueError, match="not a 'body_size_model'"):
+    assert BodySizeModel.load(tmp_path / "one.json").v_th == 2.5
+    with pytest.raises(ValueError, match="holds the output neurons .*; a BodySizeModel has one"):
         BodySizeModel.load(path)
 
 
