@@ -24,7 +24,7 @@ from cx_bodysize.experiment import Experiment, Result, register
 from cx_bodysize.model import MultiOutputModel
 from cx_bodysize.output import DecisionParams
 from robot_bridge.agent import BodySizeAgent
-from robot_bridge.experiments.common import RecordsBody, robot_subject, v_th_series
+from robot_bridge.experiments.common import RecordsBody, robot_nwb
 from robot_bridge.tasks.base import network_angles, run_episode
 from robot_bridge.tasks.opening import (
     OpeningConfig,
@@ -225,38 +225,33 @@ def _summary(c: OpeningConfig, scene, model, rows: list, at_switch: list) -> dic
     }
 
 
-def nwb_content(rows, decisions, pb, body=None, passes=PASS):
-    """An opening run for :func:`cx_bodysize.io.write_nwb`: one trial per lintel, the
-    spikes of the PB and the neurons of ``passes``, and their V_th after each lintel."""
-    from cx_bodysize.io import NWBContent, decision_units
+#: The trial columns of an opening run's NWB file, with their descriptions.
+NWB_TRIAL_COLUMNS = {
+    "phase": "learn or test",
+    "lintel_m": "lintel height, m (ground truth, not used)",
+    "k": "decoded k = D/E",
+    "attempted": "whether the robot passed",
+    "success": "1 no contact, 0 contact, NaN no pass",
+    "outcome": "Eq. 3's Outcome",
+}
 
-    cols = {
-        "phase": "learn or test",
-        "lintel_m": "lintel height, m (ground truth, not used)",
-        "k": "decoded k = D/E",
-        "attempted": "whether the robot passed",
-        "success": "1 no contact, 0 contact, NaN no pass",
-        "outcome": "Eq. 3's Outcome",
-    }
-    kind = {"phase": str, "lintel_m": float, "k": float, "attempted": bool, "outcome": str}
-    trials = [
-        {
-            "start_time": r["t_start_s"],
-            "stop_time": max(r["t_stop_s"], r["t_start_s"] + 1e-3),
-            "success": math.nan if r["success"] is None else float(r["success"]),
-        }
-        | {k: f(r[k]) for k, f in kind.items()}
-        for r in rows
-    ]
-    series = {
-        f"V_th_{o}": v_th_series(rows, f"v_th_{o}", f"V_th of passes_{o} (Eq. 3)") for o in passes
-    }
-    subject = robot_subject(
-        "a simulated side-view {body} (robot_bridge.opening, pymunk) run by cx_bodysize",
-        body,
+
+def nwb_content(rows, decisions, pb, body=None, passes=PASS):
+    """An opening run for :func:`cx_bodysize.io.write_nwb`: one trial per lintel
+    (``NWB_TRIAL_COLUMNS``), the spikes of the PB and the neurons of ``passes``, and their
+    V_th after each lintel."""
+    return robot_nwb(
+        rows,
+        decisions,
+        NWB_TRIAL_COLUMNS,
+        tuple(f"passes_{o}" for o in passes),
+        pb.n,
+        pb.dt_ms / 1e3,
+        series={f"V_th_{o}": (f"v_th_{o}", f"V_th of passes_{o} (Eq. 3)") for o in passes},
+        description="a simulated side-view {body} (robot_bridge.opening, pymunk) run by "
+        "cx_bodysize",
+        body=body,
     )
-    units = decision_units(decisions, pb.n, tuple(f"passes_{o}" for o in passes))
-    return NWBContent(trials, cols, units, series, subject, spike_resolution_s=pb.dt_ms / 1e3)
 
 
 def _figures(s: dict, rows: list, c: OpeningConfig) -> dict:
