@@ -397,6 +397,14 @@ def _pair(fig: dict, name: str, ours: float, base: float | None, higher_is_bette
         fig[f"speedup_{name}"] = (ours / base) if higher_is_better else (base / ours)
 
 
+def _cpu() -> str:
+    """The CPU's model and widest vector extension (``benchmarks/sweep.py``'s)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from sweep import _cpu as cpu
+
+    return cpu()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, required=True, help="where to write the figures")
@@ -417,6 +425,7 @@ def main(argv: list[str] | None = None) -> int:
             "cpus": os.cpu_count(),
         },
         "engine": fast,
+        "cpu": _cpu(),
         "quick": args.quick,
     }
     t0 = time.perf_counter()

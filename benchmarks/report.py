@@ -84,34 +84,34 @@ def render(fig: dict) -> str:
     fr = g("first_reproduce_ratio")
     row(
         "`first_reproduce_s`, new home folder",
-        "<= 2x a warm run",
+        "<= 1.5x a warm run",
         f"{_n(first, 0)} s (warm-up in the background)",
         f"{_n(g('first_reproduce_no_warmup_s'), 0)} s (without)",
         "-",
         f"{_n(fr, 2)}x {_warm_runs(g)}",
-        None if fr is None else fr <= 2.0,
+        None if fr is None else fr <= 1.5,
     )
     c, c_base = g("catch_experiment_s"), g("baseline_catch_experiment_s")
     cr = _ratio(c_base, c)
     row(
         "`catch_experiment_s` (10 balls, tool)",
-        ">= 6x plain",
+        ">= 15x plain",
         f"{_n(c)} s (compiled steps)",
         f"{_n(g('catch_experiment_python_steps_s'))} s (Python steps)",
         f"{_n(c_base)} s",
         f"{_n(cr)}x",
-        None if cr is None else cr >= 6.0,
+        None if cr is None else cr >= 15.0,
     )
     b, floor = g("batch_decisions_per_s"), g("batch_floor_decisions_per_s")
     frac = g("batch_fraction_of_floor")
     row(
         "`batch_decisions_per_s`, best batch",
-        ">= 50,000 /s and >= 0.6 of the floor",
+        ">= 0.9 of the floor",
         f"{_n(b, 0)} /s",
         "-",
         f"floor {_n(floor, 0)} /s",
         f"{_n(frac, 2)} of the floor",
-        None if b is None or frac is None else (b >= 50_000 and frac >= 0.6),
+        None if frac is None else frac >= 0.9,
     )
     mem = g("peak_memory_mb")
     row(
@@ -134,14 +134,15 @@ def render(fig: dict) -> str:
         None,
     )
     r, r_base = g("reproduce_s"), g("baseline_reproduce_s")
+    rr = _ratio(r_base, r)
     row(
         "`reproduce_s`, warm",
-        "-",
+        ">= 15x plain",
         f"{_n(r, 0)} s",
         "-",
         f"{_n(r_base, 0)} s",
-        f"{_n(_ratio(r_base, r))}x",
-        None,
+        f"{_n(rr)}x",
+        None if rr is None else rr >= 15.0,
     )
     gp, gp_base = g("gap_experiment_s"), g("baseline_gap_experiment_s")
     row(
@@ -171,7 +172,8 @@ def render(fig: dict) -> str:
         "",
         f"One run of `python benchmarks/bench.py --json benchmarks/results/bench.json` "
         f"({_n(g('bench_wall_s'), 0)} s, {'quick' if g('quick') else 'full'} mode, engine "
-        f"`{g('engine')}`, {g('machine', {}).get('cpus')} cores, Python "
+        f"`{g('engine')}`, {g('cpu') or 'CPU not recorded'}, "
+        f"{g('machine', {}).get('cpus')} cores, Python "
         f'{g("machine", {}).get("python")}). "Before" is the same code with the new part '
         'turned off by its environment variable, in the same run; "plain" is Brian2\'s '
         "plain runtime (numpy target, `Network.run` untouched).",
