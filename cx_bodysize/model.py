@@ -529,29 +529,22 @@ class OutputModel:
             tables = {key: data[key] for key in ("v_th", "trials", "decision_params", "plasticity")}
             labels = {n: f"[{n!r}]" for n in found}
         body = data["kind"] == _KIND
+
+        def params(cls: type, key: str) -> dict:
+            return {
+                n: from_dict_strict(
+                    cls, tables[key][n], source=where, prefix=f"{key}." if body else f"{key}.{n}."
+                )
+                for n in found
+            }
+
         state = {
             "names": found,
             "pb": from_dict_strict(
                 ParallaxParams, data["pb_params"], source=where, prefix="pb_params."
             ),
-            "dec": {
-                n: from_dict_strict(
-                    DecisionParams,
-                    tables["decision_params"][n],
-                    source=where,
-                    prefix="decision_params." if body else f"decision_params.{n}.",
-                )
-                for n in found
-            },
-            "plast": {
-                n: from_dict_strict(
-                    PlasticityParams,
-                    tables["plasticity"][n],
-                    source=where,
-                    prefix="plasticity." if body else f"plasticity.{n}.",
-                )
-                for n in found
-            },
+            "dec": params(DecisionParams, "decision_params"),
+            "plast": params(PlasticityParams, "plasticity"),
             "v_th": {
                 n: _check_v_th(tables["v_th"][n], f"{label}.v_th{labels[n]}", where) for n in found
             },
