@@ -378,8 +378,8 @@ class OutputModel:
             or getattr(network, "readout", None) != self.readout
         ):
             raise ValueError(
-                f"network must be a ParallaxNetwork with this model's pb_params and a "
-                f"{type(self.readout).__name__} readout with its decision_params, got {network!r}"
+                "network must be a ParallaxNetwork with this model's pb_params and its "
+                f"readout, {self.readout!r}, got {network!r}"
             )
         self._net = network
 
