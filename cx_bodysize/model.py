@@ -356,14 +356,11 @@ class OutputModel:
     #: The class name that labels this model's values in errors.
     _label = "OutputModel"
 
-    def _init_core(self, names, pb_params, decision_params, plasticity, readout, seed, engine):
-        """The state every model has, by output neuron (``decision_params`` and
-        ``plasticity`` are dicts by name here)."""
+    def _init_core(self, names, pb_params, seed, engine):
+        """The state every model has; the parameters by neuron are each face's
+        (:meth:`_params_by_name`)."""
         self.names = names
         self.pb_params = pb_params
-        self._dec = decision_params
-        self._plast = plasticity
-        self.readout = readout
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self._engine = engine
         self._net: ParallaxNetwork | None = None
@@ -401,6 +398,11 @@ class OutputModel:
     def _set_state(self, v_th: dict, trials: dict) -> None:
         raise NotImplementedError
 
+    def _params_by_name(self) -> tuple[dict, dict]:
+        """The decision parameters and Eq. 3's parameters by neuron, from the face's own
+        attributes (so that setting them, e.g. ``model.plasticity = ...``, takes effect)."""
+        raise NotImplementedError
+
     def _fires_2d(self, alphas, betas, v_th) -> np.ndarray:
         """Whether each output neuron fires, shape (n, M)."""
         raise NotImplementedError
@@ -410,7 +412,7 @@ class OutputModel:
         """Eq. 3 for neuron ``name``: the outcome's case, the new V_th, one more trial."""
         outcome = classify(fired, attempted, success)
         v, n = dict(self._v_by_name()), dict(self._trials_by_name())
-        v[name] = update_threshold(v[name], outcome, self._plast[name])
+        v[name] = update_threshold(v[name], outcome, self._params_by_name()[1][name])
         n[name] += 1
         self._set_state(v, n)
         return outcome
@@ -451,13 +453,14 @@ class OutputModel:
         """Everything needed to continue learning, by output neuron: the names, every V_th,
         the trials, the parameters and the RNG state (the ``multi_output_model`` format)."""
         v, n = self._v_by_name(), self._trials_by_name()
+        dec, plast = self._params_by_name()
         return {
             "names": list(self.names),
             "v_th": {k: v[k] for k in self.names},
             "trials": {k: n[k] for k in self.names},
             "pb_params": to_dict(self.pb_params),
-            "decision_params": {k: to_dict(self._dec[k]) for k in self.names},
-            "plasticity": {k: to_dict(self._plast[k]) for k in self.names},
+            "decision_params": {k: to_dict(dec[k]) for k in self.names},
+            "plasticity": {k: to_dict(plast[k]) for k in self.names},
             "rng_state": self.rng.bit_generator.state,
         }
 
@@ -482,7 +485,7 @@ class OutputModel:
         return write_json(path, self.to_dict(), kind=_MULTI_KIND)
 
     @classmethod
-    def _read(cls, path: str | Path, want: list | None, engine: str | None) -> dict:
+    def _read(cls, path: str | Path, want: list | None) -> dict:
         """A model file of either kind, checked strictly, as plain state by neuron:
         ``names``, ``pb``, ``dec``, ``plast``, ``v_th``, ``trials``, ``rng_state``.
 
@@ -626,13 +629,21 @@ class BodySizeModel(OutputModel):
                 raise ValueError(f"{label} must be {cls.__name__}, got {value!r}")
         self.decision_params = dec
         self.plasticity = plast
-        self._init_core((name,), pb, {name: dec}, {name: plast}, DecisionNeuron(dec), seed, engine)
+        self._init_core((name,), pb, seed, engine)
         self._share(network)
         self.v_th = float(plast.v_th_init)
         self.trials = 0
 
     def __repr__(self) -> str:
         return f"BodySizeModel(v_th={self.v_th:.3f} mV, trials={self.trials})"
+
+    @property
+    def readout(self) -> DecisionNeuron:
+        """The decision neuron of ``decision_params``, the network's readout."""
+        return DecisionNeuron(self.decision_params)
+
+    def _params_by_name(self) -> tuple[dict, dict]:
+        return {self.names[0]: self.decision_params}, {self.names[0]: self.plasticity}
 
     def _v_by_name(self) -> dict:
         return {self.names[0]: self.v_th}
@@ -783,10 +794,6 @@ class BodySizeModel(OutputModel):
         """
         return self._boundaries(v_th, alpha)[self.names[0]]
 
-    def copy(self) -> BodySizeModel:
-        """An independent copy (V_th, trials, RNG state); the built network is shared."""
-        return super().copy()
-
     def _check_savable(self, context: str) -> None:
         _check_v_th(self.v_th, "BodySizeModel.v_th", context)
         _check_trials(self.trials, "BodySizeModel.trials", context)
@@ -808,7 +815,7 @@ class BodySizeModel(OutputModel):
             output neuron, or invalid contents, naming the file, the field and the value
             (``TypeError``, also a ``ValueError``, for a value of the wrong type).
         """
-        state = cls._read(path, None, engine)
+        state = cls._read(path, None)
         if len(state["names"]) != 1:
             raise ValueError(
                 f"{state['where']} holds the output neurons {state['names']}; a BodySizeModel "
@@ -950,8 +957,8 @@ class MultiOutputModel(OutputModel):
             PlasticityParams,
             "plasticity",
         )
-        readout = OutputNeurons(names, [dec[n] for n in names])
-        self._init_core(names, pb, dec, plast, readout, seed, engine)
+        self.readout = OutputNeurons(names, [dec[n] for n in names])
+        self._init_core(names, pb, seed, engine)
         self.decision_params = dec
         self.plasticity = plast
         self._share(network)
@@ -962,6 +969,9 @@ class MultiOutputModel(OutputModel):
     def __repr__(self) -> str:
         v = ", ".join(f"{n}={self.v_th[n]:.3f}" for n in self.names)
         return f"MultiOutputModel(v_th: {v} mV)"
+
+    def _params_by_name(self) -> tuple[dict, dict]:
+        return self.decision_params, self.plasticity
 
     def _v_by_name(self) -> dict:
         return self.v_th
@@ -1081,10 +1091,6 @@ class MultiOutputModel(OutputModel):
         (one batched run for all of them): a dict by name."""
         return self._boundaries(v_th, alpha)
 
-    def copy(self) -> MultiOutputModel:
-        """An independent copy (V_th, trials, RNG state); the built network is shared."""
-        return super().copy()
-
     def _check_savable(self, context: str) -> None:
         for key in ("v_th", "trials"):
             got = getattr(self, key)
@@ -1121,7 +1127,7 @@ class MultiOutputModel(OutputModel):
             ``ValueError``, for a value of the wrong type).
         """
         want = None if names is None else list(_check_names(names, "MultiOutputModel.load.names"))
-        state = cls._read(path, want, engine)
+        state = cls._read(path, want)
         try:
             model = cls(state["names"], state["pb"], state["dec"], state["plast"], engine=engine)
         except ValueError as exc:  # e.g. neurons of different types

@@ -40,6 +40,25 @@ def test_failed_attempts_raise_threshold_until_silent(shared_model):
     assert 3.5 < m.boundary_k() <= 4.1
 
 
+def test_parameters_set_after_construction_take_effect(shared_model, tmp_path):
+    """Eq. 3 and the saved file read the model's own ``plasticity`` (and a one-neuron
+    model's readout its ``decision_params``), as set now, not a copy taken at construction."""
+    from cx_bodysize.output import DecisionParams
+    from cx_bodysize.plasticity import PlasticityParams
+
+    m = BodySizeModel(seed=0, network=shared_model.network)
+    m.plasticity = PlasticityParams(delta_v_th=0.3)
+    d = m.decide(*angles_for(1.5), explore=False)
+    assert d.fired
+    m.learn(d, success=False)
+    assert m.v_th == pytest.approx(0.3)
+    assert json.loads(m.save(tmp_path / "m.json").read_text())["plasticity"]["reach"][
+        "delta_v_th"
+    ] == pytest.approx(0.3)
+    m.decision_params = DecisionParams(g_D=5.0)
+    assert m.readout.params == m.decision_params
+
+
 def test_exploration_follows_silence_and_is_seeded(shared_model):
     from cx_bodysize.plasticity import PlasticityParams
 
