@@ -94,6 +94,21 @@ def config_path(text: str) -> Path:
     )
 
 
+def _workers(text: str) -> int:
+    from cx_bodysize.sweep import max_workers
+
+    most = max_workers()
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of workers, got {text!r}") from None
+    if not 1 <= value <= most:
+        raise argparse.ArgumentTypeError(
+            f"expected workers >= 1 and <= {most} (4 x the cores), got {text!r}"
+        )
+    return value
+
+
 def _out_dir(text: str) -> Path:
     if not text.strip():
         raise argparse.ArgumentTypeError("expected a folder, got an empty path ('')")
@@ -298,6 +313,14 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="keep experiments that finished before with the same config and seed",
     )
+    r.add_argument(
+        "--workers",
+        type=_workers,
+        default=None,
+        metavar="N",
+        help="runs at once, each in a process of its own (default: the cores this process "
+        "may use; 1: one after another in this process); the files are the same",
+    )
 
     from cx_bodysize.sweep import add_parser as add_sweep
 
@@ -470,31 +493,47 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def _reproduce_all(args, exps, out) -> tuple[list[str], str | None]:
-    """Every experiment's reproduce runs and report sections; (sections, engine)."""
+    """Every experiment's reproduce runs and report sections; (sections, engine).
+
+    With more than one worker the runs are made first, each in a worker process
+    (:func:`_run_in_workers`); each report then reads its runs back as kept ones (their
+    summaries, checked against their files as ``--resume`` checks them). Every run's files
+    are those of a run in this process: each run draws from its own seed only.
+    """
     from cx_bodysize import experiment
 
+    runs = [(exp, folder, config) for exp in exps for folder, config in exp.reproduce_runs()]
+    workers = min(args.workers or _cores(), len(runs))
+    made = _run_in_workers(args, runs, out, workers) if workers > 1 else set()
     sections: list[str] = []
     engine = None
     for exp in exps:
         results = {}
         for folder, config in exp.reproduce_runs():
+            ours = folder in made
             r = experiment.run_and_write(
                 exp,
                 config,
                 args.seed,
                 out / folder,
                 engine=args.engine,
-                resume=args.resume,
+                resume=args.resume or ours,
                 progress=_progress(args),
-                say=print,
+                say=None if ours else print,
             )
             results[folder] = r
             engine = engine or r.summary.get("engine")
-            print(
-                exp.headline(r)
-                + (" (kept from before)" if r.resumed else f" ({r.summary['wall_s']:.1f} s)")
-            )
+            if not (ours and r.resumed):  # a worker's run was told when it ended
+                print(_told(exp, r))
         try:
             sections += exp.report(results, out)
         except KeyError as missing:  # a kept summary without a field the report needs: rerun
@@ -510,6 +549,85 @@ def _reproduce_all(args, exps, out) -> tuple[list[str], str | None]:
                 )
             sections += exp.report(results, out)
     return sections, engine
+
+
+def _told(exp, r) -> str:
+    """A run's headline line in ``reproduce``'s output."""
+    return exp.headline(r) + (
+        " (kept from before)" if r.resumed else f" ({r.summary['wall_s']:.1f} s)"
+    )
+
+
+def _run_in_workers(args, runs, out, workers: int) -> set[str]:
+    """Make ``runs`` (experiment, folder, config) in ``workers`` new processes; the folders
+    made. Each line of a run is printed when it ends. The first failure ends the others
+    (their folders keep no ``summary.json``) and is raised here; so is a worker that died."""
+    import multiprocessing
+    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    # The robot experiments, the longest, are registered last: submitted first, so that the
+    # short runs fill in at the end.
+    todo = list(reversed(runs))
+    pool = ProcessPoolExecutor(
+        workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init
+    )
+    futures = {
+        pool.submit(
+            _reproduce_run,
+            type(exp).__module__,
+            exp.name,
+            config,
+            args.seed,
+            str(out / folder),
+            args.engine,
+            args.resume,
+        ): folder
+        for exp, folder, config in todo
+    }
+    print(f"reproduce: {len(todo)} runs on {workers} workers")
+    pending, finished = set(futures), set()
+    try:
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+            for f in done:
+                try:
+                    lines = f.result()
+                except BrokenProcessPool:
+                    cut = sorted(futures[g] for g in futures if g not in finished)
+                    raise RuntimeError(
+                        "reproduce: a worker process died (a crash, or killed); the runs "
+                        f"not finished: {', '.join(map(repr, cut))}; rerun with --resume to "
+                        "keep the others, or with --workers 1"
+                    ) from None
+                finished.add(f)
+                print("\n".join(lines))
+    except BaseException:
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.terminate()  # the others' runs, cut: no summary.json is written
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+    return set(futures.values())
+
+
+def _worker_init() -> None:
+    """A reproduce worker: SIGINT ends it (``_interruptible``), quiet progress."""
+    _interruptible()
+
+
+def _reproduce_run(module, name, config, seed, folder, engine, resume) -> list[str]:
+    """One run of ``reproduce`` in a worker process; the lines to print."""
+    import importlib
+
+    from cx_bodysize import experiment
+
+    importlib.import_module(module)  # registers experiments not found by entry points
+    lines: list[str] = []
+    r = experiment.run_and_write(
+        name, config, seed, folder, engine=engine, resume=resume, say=lines.append
+    )
+    return [*lines, _told(experiment.get(name), r)]
 
 
 def _cmd_cache(args) -> int:

@@ -1,5 +1,6 @@
 import json
 import os
+import sys
 
 import pytest
 
@@ -32,6 +33,8 @@ def test_parallax_out_of_range_is_reported(capsys):
         (["parallax", "--sweep"], "--out"),
         (["frobnicate"], "invalid choice"),
         (["reproduce", "--seed", "-1"], "seed"),
+        (["reproduce", "--workers", "0"], "expected workers >= 1"),
+        (["reproduce", "--workers", "two"], "expected a number of workers, got 'two'"),
         (["parallax", "--alpha", "40", "--beta", "52", "--deg", "--plot", "r.txt"], ".png"),
         (["parallax", "--alpha", "40", "--beta", "52", "--deg", "--nwb"], "--nwb"),
     ],
@@ -186,3 +189,90 @@ def test_a_shipped_config_is_found_by_name_wherever_the_command_runs(tmp_path, m
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "catch_tol" in err and "catch_tool" in err
     assert not (tmp_path / "x").exists()
+
+
+_DYING = """
+import os
+from dataclasses import dataclass
+
+from cx_bodysize import experiment
+from cx_bodysize.experiment import Experiment, Result
+from cx_bodysize.validation import Validated, param
+
+
+@dataclass(frozen=True)
+class EndsConfig(Validated):
+    how: str = param("exit", choices=("exit", "raise", "ok"))
+
+
+class Ends(Experiment):
+    name = "ends_test_experiment"
+    config_type = EndsConfig
+    title = "a run that ends its worker, raises, or writes a row"
+
+    def run(self, config, seed, ctx):
+        if config.how == "exit":
+            os._exit(3)
+        if config.how == "raise":
+            raise ValueError("ends_test_experiment: asked to fail")
+        ctx.table("rows", ("seed",)).append({"seed": seed})
+        return Result({"done": True})
+
+    def headline(self, result):
+        return "ends: done"
+
+
+EXPERIMENT = experiment.register(Ends(), replace=True)
+"""
+
+
+@pytest.fixture
+def ends(tmp_path, monkeypatch):
+    """An experiment in a module of its own, which reproduce's workers import."""
+    from cx_bodysize import experiment
+
+    (tmp_path / "cx_ends_test.py").write_text(_DYING)
+    monkeypatch.syspath_prepend(str(tmp_path))  # the spawned workers get this sys.path
+    import cx_ends_test
+
+    yield cx_ends_test
+    experiment._REGISTRY.pop("ends_test_experiment", None)
+    sys.modules.pop("cx_ends_test", None)
+
+
+def _workers_args(**kw):
+    import argparse
+
+    return argparse.Namespace(**{"seed": 0, "engine": None, "resume": False, **kw})
+
+
+@pytest.mark.parametrize("how, error", [("exit", RuntimeError), ("raise", ValueError)])
+def test_a_run_that_fails_in_a_worker_ends_reproduce_with_its_error(ends, tmp_path, how, error):
+    """A run whose worker process dies, or that raises, is an error of the whole
+    ``reproduce``, named; it does not hang, and the other runs are ended."""
+    from cx_bodysize.cli import _run_in_workers
+
+    exp, cfg = ends.EXPERIMENT, ends.EndsConfig
+    runs = [(exp, "bad", cfg(how=how)), *((exp, f"ok{i}", cfg(how="ok")) for i in range(3))]
+    with pytest.raises(error, match="'bad'" if how == "exit" else "asked to fail"):
+        _run_in_workers(_workers_args(), runs, tmp_path / "out", 2)
+    assert not (tmp_path / "out" / "bad" / "summary.json").exists()
+
+
+def test_runs_in_workers_write_what_a_run_here_writes(ends, tmp_path, capsys):
+    """The workers' folders are those of ``run_and_write`` in this process (the rows and the
+    summary but its time), and each run's line is printed."""
+    from cx_bodysize import experiment
+    from cx_bodysize.cli import _run_in_workers
+
+    exp, cfg = ends.EXPERIMENT, ends.EndsConfig
+    runs = [(exp, f"ok{i}", cfg(how="ok")) for i in range(3)]
+    made = _run_in_workers(_workers_args(seed=5), runs, tmp_path / "w", 2)
+    assert made == {"ok0", "ok1", "ok2"}
+    assert capsys.readouterr().out.count("ends: done") == 3
+    here = experiment.run_and_write(exp, cfg(how="ok"), 5, tmp_path / "here")
+    for i in range(3):
+        folder = tmp_path / "w" / f"ok{i}"
+        assert (folder / "rows.csv").read_bytes() == (tmp_path / "here" / "rows.csv").read_bytes()
+        kept = experiment.run_and_write(exp, cfg(how="ok"), 5, folder, resume=True)
+        assert kept.resumed and kept.summary["done"] is True and here.summary["done"] is True
