@@ -7,6 +7,7 @@ import math
 
 import brian2 as b2
 import numpy as np
+import pytest
 
 from cx_bodysize.eb import EllipsoidBody
 from cx_bodysize.engine import network, plain_brian2_runs
@@ -34,6 +35,46 @@ def test_kept_code_objects_give_the_spikes_of_plain_runs():
         plain = _eb_session(EllipsoidBody(seed=7, engine="runtime"))
     assert np.array_equal(kept[0], plain[0]) and np.array_equal(kept[1], plain[1])
     assert kept[2] == plain[2] and kept[3] == plain[3]
+
+
+def test_kept_runs_step_each_object_by_its_compiled_blocks_with_the_same_spikes(monkeypatch):
+    """A kept run calls the compiled blocks directly (``network._direct_step``) for every
+    object of the EB, and its spikes are those of the same runs through Brian2's calls."""
+    probe = EllipsoidBody(seed=7, engine="runtime")
+    probe.cue(0.1, 20.0)
+    runners = [o for o in probe.net.sorted_objects if hasattr(o, "create_code_objects")]
+    assert runners and all(network._direct_step(o) is not None for o in runners)
+    calls = []
+    step = network._direct_step
+
+    def counted(obj):
+        calls.append(obj.name)
+        return step(obj)
+
+    monkeypatch.setattr(network, "_direct_step", counted)
+    direct = _eb_session(EllipsoidBody(seed=7, engine="runtime"))
+    assert len(calls) >= 4 * len(runners)  # each kept run stepped every object directly
+    monkeypatch.setattr(network, "_DIRECT_STEPS", False)
+    through = _eb_session(EllipsoidBody(seed=7, engine="runtime"))
+    assert np.array_equal(direct[0], through[0]) and np.array_equal(direct[1], through[1])
+    assert direct[2] == through[2] and direct[3] == through[3]
+
+
+def test_an_error_in_a_directly_stepped_block_is_brian2s_error():
+    from brian2.core.base import BrianObjectException
+
+    eb = EllipsoidBody(seed=7, engine="runtime")
+    eb.cue(0.1, 20.0)
+    obj = next(o for o in eb.net.sorted_objects if "stateupdater" in o.name)
+    step = network._direct_step(obj)
+    co = obj._code_objects[0]
+    saved = dict(co.namespace)
+    co.namespace.clear()  # every array the block reads is gone
+    try:
+        with pytest.raises(BrianObjectException, match=f"code object '{co.name}'"):
+            step()
+    finally:
+        co.namespace.update(saved)
 
 
 def _tiny():

@@ -218,13 +218,74 @@ class _CodeReuse:
             return
         self.kept += 1
         runners = [o for o in net.sorted_objects if hasattr(o, "create_code_objects")]
+        stepped = []
         for obj in runners:
             obj.create_code_objects = _keep
+            if _DIRECT_STEPS:
+                step = _direct_step(obj)
+                if step is not None:
+                    obj.run = step
+                    stepped.append(obj)
         try:
             net.run(duration, namespace={})
         finally:
             for obj in runners:
                 del obj.create_code_objects
+            for obj in stepped:
+                del obj.run
+
+
+#: ``CX_BODYSIZE_DIRECT_STEPS=0`` steps kept runs through Brian2's own calls (for benchmarks).
+_DIRECT_STEPS = os.environ.get("CX_BODYSIZE_DIRECT_STEPS", "1").strip() != "0"
+
+
+def _calls_as_brian2(co) -> bool:
+    """Whether calling code object ``co`` is Brian2's Cython call: the namespace's
+    non-constant values updated, then the compiled ``run`` block on the namespace."""
+    from brian2.codegen.codeobject import CodeObject
+    from brian2.codegen.runtime.cython_rt import CythonCodeObject
+
+    cls = co.__class__  # Brian2 holds its code objects through weakref proxies
+    return (
+        isinstance(co, CythonCodeObject)
+        and (cls.__call__ is CodeObject.__call__ or getattr(cls, "calls_as_brian2", False))
+        and cls.run is CodeObject.run
+        and cls.run_block is CythonCodeObject.run_block
+        and cls.update_namespace is CythonCodeObject.update_namespace
+    )
+
+
+def _direct_step(obj) -> Callable[[], None] | None:
+    """A time step of ``obj`` in a kept run: what Brian2's ``obj.run()`` does (each code
+    object's namespace updated, then its compiled ``run`` block), with the compiled blocks
+    called directly, not through four Python calls each. None where a class of ``obj`` or
+    of its code objects is not Brian2's (or the engine's, which calls as Brian2's)."""
+    from brian2.core.base import BrianObject, BrianObjectException
+
+    if type(obj).run is not BrianObject.run:
+        return None
+    if not all(_calls_as_brian2(co) for co in obj._code_objects):
+        return None
+    calls = tuple(
+        (co.compiled_code["run"].main, co.namespace, tuple(co.nonconstant_values), co)
+        for co in obj._code_objects
+        if co.compiled_code.get("run")
+    )
+
+    def step() -> None:
+        for main, namespace, nonconstant, co in calls:
+            for name, value in nonconstant:
+                namespace[name] = value()
+            try:
+                main(namespace)
+            except Exception as exc:  # as Brian2's run_block reports it
+                raise BrianObjectException(
+                    "An exception occured during the execution of the 'run' block of code "
+                    f"object '{co.name}'.\n",
+                    co.owner,
+                ) from exc
+
+    return step
 
 
 def _keep(run_namespace) -> None:

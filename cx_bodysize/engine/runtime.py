@@ -114,6 +114,10 @@ def cython_code_object_class() -> type:
         """Brian2's CythonCodeObject, its modules cached under their flags too, and
         shared by code that differs only in its owner's name."""
 
+        #: Its call is Brian2's (renamed arguments aside): a kept run may call its
+        #: compiled blocks directly (``cx_bodysize.engine.network._direct_step``).
+        calls_as_brian2 = True
+
         def variables_to_namespace(self):
             super().variables_to_namespace()
             code = "\n".join(getattr(self.code, block, "") or "" for block in _BLOCKS)
