@@ -45,6 +45,10 @@ Figures
 ``reproduce_s``
     ``cx-bodysize reproduce`` in a new process, warm caches (after one run of it that makes
     every build it needs; full mode only: minutes).
+``reproduce_one_worker_s``
+    The same warm ``reproduce`` with ``--workers 1`` (its runs one after another in one
+    process, as before ``--workers``); ``reproduce_workers`` is the number of workers that
+    ``reproduce_s`` and the other runs of ``reproduce`` here had (the default: the cores).
 ``first_reproduce_s``
     ``cx-bodysize reproduce`` as on a new machine: a new process whose home folder is new
     and empty, so that both the compiled builds and Brian2's Cython extensions are made
@@ -292,13 +296,22 @@ def bench_reproduce(engine: str, plain: bool) -> float:
     return _time_reproduce(env)
 
 
-def _time_reproduce(env: dict) -> float:
-    """Wall time of ``cx-bodysize reproduce`` in a new process with ``env``, into a
+def _reproduce_workers() -> int:
+    """The workers of ``reproduce`` by default here (the cores, at most its runs)."""
+    from cx_bodysize import experiment
+    from cx_bodysize.cli import _cores
+
+    runs = sum(len(e.reproduce_runs()) for e in experiment.experiments())
+    return min(_cores(), runs)
+
+
+def _time_reproduce(env: dict, *args: str) -> float:
+    """Wall time of ``cx-bodysize reproduce ARGS`` in a new process with ``env``, into a
     temporary folder."""
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         subprocess.run(
-            [sys.executable, "-m", "cx_bodysize.cli", "reproduce", "--out", tmp],
+            [sys.executable, "-m", "cx_bodysize.cli", "reproduce", "--out", tmp, *args],
             env=env,
             check=True,
             stdout=subprocess.DEVNULL,
@@ -478,6 +491,8 @@ def main(argv: list[str] | None = None) -> int:
             bench_reproduce(fast, plain=False),
             bench_reproduce("numpy", plain=True),
         )
+        fig["reproduce_workers"] = _reproduce_workers()
+        fig["reproduce_one_worker_s"] = _time_reproduce(dict(os.environ), "--workers", "1")
         fig["first_reproduce_s"], fig["second_reproduce_s"] = bench_first_reproduce(again=True)
         # Over the faster warm run, so that one slow warm run cannot make the target look met.
         warm = min(fig["reproduce_s"], fig["second_reproduce_s"])

@@ -135,12 +135,15 @@ def render(fig: dict) -> str:
     )
     r, r_base = g("reproduce_s"), g("baseline_reproduce_s")
     rr = _ratio(r_base, r)
+    workers = g("reproduce_workers")
     row(
         "`reproduce_s`, warm",
         ">= 15x plain",
-        f"{_n(r, 0)} s",
-        "-",
-        f"{_n(r_base, 0)} s",
+        f"{_n(r, 0)} s" + (f" ({workers} workers)" if workers else ""),
+        f"{_n(g('reproduce_one_worker_s'), 0)} s (`--workers 1`)"
+        if g("reproduce_one_worker_s")
+        else "-",
+        f"{_n(r_base, 0)} s" + (f" ({workers} workers)" if workers else ""),
         f"{_n(rr)}x",
         None if rr is None else rr >= 15.0,
     )
