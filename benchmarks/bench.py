@@ -62,6 +62,9 @@ Figures
     compiler flags of the builds), one process per core, on the batch of the best
     ``batch_decisions_per_s``, the best of three runs; ``batch_fraction_of_floor`` is ours
     over it.
+``batch_served_decisions_per_s``
+    The same best batch with its chunks in fork servers (``CX_BODYSIZE_IN_PROCESS=0``, as
+    before chunks ran in the process), in the same run.
 ``first_build_s``
     A new process with an empty build cache, up to its first decision;
     ``first_build_no_pch_s`` the same without the precompiled header
@@ -465,6 +468,9 @@ def main(argv: list[str] | None = None) -> int:
         higher_is_better=True,
     )
     best_batch = max(batch, key=lambda k: batch[k]["decisions_per_s"])
+    with _env(CX_BODYSIZE_IN_PROCESS="0"):  # the chunks in fork servers, as before
+        served = bench_batch(fast, [int(best_batch)])[best_batch]
+    fig["batch_served_decisions_per_s"] = served["decisions_per_s"]
     floor = bench_floor(int(best_batch))
     fig["batch_floor_decisions_per_s"] = floor
     fig["batch_fraction_of_floor"] = None if not floor else best["decisions_per_s"] / floor

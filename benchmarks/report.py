@@ -107,8 +107,11 @@ def render(fig: dict) -> str:
     row(
         "`batch_decisions_per_s`, best batch",
         ">= 0.9 of the floor",
-        f"{_n(b, 0)} /s",
-        "-",
+        f"{_n(b, 0)} /s"
+        + (" (chunks in the process)" if g("batch_served_decisions_per_s") else ""),
+        f"{_n(g('batch_served_decisions_per_s'), 0)} /s (in fork servers)"
+        if g("batch_served_decisions_per_s")
+        else "-",
         f"floor {_n(floor, 0)} /s",
         f"{_n(frac, 2)} of the floor",
         None if frac is None else frac >= 0.9,

@@ -423,3 +423,49 @@ def test_a_forked_process_names_its_libraries_in_a_folder_of_its_own(tmp_path, m
     assert theirs.resolve() == lib.resolve() == mine.resolve()
     inprocess._remove_links(-12345)  # its exit removes only its own folder
     assert not theirs.parent.exists() and mine.parent.is_dir()
+
+
+def test_chunks_run_in_the_process_on_copies_of_their_library(cache, monkeypatch):
+    """A batch's chunks run in the process (the build's library, no server, no files), and
+    a second chunk at once runs on a copy of the library loaded from a file of its own:
+    another state, so that two runs at once are each those of a run alone."""
+    monkeypatch.setattr(scheduler, "BUILD_AFTER_ESTIMATES", 0)  # in chunks of 16, built now
+    net = _net()
+    a = np.radians(np.linspace(25, 80, 48))  # 48 estimates, each another: three chunks of 16
+    b = a + np.radians(np.linspace(2, 30, 48))
+    monkeypatch.setenv("CX_BODYSIZE_SERVE", "0")
+    one_off = net.run_batch(a, b, v_th=1.0)
+    monkeypatch.setenv("CX_BODYSIZE_IN_PROCESS", "1")
+    runner = net._network(16)
+    seen = []
+    run_in_process = runner._run_in_process
+
+    def recorded(library, arrays):
+        seen.append(arrays)
+        return run_in_process(library, arrays)
+
+    monkeypatch.setattr(runner, "_run_in_process", recorded)
+    started = runner._pool.started if runner._pool else 0
+    inside = net.run_batch(a, b, v_th=1.0)
+    assert len(seen) >= 2  # the estimates in the network's range, in chunks of 16
+    assert started == (runner._pool.started if runner._pool else 0)  # no server
+    assert np.array_equal(inside.winner, one_off.winner)
+    assert np.array_equal(inside.readout["fired"], one_off.readout["fired"])
+    first = runner._library
+    assert isinstance(first, inprocess.Library)
+    with first._lock:  # busy, as in another thread's run: a copy is loaded
+        spare = runner._idle_copy(first)
+    assert spare is not first and spare in runner._spares
+    assert spare.path.resolve().stat().st_ino != first.path.resolve().stat().st_ino
+    with first._lock:
+        assert runner._idle_copy(first) is spare  # idle: no third copy
+    alone = [run_in_process(first, arrays) for arrays in seen[:2]]
+    from concurrent.futures import ThreadPoolExecutor
+
+    for _ in range(5):  # both copies at once, each with other inputs
+        with ThreadPoolExecutor(2) as pool:
+            both = list(pool.map(run_in_process, (first, spare), seen[:2]))
+        for got, want in zip(both, alone, strict=True):
+            assert got.keys() == want.keys()
+            for key in got:
+                assert all(np.array_equal(x, y) for x, y in zip(got[key], want[key], strict=True))

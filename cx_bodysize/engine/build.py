@@ -421,13 +421,13 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
     # Single-precision state: the step is bound by memory traffic, and float32 made it 1.35x
     # faster with the same decisions as the float64 runtime (docs/performance.md).
     b2.prefs.core.default_float_dtype = np.dtype(FLOAT).type
-    library = int(request["spec"].get("batch", 1)) == 1
-    if library:  # objects that link into cx_lib.so too (cx_bodysize.engine.inprocess)
-        b2.prefs.codegen.cpp.extra_compile_args_gcc = [
-            *b2.prefs.codegen.cpp.extra_compile_args_gcc,
-            "-fPIC",
-            "-fvisibility=hidden",
-        ]
+    # Every build's objects link into cx_lib.so too (cx_bodysize.engine.inprocess): a
+    # single case's, and a chunk's, whose copies run a batch's chunks side by side.
+    b2.prefs.codegen.cpp.extra_compile_args_gcc = [
+        *b2.prefs.codegen.cpp.extra_compile_args_gcc,
+        "-fPIC",
+        "-fvisibility=hidden",
+    ]
     built = load_builder(request["builder"])(request["spec"], codegen.code_object_class())
     inputs = {}
     for name, (group, var) in built.inputs.items():
@@ -471,12 +471,11 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
     patched = codegen.write_only(Path(directory) / "objects.cpp", keep)
     clock_once = codegen.read_clock_once(Path(directory) / "network.cpp")
     lib_inputs = list(inputs)
-    if library:
-        library = inprocess.write_source(
-            Path(directory),
-            [inputs[name]["array"] for name in lib_inputs],
-            keep,
-        )
+    library = inprocess.write_source(
+        Path(directory),
+        [inputs[name]["array"] for name in lib_inputs],
+        keep,
+    )
     if library:
         with open(Path(directory) / "makefile", "a") as f:
             f.write(inprocess.link_rule())

@@ -189,6 +189,9 @@ class CompiledRunner:
         self.batch = int(spec.get("batch", 1))
         self._pool: ServerPool | None = None
         self._library: inprocess.Library | bool | None = None  # False: not in the process
+        self._spares: list[inprocess.Library] = []  # more loaded copies, for runs at once
+        self._spare_lock = threading.Lock()
+        self._no_spares = False  # a copy could not be loaded: one at a time
 
     def _server_pool(self) -> ServerPool | None:
         """The fork servers of this build (:mod:`cx_bodysize.engine.serve`), if it serves."""
@@ -346,7 +349,15 @@ class CompiledRunner:
 
     def _in_process(self) -> inprocess.Library | None:
         """This build loaded into the process (:mod:`cx_bodysize.engine.inprocess`), if it
-        has a library and it loads; None otherwise (the runs go to a server)."""
+        has a library and it loads; None otherwise (the runs go to a server). Loaded once:
+        the chunks of a batch that start at once wait for it."""
+        if self._library is None:
+            with self._spare_lock:
+                return self._load_library()
+        return self._library or None
+
+    def _load_library(self) -> inprocess.Library | None:
+        """:meth:`_in_process`'s first load (with ``_spare_lock`` held)."""
         if self._library is None:
             self._library = False
             if self.manifest.get("library") and inprocess.in_process_enabled():
@@ -384,6 +395,37 @@ class CompiledRunner:
                     )
         return self._library or None
 
+    def _idle_copy(self, first: inprocess.Library) -> inprocess.Library:
+        """A loaded copy of this build's library that no other thread is running: ``first``
+        or a spare, else a new copy (:func:`~cx_bodysize.engine.inprocess.copy_of`) up to
+        one per core (the chunks a batch runs at once, ``batching.parallel_map``), else
+        ``first`` (its runs wait for one another: each copy's runs are serialised)."""
+        for library in (first, *self._spares):
+            if not library.busy:
+                return library
+        with self._spare_lock:
+            for library in self._spares:
+                if not library.busy:
+                    return library
+            if self._no_spares or 1 + len(self._spares) >= (os.cpu_count() or 1):
+                return first
+            try:
+                spare = inprocess.Library.load(
+                    inprocess.copy_of(first.path, len(self._spares) + 1),
+                    self.path,
+                    first.inputs,
+                    first.outputs,
+                    crash=first.crash,
+                )
+            except OSError as exc:
+                _log.warning(
+                    "cannot load a second copy of %s (%s): one run at a time", self.path, exc
+                )
+                self._no_spares = True
+                return first
+            self._spares.append(spare)
+            return spare
+
     def _run_in_process(self, library: inprocess.Library, arrays: dict) -> dict | None:
         try:
             outs = library.run([arrays[n] for n in self.manifest["library_inputs"]])
@@ -408,10 +450,10 @@ class CompiledRunner:
             arrays[name] = np.ascontiguousarray(v)
         # In the process (its files were checked when it was loaded), else a server, else
         # a one-off run of the binary.
-        if self.batch == 1 and inprocess.in_process_enabled():
+        if inprocess.in_process_enabled():
             library = self._in_process()
             if library is not None:
-                out = self._run_in_process(library, arrays)
+                out = self._run_in_process(self._idle_copy(library), arrays)
                 if out is not None:
                     return out
         pool = self._server_pool()

@@ -2,8 +2,8 @@
 
 A served run (:mod:`cx_bodysize.engine.serve`) still costs a fork, a pipe's round trip and
 the run's files: about 0.5 ms, against 0.12 ms of simulation for a single decision. Brian2
-cannot keep a standalone network loaded between runs (brian-team/brian2#251), so a build of
-one estimate also links its code, with a second entry point, into ``cx_lib.so``, which
+cannot keep a standalone network loaded between runs (brian-team/brian2#251), so every
+build also links its code, with a second entry point, into ``cx_lib.so``, which
 :class:`Library` loads with :mod:`ctypes`:
 
 ``cx_lib_setup(prefix)``
@@ -26,7 +26,9 @@ how to snapshot means no library for that build (:func:`write_source` returns Fa
 the build runs in a server instead. A library that cannot be loaded or set up, a run that
 fails, or ``CX_BODYSIZE_IN_PROCESS=0``, likewise: the next way down is the fork server,
 then a one-off run. Runs of one library are serialised (its state is global); the GIL is
-released while it runs.
+released while it runs. Every build has a library, the chunks of a batch too: two chunks
+at once run on two loaded copies of their build's library (:func:`copy_of`: a second file,
+a second state), one per thread, with no fork, no pipe and no files.
 """
 
 from __future__ import annotations
@@ -44,7 +46,15 @@ import numpy as np
 
 from cx_bodysize.engine import crashes
 
-__all__ = ["LIBRARY", "SOURCE", "Library", "in_process_enabled", "write_source", "link_rule"]
+__all__ = [
+    "LIBRARY",
+    "SOURCE",
+    "Library",
+    "copy_of",
+    "in_process_enabled",
+    "write_source",
+    "link_rule",
+]
 
 #: The library's file name in a build folder.
 LIBRARY = "cx_lib.so"
@@ -333,14 +343,42 @@ def _unique_name(path: Path) -> Path:
     """
     st = os.stat(path)
     with _LINKING:
-        folder = _LINKS.get(os.getpid())  # a forked child makes its own
-        if folder is None:
-            folder = _LINKS[os.getpid()] = tempfile.mkdtemp(prefix="cx_lib_")
-            atexit.register(_remove_links, os.getpid())
-        link = Path(folder) / f"{st.st_dev}-{st.st_ino}-{st.st_mtime_ns}-{st.st_size}.so"
+        link = _own_folder() / f"{_identity(st)}.so"
         if not link.is_symlink():
             link.symlink_to(Path(path).resolve())
     return link
+
+
+def _identity(st: os.stat_result) -> str:
+    return f"{st.st_dev}-{st.st_ino}-{st.st_mtime_ns}-{st.st_size}"
+
+
+def _own_folder() -> Path:
+    """This process's folder of library names and copies (call with ``_LINKING`` held)."""
+    folder = _LINKS.get(os.getpid())  # a forked child makes its own
+    if folder is None:
+        folder = _LINKS[os.getpid()] = tempfile.mkdtemp(prefix="cx_lib_")
+        atexit.register(_remove_links, os.getpid())
+    return Path(folder)
+
+
+def copy_of(path: Path, k: int) -> Path:
+    """Copy ``k`` (>= 1) of the library file at ``path``: a file of its own in this
+    process's folder, to load a second state of the same build.
+
+    The dynamic loader maps a file once, whatever name it is opened by (it compares the
+    file's device and inode too), and a library's state is global: two runs at once need
+    two files. The copy is named after the file's identity, as :func:`_unique_name`'s
+    links are, so a build rebuilt in place gets new copies.
+    """
+    st = os.stat(path)
+    with _LINKING:
+        dest = _own_folder() / f"{_identity(st)}-copy{int(k)}.so"
+        if not dest.is_file():
+            part = dest.with_name(dest.name + ".part")
+            shutil.copyfile(path, part)
+            os.replace(part, dest)
+    return dest
 
 
 def _remove_links(pid: int) -> None:
@@ -392,6 +430,7 @@ class Library:
         crash: tuple[str, str] | None = None,
     ):
         self.path = Path(path)
+        self.crash = crash
         self._dll = ctypes.CDLL(str(_unique_name(self.path)), mode=os.RTLD_LOCAL | os.RTLD_NOW)
         if crash is not None:  # a fatal signal in a call says so, and is recorded
             crashes.arm(self._dll, "cx_lib_crash_report", crash[0], build, crash[1])
@@ -416,6 +455,11 @@ class Library:
             if have != size * np.dtype(dtype).itemsize:
                 raise OSError(f"{path}: input {k} holds {have} bytes, not {size} {dtype}")
         self._size = ctypes.c_long()
+
+    @property
+    def busy(self) -> bool:
+        """Whether a run of this library is in progress (in another thread)."""
+        return self._lock.locked()
 
     def run(self, values: list[np.ndarray]) -> list[np.ndarray]:
         """One run with the input arrays ``values`` (each of its input's dtype and size):
