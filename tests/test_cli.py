@@ -276,3 +276,27 @@ def test_runs_in_workers_write_what_a_run_here_writes(ends, tmp_path, capsys):
         assert (folder / "rows.csv").read_bytes() == (tmp_path / "here" / "rows.csv").read_bytes()
         kept = experiment.run_and_write(exp, cfg(how="ok"), 5, folder, resume=True)
         assert kept.resumed and kept.summary["done"] is True and here.summary["done"] is True
+
+
+def test_experiments_in_workers_write_the_files_of_runs_here(tmp_path, capsys):
+    """Two real experiments (a short catch run and the parallax sweep) in two workers write
+    the tables of the same runs in this process byte for byte: each run draws from its own
+    seed only, whatever process runs it and whatever ran there before."""
+    from cx_bodysize import experiment
+    from cx_bodysize.accuracy import AccuracyConfig
+    from cx_bodysize.cli import _run_in_workers
+    from robot_bridge.experiments.catch import CatchConfig
+
+    catch, parallax = experiment.get("catch"), experiment.get("parallax")
+    runs = [
+        (catch, "catch", CatchConfig(balls=1, max_trials=4)),
+        (parallax, "parallax", AccuracyConfig(n=24)),
+    ]
+    _run_in_workers(_workers_args(seed=3), runs, tmp_path / "w", 2)
+    for exp, folder, config in runs:
+        experiment.run_and_write(exp, config, 3, tmp_path / "here" / folder, figures=False)
+        tables = sorted(p.name for p in (tmp_path / "here" / folder).glob("*.csv"))
+        assert tables, folder
+        for name in tables:
+            ours = (tmp_path / "w" / folder / name).read_bytes()
+            assert ours == (tmp_path / "here" / folder / name).read_bytes(), (folder, name)
