@@ -37,7 +37,8 @@ Figures
     The same with the robot's physics stepped in Python (``CX_BODYSIZE_FAST_STEP=0``, as
     before the compiled stepper), in the same run.
 ``arena_experiment_s``
-    ``run_arena`` with its defaults, seed 0, no figures; ``arena_experiment_new_code_s``
+    ``run_arena`` with its defaults, seed 0, no figures, after one untimed run (which
+    makes Brian2's Cython extensions where they are not yet); ``arena_experiment_new_code_s``
     with Brian2's code objects made again at every run (``CX_BODYSIZE_CODE_REUSE=0``, as
     before), in the same run (full mode only).
 ``gap_experiment_s``
@@ -70,9 +71,12 @@ Figures
     ``first_build_no_pch_s`` the same without the precompiled header
     (``CX_BODYSIZE_PCH=0``), in the same run.
 ``peak_memory_mb``
-    Peak resident memory for the largest batch: a new Python process running it, plus two
+    Peak resident memory for the largest batch: a new Python process running it (its own
+    peak, ``VmHWM``: ``ru_maxrss`` there would be the benchmark's own size), plus two
     compiled chunks at once (``binary_peak_mb`` each, measured under GNU time); the Python
-    process's peak per batch size is in ``peak_memory_python``.
+    process's peak per batch size is in ``peak_memory_python``. Chunks run in the process
+    now (``engine.inprocess``), so the Python peak already holds them and the sum counts
+    them twice: an upper bound.
 ``bench_wall_s``
     The wall time of the whole benchmark.
 ``attempt_catch_ms``
@@ -325,6 +329,17 @@ def _time_reproduce(env: dict, *args: str) -> float:
 _FRESH = """
 import json, resource, sys, time
 t0 = time.perf_counter()
+def peak_mb():
+    # VmHWM is this process's own peak: its memory map is new at exec. ru_maxrss is not
+    # (Linux carries it over exec from the forking parent, here the benchmark's process).
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 from cx_bodysize.model import BodySizeModel
 m = BodySizeModel(seed=0, engine=sys.argv[1])
 m.decide(0.7, 0.9, explore=False)
@@ -335,8 +350,7 @@ if size:
     from cx_bodysize.accuracy import AccuracyConfig, accuracy_grid
     a, b, _ = accuracy_grid(AccuracyConfig(n=size), seed=0)
     m.network.run_batch(a, b, v_th=1.0)
-print(json.dumps({"build_s": build,
-                  "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+print(json.dumps({"build_s": build, "peak_mb": peak_mb()}))
 """
 
 
@@ -482,6 +496,9 @@ def main(argv: list[str] | None = None) -> int:
         fig["catch_experiment_python_steps_s"] = bench_catch(fast)
     _pair(fig, "gap_experiment_s", bench_gap(fast), None)
     if not args.quick:
+        # One untimed run first: on a new machine it compiles Brian2's Cython extensions
+        # of the EB and FB (a one-off per machine, which the first-run figures count).
+        bench_arena(fast)
         fig["arena_experiment_s"] = bench_arena(fast)
         with _env(CX_BODYSIZE_CODE_REUSE="0"):
             fig["arena_experiment_new_code_s"] = bench_arena(fast)
@@ -513,7 +530,8 @@ def main(argv: list[str] | None = None) -> int:
     fresh_numpy = fresh_process("numpy")
     _pair(fig, "first_build_s", fresh["build_s"], fresh_numpy["build_s"])
     # Peak memory: the Python process (a new one per batch size), plus, for the standalone
-    # engine, two compiled chunks at once (an upper bound: their peaks need not coincide).
+    # engine, two compiled chunks at once (an upper bound: their peaks need not coincide,
+    # and a chunk run in the process is in the Python peak already).
     fig["peak_memory_python"] = {}
     for size in [s for s in sizes if s >= 1000]:
         fig["peak_memory_python"][str(size)] = fresh_process(fast, size)["peak_mb"]
