@@ -368,7 +368,7 @@ def copy_of(path: Path, k: int) -> Path:
 
     The dynamic loader maps a file once, whatever name it is opened by (it compares the
     file's device and inode too), and a library's state is global: two runs at once need
-    two files. The copy is named after the file's identity, as :func:`_unique_name`'s
+    two files. The copy is named after the file's identity, as ``_unique_name``'s
     links are, so a build rebuilt in place gets new copies.
     """
     st = os.stat(path)
