@@ -574,8 +574,7 @@ def test_the_floor_paragraph_quotes_the_committed_benchmark():
         f"ours is at {fig['batch_fraction_of_floor']:.2f} of it",
     }
     assert all(q in text for q in quoted), [q for q in quoted if q not in text]
-    below = fig["batch_floor_decisions_per_s"] < 50_000
-    assert ("less than the target's 50,000" in text) == below
+    assert "50,000" not in text, "the second step's target of 50,000/s is no longer the target"
 
 
 def test_the_performance_table_is_the_committed_benchmark():
@@ -648,9 +647,11 @@ def test_the_memory_figures_are_the_benchmarks():
     bench = json.loads((ROOT / "benchmarks" / "results" / "bench.json").read_text())
     page = (DOCS / "performance.md").read_text(encoding="utf-8")
     section = " ".join(page.split("## Memory", 1)[1].split("## Sweeps on Dask", 1)[0].split())
-    python = {round(v) for v in bench["peak_memory_python"].values()}
-    assert len(python) == 1, "the Python peaks differ by batch now: reword docs/performance.md"
-    assert f"was {python.pop()} MB at 1,000, 10,000 and 100,000 estimates alike" in section
+    python = bench["peak_memory_python"]
+    assert sorted(python, key=int) == ["1000", "10000", "100000"], python
+    peaks = [f"{python[size]:.0f} MB at {int(size):,}" for size in ("1000", "10000")]
+    quoted = f"was {peaks[0]}, {peaks[1]} and {python['100000']:.0f} MB at 100,000 estimates"
+    assert quoted in section, quoted
     assert f"peaked at {bench['binary_peak_mb']:.1f} MB" in section
     assert f"{bench['peak_memory_mb']:.0f} MB in all" in section
 
