@@ -68,17 +68,28 @@ def test_the_pages_reading_of_the_table_holds():
 @pytest.mark.slow
 @pytest.mark.parametrize("quantise", [False, True])
 def test_a_fresh_run_gives_the_committed_row(quantise):
-    """Seed 300 with the 12 cm tool, run now, learns the reach the committed file records
-    (the sweep runs the same ``run_catch``; a task takes about 10 s)."""
+    """Seed 300 with the 12 cm tool, run now, learns what the committed file records (the
+    sweep runs the same ``run_catch``; a task takes about 10 s).
+
+    Not bit for bit: the builds are compiled for the machine's own vectors under
+    ``-ffast-math`` (docs/reliability.md, "The same files on another CPU"), and on an AVX2
+    machine this seed's runs took other trial counts than the committed file's (123 and 120
+    against 117 and 119), with the quantised run ending one Eq. 3 step away. So the run
+    must end within one step dV_th of the committed row's V_th, its learned reach error must
+    be one of the values that the cell's 20 seeds take (the reach is learned in steps), and
+    its trials must lie within the cell's range: a change to the camera, the loop or
+    learning that moves the learned reach still fails here."""
     from robot_bridge.experiments.catch import CatchConfig, run_catch
 
     bench = _bench()
     t = pd.read_csv(bench.DATA)
-    row = t[(t["seed"] == 300) & (t["tool_length_m"] == 0.12) & (t["quantise"] == quantise)]
-    assert len(row) == 1
+    cell = t[(t["tool_length_m"] == 0.12) & (t["quantise"] == quantise)]
+    row = cell[cell["seed"] == 300]
+    assert len(row) == 1 and len(cell) == 20
     config = CatchConfig(tool_length_m=0.12, centroid_noise_px=bench.NOISE_PX, quantise=quantise)
     summary = run_catch(config, 300, figures=False)
-    assert summary["trials"] == int(row["trials"].iloc[0])
-    assert summary["learned_reach_error"] == pytest.approx(
-        float(row["learned_reach_error"].iloc[0]), abs=1e-12
-    )
+    step = config.delta_v_th
+    assert abs(summary["v_th_final"] - float(row["v_th_final"].iloc[0])) <= step + 1e-9, summary
+    errors = set(cell["learned_reach_error"].round(12))
+    assert round(summary["learned_reach_error"], 12) in errors, (summary, sorted(errors))
+    assert cell["trials"].min() <= summary["trials"] <= cell["trials"].max(), summary
