@@ -612,7 +612,7 @@ def _run_in_workers(args, runs, out, workers: int) -> set[str]:
 
 
 def _worker_init() -> None:
-    """A reproduce worker: Brian2 imported, and SIGINT ends it (``_interruptible``)."""
+    """A reproduce worker's start: SIGINT ends it (``_interruptible``)."""
     _interruptible()
 
 
