@@ -152,6 +152,48 @@ def test_cython_code_compiled_with_other_flags_is_another_module(tmp_path):
         prefs["codegen.cpp.extra_compile_args_gcc"] = before[1]
 
 
+def test_cython_modules_are_compiled_without_debug_information(tmp_path, monkeypatch):
+    """Python's CFLAGS carry -g; the engine's modules are compiled with -g0 at the end of
+    $CFLAGS (no debug information, the same code), which is restored after the compile
+    and is not among the flags the module is cached under: a module compiled before keeps
+    its name. A user's own -g in $CFLAGS is left as it is."""
+    import os
+
+    from cx_bodysize.engine import select
+    from cx_bodysize.engine.runtime import cython_code_object_class, no_debug_info
+
+    if not select._cython_works():
+        import pytest
+
+        pytest.skip("no Cython target")
+    monkeypatch.setenv("CFLAGS", "-pipe")
+    with no_debug_info("unix"):
+        assert os.environ["CFLAGS"] == "-pipe -g0"
+    assert os.environ["CFLAGS"] == "-pipe"
+    with no_debug_info("msvc"):
+        assert os.environ["CFLAGS"] == "-pipe"
+    monkeypatch.setenv("CFLAGS", "-O2 -g")
+    with no_debug_info("unix"):
+        assert os.environ["CFLAGS"] == "-O2 -g"
+    monkeypatch.delenv("CFLAGS")
+
+    cls = cython_code_object_class()
+    before = b2.prefs["codegen.runtime.cython.cache_dir"]
+    b2.prefs["codegen.runtime.cython.cache_dir"] = str(tmp_path)
+    try:
+        group = b2.NeuronGroup(3, "dv/dt = -v / (11*ms) : 1", codeobj_class=cls, name="nodebug")
+        group.v = 1.0
+        b2.Network(group).run(0.2 * b2.ms)
+    finally:
+        b2.prefs["codegen.runtime.cython.cache_dir"] = before
+    assert "CFLAGS" not in os.environ
+    modules = list(tmp_path.glob("*.so"))
+    assert modules
+    for so in modules:
+        assert b".debug_info" not in so.read_bytes(), so.name
+    assert "-g0" not in group.state_updater.codeobj.extra_compile_args  # the cache key's
+
+
 def _two_populations(cls, a: str, b: str):
     """Two groups with the same equations, a synapse each way, and their spike monitors:
     the spikes and the synapses' weights, as lists."""

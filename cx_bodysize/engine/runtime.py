@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import os
 import re
+import threading
 from collections.abc import Collection, Mapping
 from typing import Any
 
@@ -27,6 +29,7 @@ __all__ = [
     "spikes_of",
     "check_runtime_device",
     "cython_code_object_class",
+    "no_debug_info",
 ]
 
 
@@ -84,6 +87,30 @@ def rename(code: str, mapping: Mapping[str, str]) -> str:
     return _ARRAY_NAME.sub(lambda m: mapping.get(m.group(0), m.group(0)), code)
 
 
+_CFLAGS_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def no_debug_info(compiler):
+    """Within the block, ``$CFLAGS`` ends in ``-g0``: setuptools appends ``$CFLAGS`` to
+    Python's own flags, whose ``-g`` it overrides (see :func:`cython_code_object_class`).
+    Nothing changes for ``"msvc"``, or where the user's own ``$CFLAGS`` asks for ``-g``.
+    ``$CFLAGS`` is restored after the block."""
+    before = os.environ.get("CFLAGS")
+    if str(compiler).lower() == "msvc" or (before and "-g" in before.split()):
+        yield
+        return
+    with _CFLAGS_LOCK:
+        os.environ["CFLAGS"] = f"{before} -g0" if before else "-g0"
+        try:
+            yield
+        finally:
+            if before is None:
+                os.environ.pop("CFLAGS", None)
+            else:
+                os.environ["CFLAGS"] = before
+
+
 @functools.cache
 def cython_code_object_class() -> type:
     """Brian2's Cython code object, cached under its compiler flags as well as its code,
@@ -98,6 +125,17 @@ def cython_code_object_class() -> type:
     arena's EB bearings, and so its trials, depended on which process had compiled the
     module first. This class adds the flags to the code as a comment, so that code
     compiled with other flags is another module.
+
+    **No debug information.** Python's own ``CFLAGS`` (``sysconfig``) carry ``-g``, and
+    setuptools compiles every Cython module with them: the compiler wrote debug
+    information nobody reads, at a cost that ``python benchmarks/arena_compile.py
+    --debug-info`` measures. GCC's code does not depend on ``-g`` (``-fcompare-debug``
+    checks exactly this), and that command also compares the modules' ``.text`` sections
+    with and without it. So the compile runs with ``-g0`` at the end of ``$CFLAGS``
+    (:func:`no_debug_info`), not among the code object's flags: Cython writes those into
+    the C++ file it generates, and the extra line would move the C line numbers it keeps
+    for tracebacks. The flags in the code are those of before, so a module compiled
+    before keeps its name and is loaded as it was.
 
     **Names.** The EB's E-PG and P-EN groups, and the FB's three groups, generate the same
     reset, threshold and spike-queue code apart from their names; so do their synapses.
@@ -144,19 +182,20 @@ def cython_code_object_class() -> type:
             # The same call as CythonCodeObject.compile_block (Brian2 2.9), with the flags
             # in the code that Brian2 digests.
             flags = " ".join(map(str, [self.compiler, *self.extra_compile_args]))
-            return cython_extension_manager.create_extension(
-                f"{code}\n# cx_bodysize: compiled with {flags}\n",
-                define_macros=self.define_macros,
-                libraries=self.libraries,
-                extra_compile_args=self.extra_compile_args,
-                extra_link_args=self.extra_link_args,
-                include_dirs=self.include_dirs,
-                library_dirs=self.library_dirs,
-                runtime_library_dirs=self.runtime_library_dirs,
-                compiler=self.compiler,
-                owner_name=f"{self.owner.name}_{self.template_name}",
-                sources=self.sources,
-            )
+            with no_debug_info(self.compiler):
+                return cython_extension_manager.create_extension(
+                    f"{code}\n# cx_bodysize: compiled with {flags}\n",
+                    define_macros=self.define_macros,
+                    libraries=self.libraries,
+                    extra_compile_args=self.extra_compile_args,
+                    extra_link_args=self.extra_link_args,
+                    include_dirs=self.include_dirs,
+                    library_dirs=self.library_dirs,
+                    runtime_library_dirs=self.runtime_library_dirs,
+                    compiler=self.compiler,
+                    owner_name=f"{self.owner.name}_{self.template_name}",
+                    sources=self.sources,
+                )
 
     return EngineCythonCodeObject
 
