@@ -40,7 +40,9 @@ from robot_bridge.agent import BodySizeAgent
 from robot_bridge.bodies import DEFAULT_BODY, load_body
 from robot_bridge.experiments.common import (
     PAPER,
+    Recorder,
     RecordsBody,
+    first_within,
     new_model,
     paper_figures,
     robot_nwb,
@@ -162,15 +164,14 @@ def _adoption(
         for v in sorted(set(trace_after))
     }
     reach = [reach_at[v] for v in trace_after]
-    within = [abs(r - true_after) <= config.adopt_tolerance * true_after for r in reach]
-    first = next((i + 1 for i, w in enumerate(within) if w), None)
+    first = first_within(reach, true_after, config.adopt_tolerance)
     return {
         "learned_reach_after_m": reach,
         "trials_to_adopt": first,
         "attempts_to_adopt": None
         if first is None
         else sum(bool(a) for a in attempted_after[:first]),
-        "adopted_at_end": bool(within[-1]) if within else False,
+        "adopted_at_end": first_within(reach[-1:], true_after, config.adopt_tolerance) is not None,
     }
 
 
@@ -330,28 +331,24 @@ class CatchExperiment(RecordsBody, Experiment):
         loop_params = ctx.inputs.get("loop_params")
         env = CatchEnv(config if loop_params is None else replace(config, loop=loop_params))
         agent = BodySizeAgent(model, near_px=env.config.loop.near_ball_px)
-        log = ctx.table("trials", TRIAL_COLUMNS)
         bar = ctx.bar(config.balls, f"catch ({config.label})", "ball")
-        decisions, switch = [], None
+        switch = None
 
-        def on_trial(before: dict, after: dict) -> None:
+        def at_switch(before: dict, after: dict) -> None:
             nonlocal switch
-            if agent.last_decision is not None:
-                decisions.append((before["t_decide_s"], agent.last_decision))
-            log.append(catch_row(before, agent.record, after))
-            if after["ball"] > before["ball"]:
-                bar.update(1)
             if "switch" in after:
                 switch = {**after["switch"], "v_th_at_switch": model.v_th}
 
+        log = ctx.table("trials", TRIAL_COLUMNS)
+        record = Recorder(agent, log, catch_row, bar=bar, per="ball", then=at_switch)
         try:
-            trials = run_episode(env, agent, seed=seed, on_trial=on_trial)
+            trials = run_episode(env, agent, seed=seed, on_trial=record)
         finally:
             bar.close()
         scene = env.scene
         distances = env.distances
         learn_wall = time.perf_counter() - t0
-        rows = log.rows
+        rows, decisions = log.rows, record.decisions
         true_reach = scene.true_reach_m()
         test = evaluate_model(model, config, true_reach, scene.params.tool_length_m)
         trace = [r["v_th"] for r in rows]

@@ -16,9 +16,12 @@ from robot_bridge.tasks.catch import RobotConfig
 
 __all__ = [
     "PAPER",
+    "Recorder",
     "RecordsBody",
     "RobotConfig",
+    "first_within",
     "new_model",
+    "output_model",
     "paper_figures",
     "robot_nwb",
     "robot_subject",
@@ -99,6 +102,64 @@ def new_model(
         engine=engine,
         network=network,
     )
+
+
+def output_model(config, names, seed_sequence: np.random.SeedSequence, engine=None, **kw):
+    """The run's :class:`~cx_bodysize.model.MultiOutputModel` of ``names``: the file
+    ``config.init_model`` to go on training, else fresh neurons with ``config.plasticity``,
+    their exploration drawn from ``seed_sequence`` (``kw``: the model's other arguments,
+    such as ``decision_params``)."""
+    from cx_bodysize.model import MultiOutputModel
+
+    if config.init_model:
+        return MultiOutputModel.load(config.init_model, names=tuple(names), engine=engine)
+    return MultiOutputModel(
+        tuple(names),
+        plasticity=config.plasticity,
+        seed=np.random.default_rng(seed_sequence),
+        engine=engine,
+        **kw,
+    )
+
+
+class Recorder:
+    """A protocol's ``on_trial`` (:func:`~robot_bridge.tasks.base.run_episode`): each
+    trial's ``row(before, agent.record, after)`` appended to the run's table ``log``, each
+    decision kept with its scene time (``decisions``, for the NWB export), then ``then(
+    before, after)`` if given; the progress ``bar`` moves once a trial, or once each time
+    ``after[per]`` passes ``before[per]`` (``per="ball"``: a ball taken); with
+    ``freeze_at_test``, the agent is frozen once a step's info names the test phase (the
+    next decision is the test's).
+    """
+
+    def __init__(self, agent, log, row, *, bar=None, per=None, freeze_at_test=False, then=None):
+        self.agent, self.log, self.row, self.bar, self.per = agent, log, row, bar, per
+        self.freeze_at_test, self.then = freeze_at_test, then
+        #: Each decision with its scene time (s): ``(t_decide_s, decision)``.
+        self.decisions: list = []
+
+    @property
+    def rows(self) -> list[dict]:
+        """The rows appended so far."""
+        return self.log.rows
+
+    def __call__(self, before: dict, after: dict) -> None:
+        agent = self.agent
+        if agent.last_decision is not None:
+            self.decisions.append((before["t_decide_s"], agent.last_decision))
+        self.log.append(self.row(before, agent.record, after))
+        if self.bar is not None and (self.per is None or after[self.per] > before[self.per]):
+            self.bar.update(1)
+        if self.then is not None:
+            self.then(before, after)
+        if self.freeze_at_test and after.get("phase") == "test":
+            agent.freeze()
+
+
+def first_within(values, true: float, tolerance: float) -> int | None:
+    """The first of ``values`` (1-based) within ``tolerance`` (a fraction) of ``true``;
+    None if none is."""
+    return next((i + 1 for i, v in enumerate(values) if abs(v - true) <= tolerance * true), None)
 
 
 def robot_subject(description: str, body=None) -> dict:

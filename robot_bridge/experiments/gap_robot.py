@@ -49,7 +49,7 @@ from cx_bodysize.geometry import parallax_ratio
 from cx_bodysize.model import MultiOutputModel
 from cx_bodysize.plasticity import Outcome
 from robot_bridge.agent import BodySizeAgent
-from robot_bridge.experiments.common import RecordsBody, robot_nwb
+from robot_bridge.experiments.common import Recorder, RecordsBody, output_model, robot_nwb
 from robot_bridge.stride import GapScene, MarkParams, true_stride_m
 from robot_bridge.tasks.base import network_angles, run_episode
 from robot_bridge.tasks.gap import GapEnv, GapRobotConfig, gap_streams
@@ -259,39 +259,20 @@ class GapRobotExperiment(RecordsBody, Experiment):
         import time
 
         t0 = time.perf_counter()
-        model_ss = gap_streams(seed)[2]
-        if config.init_model:
-            model = MultiOutputModel.load(config.init_model, names=(PASSABLE,), engine=ctx.engine)
-        else:
-            model = MultiOutputModel(
-                (PASSABLE,),
-                plasticity=config.plasticity,
-                seed=np.random.default_rng(model_ss),
-                engine=ctx.engine,
-            )
+        model = output_model(config, (PASSABLE,), gap_streams(seed)[2], ctx.engine)
         v_th_start = model.v_th[PASSABLE]
         env = GapEnv(config, phases=("learn", "test"))
         agent = BodySizeAgent(model)
-        log = ctx.table("strides", STRIDE_COLUMNS)
-        rows, decisions = [], []
         bar = ctx.bar(
             config.gaps + config.test_widths.size * config.test_repeats, "gap-robot", "gap"
         )
-
-        def on_trial(before: dict, after: dict) -> None:
-            if agent.last_decision is not None:
-                decisions.append((before["t_decide_s"], agent.last_decision))
-            row = _row(before, agent.record, after)
-            log.append(row)
-            rows.append(row)
-            bar.update(1)
-            if after.get("phase") == "test":
-                agent.freeze()  # the next decision is the test's: a frozen neuron
-
+        log = ctx.table("strides", STRIDE_COLUMNS)
+        record = Recorder(agent, log, _row, bar=bar, freeze_at_test=True)
         try:
-            run_episode(env, agent, seed=seed, on_trial=on_trial)
+            run_episode(env, agent, seed=seed, on_trial=record)
         finally:
             bar.close()
+        rows, decisions = log.rows, record.decisions
         scene, widths = env.scene, env.learn_widths_m
         learn_rows = [r for r in rows if r["phase"] == "learn"]
         test_rows = [r for r in rows if r["phase"] == "test"]

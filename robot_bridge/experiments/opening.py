@@ -21,10 +21,15 @@ import math
 import numpy as np
 
 from cx_bodysize.experiment import Experiment, Result, register
-from cx_bodysize.model import MultiOutputModel
 from cx_bodysize.output import DecisionParams
 from robot_bridge.agent import BodySizeAgent
-from robot_bridge.experiments.common import RecordsBody, robot_nwb
+from robot_bridge.experiments.common import (
+    Recorder,
+    RecordsBody,
+    first_within,
+    output_model,
+    robot_nwb,
+)
 from robot_bridge.tasks.base import network_angles, run_episode
 from robot_bridge.tasks.opening import (
     OpeningConfig,
@@ -80,6 +85,15 @@ def learned_clearances(model, config: OpeningConfig, v_th=None) -> dict:
     }
 
 
+def _row(before: dict, rec: dict, after: dict) -> dict:
+    """A row of ``passes.csv`` from the lintel's info, the agent's record and the step's."""
+    row = {k: before.get(k) for k in COLUMNS[:6]} | {k: rec.get(k) for k in COLUMNS[9:15]}
+    row |= {"alpha": before["alpha_signed"], "beta": before["beta_signed"]}
+    row |= {"t_stop_s": after["t_stop_s"]}
+    row |= {f"v_th_{o}": rec["v_th"].get(n) for n, o in zip(NAMES, PASS, strict=True)}
+    return {k: row[k] for k in COLUMNS}
+
+
 def _errors(learned: dict, true: dict, tol: float) -> dict:
     err = {n: (learned[n] - true[n]) / true[n] for n in learned}
     return {"error": err, "within_tolerance": {n: bool(abs(err[n]) <= tol) for n in learned}}
@@ -96,45 +110,19 @@ class OpeningExperiment(RecordsBody, Experiment):
 
     def run(self, config: OpeningConfig, seed: int, ctx) -> Result:
         """Learn both neurons, switch the helmet, test them frozen on a grid."""
-        c, rng = config, np.random.default_rng(opening_streams(seed)[2])
-        names = tuple(n for n, _ in neurons(c))
-        model = (
-            MultiOutputModel.load(c.init_model, names=names, engine=ctx.engine)
-            if c.init_model
-            else MultiOutputModel(
-                names,
-                decision_params=DecisionParams(prefers="far"),
-                plasticity=c.plasticity,
-                engine=ctx.engine,
-                seed=rng,
-            )
-        )
-        env, agent, log = (
-            OpeningEnv(c, phases=("learn", "test")),
-            BodySizeAgent(model),
-            ctx.table("passes", COLUMNS),
-        )
-        rows, decisions, at_switch = [], [], []
+        c, names = config, tuple(n for n, _ in neurons(config))
+        far = DecisionParams(prefers="far")
+        model = output_model(c, names, opening_streams(seed)[2], ctx.engine, decision_params=far)
+        env, agent, at_switch = OpeningEnv(c, phases=("learn", "test")), BodySizeAgent(model), []
 
-        def on_trial(before: dict, after: dict) -> None:
-            rec, v = agent.record, agent.record["v_th"]
-            if agent.last_decision is not None:
-                decisions.append((before["t_decide_s"], agent.last_decision))
-            row = {k: before.get(k) for k in COLUMNS[:6]} | {k: rec.get(k) for k in COLUMNS[9:15]}
-            row |= {
-                "alpha": before["alpha_signed"],
-                "beta": before["beta_signed"],
-                "t_stop_s": after["t_stop_s"],
-            }
-            row |= {f"v_th_{o}": v.get(n) for n, o in zip(NAMES, PASS, strict=True)}
-            log.append({k: row[k] for k in COLUMNS})
-            rows.append(row)
+        def switched(before: dict, after: dict) -> None:
             if after.get("switch"):
                 at_switch.append(learned_clearances(model, c))
-            if after.get("phase") == "test":
-                agent.freeze()
 
-        run_episode(env, agent, seed=seed, on_trial=on_trial)
+        log = ctx.table("passes", COLUMNS)
+        record = Recorder(agent, log, _row, then=switched, freeze_at_test=True)
+        run_episode(env, agent, seed=seed, on_trial=record)
+        rows, decisions = log.rows, record.decisions
         summary = _summary(c, env.scene, model, rows, at_switch)
         data = {
             "trial_rows": rows,
@@ -195,8 +183,8 @@ def _summary(c: OpeningConfig, scene, model, rows: list, at_switch: list) -> dic
         after = [tuple(r[f"v_th_{o}"] for o in c.options) for r in learn[c.switch_helmet_at :]]
         at = {v: learned_clearances(model, c, np.array(v)) for v in set(after)}
         for n, o in neurons(c):
-            ok = [abs(at[v][n] - true[n]) <= c.adopt_tolerance * true[n] for v in after]
-            s[f"approaches_to_adopt_{o}"] = next((i + 1 for i, w in enumerate(ok) if w), None)
+            learned_after = [at[v][n] for v in after]
+            s[f"approaches_to_adopt_{o}"] = first_within(learned_after, true[n], c.adopt_tolerance)
     at_h = [[r for r in test if abs(r["lintel_m"] - h) < 1e-9] for h in c.test_heights]
     for o in c.options:
         s[f"attempt_fraction_{o}"] = [

@@ -38,11 +38,16 @@ from cx_bodysize.experiment import (
     register,
     run_and_write,
 )
-from cx_bodysize.model import MultiOutputModel
 from cx_bodysize.validation import param
 from robot_bridge.agent import BodySizeAgent
 from robot_bridge.experiments.catch import _k_curve, reach_of_boundary
-from robot_bridge.experiments.common import RecordsBody, new_model, robot_nwb
+from robot_bridge.experiments.common import (
+    Recorder,
+    RecordsBody,
+    new_model,
+    output_model,
+    robot_nwb,
+)
 from robot_bridge.loop import PLAN_BASE_COLUMNS, plan_columns, plan_row
 from robot_bridge.tasks.base import run_episode
 from robot_bridge.tasks.catch import MAX_BALLS, CatchConfig, CatchEnv, catch_streams
@@ -289,40 +294,26 @@ class PlanExperiment(RecordsBody, Experiment):
         names = neuron_names(config.plan_steps)
         steps = tuple(range(config.plan_steps + 1))
         _, model_ss = catch_streams(seed)
-        if config.init_model:
-            model = MultiOutputModel.load(config.init_model, names=names, engine=ctx.engine)
-        else:
-            model = MultiOutputModel(
-                names,
-                plasticity=config.plasticity,
-                seed=np.random.default_rng(model_ss),
-                engine=ctx.engine,
-            )
+        model = output_model(config, names, model_ss, ctx.engine)
         v_th_start = dict(model.v_th)
         near = config.loop.near_ball_px
         env = CatchEnv(config, steps=steps)
         agent = BodySizeAgent(model, near_px=near)
-        log = ctx.table("plan", plan_columns(names))
         bar = ctx.bar(config.balls, f"plan ({config.label}, n <= {config.plan_steps})", "ball")
-        decisions = []
 
-        def on_trial(before: dict, after: dict) -> None:
-            if agent.last_decision is not None:
-                decisions.append((before["t_decide_s"], agent.last_decision))
-            log.append(
-                {
-                    **plan_row(before, agent.record, after, names),
-                    "tool_length_m": after["tool_length_m"],
-                }
-            )
-            if after["ball"] > before["ball"]:
-                bar.update(1)
+        def row(before: dict, record: dict, after: dict) -> dict:
+            return {
+                **plan_row(before, record, after, names),
+                "tool_length_m": after["tool_length_m"],
+            }
 
+        log = ctx.table("plan", plan_columns(names))
+        record = Recorder(agent, log, row, bar=bar, per="ball")
         try:
-            learn_by_ball = _run_balls(env, agent, seed, on_trial=on_trial)
+            learn_by_ball = _run_balls(env, agent, seed, on_trial=record)
         finally:
             bar.close()
-        rows = log.rows
+        rows, decisions = log.rows, record.decisions
         scene = env.scene
         distances = env.distances
         nominal = scene.behaviour.step_length_m
