@@ -31,8 +31,10 @@ Figures
     plain loop of single decisions.
 ``catch_experiment_s``
     ``run_catch`` with the tool, seed 0, 10 balls, no figures: the median of three runs
-    in the benchmark's process (the first also loads the compiled network), and so for
-    its baseline and the Python steps.
+    in the benchmark's process after one untimed run (which loads the compiled network).
+    In full mode its plain baseline's three runs alternate with them run by run
+    (``bench_catch_against_plain``), so that both meet the machine at the same time; in
+    quick mode, without the untimed run, it has no baseline.
 ``catch_experiment_python_steps_s``
     The same with the robot's physics stepped in Python (``CX_BODYSIZE_FAST_STEP=0``, as
     before the compiled stepper), in the same run.
@@ -196,17 +198,33 @@ def bench_agreement(engine: str, other: str = "runtime") -> dict:
     }
 
 
+def _catch_once(engine: str | None) -> float:
+    from robot_bridge.experiments.catch import CatchConfig, run_catch
+
+    t0 = time.perf_counter()
+    run_catch(CatchConfig(tool_length_m=0.12), 0, engine=engine, figures=False)
+    return time.perf_counter() - t0
+
+
 def bench_catch(engine: str | None, runs: int = 3) -> float:
     """The median of ``runs`` catch experiments in this process (the first also loads the
     compiled network): one run alone swung the ratio to plain Brian2 between 4x and 8x."""
-    from robot_bridge.experiments.catch import CatchConfig, run_catch
+    return statistics.median(_catch_once(engine) for _ in range(runs))
 
-    walls = []
+
+def bench_catch_against_plain(engine: str | None, runs: int = 3) -> tuple[float, float]:
+    """The medians of ``runs`` catch experiments with ``engine`` and of ``runs`` with plain
+    Brian2 (numpy), alternated run by run in this process after one untimed run of ours
+    (which loads the compiled network), so that both meet the machine as it is then.
+    Measured apart, minutes from each other, the plain baseline moved far more between two
+    runs of the benchmark on one machine than ours did."""
+    _catch_once(engine)
+    ours, plain = [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
-        run_catch(CatchConfig(tool_length_m=0.12), 0, engine=engine, figures=False)
-        walls.append(time.perf_counter() - t0)
-    return statistics.median(walls)
+        ours.append(_catch_once(engine))
+        with _plain():
+            plain.append(_catch_once("numpy"))
+    return statistics.median(ours), statistics.median(plain)
 
 
 def bench_arena(engine: str | None) -> float:
@@ -491,7 +509,10 @@ def main(argv: list[str] | None = None) -> int:
     fig["batch_runtime_1000"] = bench_batch("runtime", [1000])["1000"]
     fig["engine_agreement"] = bench_agreement(fast)
 
-    _pair(fig, "catch_experiment_s", bench_catch(fast), None)
+    if args.quick:
+        _pair(fig, "catch_experiment_s", bench_catch(fast), None)
+    else:
+        _pair(fig, "catch_experiment_s", *bench_catch_against_plain(fast))
     with _env(CX_BODYSIZE_FAST_STEP="0"):
         fig["catch_experiment_python_steps_s"] = bench_catch(fast)
     _pair(fig, "gap_experiment_s", bench_gap(fast), None)
@@ -503,10 +524,8 @@ def main(argv: list[str] | None = None) -> int:
         with _env(CX_BODYSIZE_CODE_REUSE="0"):
             fig["arena_experiment_new_code_s"] = bench_arena(fast)
         with _plain():
-            fig["baseline_catch_experiment_s"] = bench_catch("numpy")
             fig["baseline_gap_experiment_s"] = bench_gap("numpy")
-        for name in ("catch_experiment_s", "gap_experiment_s"):
-            fig[f"speedup_{name}"] = fig[f"baseline_{name}"] / fig[name]
+        fig["speedup_gap_experiment_s"] = fig["baseline_gap_experiment_s"] / fig["gap_experiment_s"]
         bench_reproduce(fast, plain=False)  # warm-up: every build of every experiment
         _pair(
             fig,
