@@ -172,9 +172,10 @@ def test_cython_modules_are_compiled_without_debug_information(tmp_path, monkeyp
     assert os.environ["CFLAGS"] == "-pipe"
     with no_debug_info("msvc"):
         assert os.environ["CFLAGS"] == "-pipe"
-    monkeypatch.setenv("CFLAGS", "-O2 -g")
-    with no_debug_info("unix"):
-        assert os.environ["CFLAGS"] == "-O2 -g"
+    for own in ("-O2 -g", "-ggdb3"):
+        monkeypatch.setenv("CFLAGS", own)
+        with no_debug_info("unix"):
+            assert os.environ["CFLAGS"] == own
     monkeypatch.delenv("CFLAGS")
 
     cls = cython_code_object_class()

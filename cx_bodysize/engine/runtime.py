@@ -96,11 +96,14 @@ def no_debug_info(compiler):
     Python's own flags, whose ``-g`` it overrides (see :func:`cython_code_object_class`).
     Nothing changes for ``"msvc"``, or where the user's own ``$CFLAGS`` asks for ``-g``.
     ``$CFLAGS`` is restored after the block."""
-    before = os.environ.get("CFLAGS")
-    if str(compiler).lower() == "msvc" or (before and "-g" in before.split()):
+    if str(compiler).lower() == "msvc":
         yield
         return
-    with _CFLAGS_LOCK:
+    with _CFLAGS_LOCK:  # read and restored by one thread at a time
+        before = os.environ.get("CFLAGS")
+        if before and any(f.startswith("-g") and f != "-g0" for f in before.split()):
+            yield  # the user asked for debug information
+            return
         os.environ["CFLAGS"] = f"{before} -g0" if before else "-g0"
         try:
             yield
