@@ -138,11 +138,6 @@ class Recorder:
         #: Each decision with its scene time (s): ``(t_decide_s, decision)``.
         self.decisions: list = []
 
-    @property
-    def rows(self) -> list[dict]:
-        """The rows appended so far."""
-        return self.log.rows
-
     def __call__(self, before: dict, after: dict) -> None:
         agent = self.agent
         if agent.last_decision is not None:
