@@ -212,28 +212,36 @@ def config_flags(exp) -> list[tuple[list[str], dict]]:
 
     default = exp.default_config()
     aliases = getattr(exp, "flag_aliases", {})
+    # (flag name, dotted key, the class that documents it, its default): the scalar
+    # fields, and the keys a config moved into a table (``renamed``), by their old names.
+    fields = [
+        (f.name, f.name, f.type, exp.config_type, getattr(default, f.name))
+        for f in dataclasses.fields(exp.config_type)
+    ]
+    for old, new in (getattr(exp.config_type, "renamed", None) or {}).items():
+        table, leaf = new.split(".")
+        node = getattr(default, table)
+        hint = {f.name: f.type for f in dataclasses.fields(node)}[leaf]
+        fields.append((old, new, hint, type(node), getattr(node, leaf)))
     out = []
-    for f in dataclasses.fields(exp.config_type):
-        kind = _FLAG_TYPES.get(
-            f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
-        )
+    for name, key, hint, owner, value in fields:
+        kind = _FLAG_TYPES.get(hint if isinstance(hint, str) else getattr(hint, "__name__", ""))
         if kind is None:
             continue
-        value = getattr(default, f.name)
-        doc = field_doc(exp.config_type, f.name)
-        names = [f"--{f.name.replace('_', '-')}", *aliases.get(f.name, ())]
-        kw = {"dest": f"cfg__{f.name}", "default": None}
+        doc = field_doc(owner, key.rsplit(".", 1)[-1])
+        names = [f"--{name.replace('_', '-')}", *aliases.get(name, ())]
+        kw = {"dest": f"cfg__{key}", "default": None}
         if kind is bool:
             kw.update(
                 action=argparse.BooleanOptionalAction,
-                help=f"{doc} (config field {f.name}; default {value})".replace("%", "%%"),
+                help=f"{doc} (config field {key}; default {value})".replace("%", "%%"),
             )
         else:
             shown = repr(value) if kind is str else value
             kw.update(
                 type=_finite if kind is float else kind,
-                metavar=_metavar(f.name, kind),
-                help=f"{doc} (config field {f.name}; default {shown})".replace("%", "%%"),
+                metavar=_metavar(name, kind),
+                help=f"{doc} (config field {key}; default {shown})".replace("%", "%%"),
             )
         out.append((names, kw))
     return out

@@ -50,7 +50,7 @@ from cx_bodysize.io import (
     write_json,
     write_toml,
 )
-from cx_bodysize.validation import ParamError, from_dict, to_dict
+from cx_bodysize.validation import ParamError, from_dict, to_dict, upgrade
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -675,7 +675,17 @@ def _same_run(out: Path, experiment: Experiment, seed: int, config: Any) -> tupl
         return None, f"it holds experiment {doc.get('experiment')!r}"
     if doc.get("version") != want["version"]:
         return None, f"it was made by cx_bodysize {doc.get('version')!r}, not {want['version']!r}"
-    diff = _first_difference(doc.get("config"), want["config"])
+    have = doc.get("config")
+    if isinstance(have, Mapping):  # the keys a class moved are the same config
+        try:
+            have = dict(upgrade(experiment.config_type, have, warn=False))
+        except ValueError as exc:
+            return None, f"its config.toml does not fit: {exc}"
+        for key, value in getattr(experiment.config_type, "implicit", {}).items():
+            table, leaf = key.split(".")  # what the layout of before could not set
+            if isinstance(have.get(table), Mapping):
+                have[table] = {leaf: value, **have[table]}
+    diff = _first_difference(have, want["config"])
     if diff is not None:
         return None, f"its config differs ({diff})"
     for key in experiment.recorded:

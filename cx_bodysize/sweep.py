@@ -278,7 +278,11 @@ def _slug(value: Any) -> str:
 
 
 def _config_digest(config: Any) -> str:
-    return hashlib.sha256(json.dumps(to_dict(config), sort_keys=True).encode()).hexdigest()
+    """The sha256 of the config as plain data: its ``digest_form()`` if it has one (a
+    layout of before that it keeps its key in, `robot_bridge.tasks.base.HasPlasticity`)."""
+    form = getattr(config, "digest_form", None)
+    data = form() if callable(form) else to_dict(config)
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
 def _task_key(point: Mapping[str, Any], seed: int, config: Any, digest: str = "") -> str:

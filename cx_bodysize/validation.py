@@ -23,6 +23,12 @@ fields are checked. :func:`from_dict` builds a dataclass (nested ones included) 
 data such as a TOML table, naming the source, the key and the value of anything wrong;
 :func:`to_dict` is its inverse. ``docs/contributing.md`` says why this helper and not attrs
 or pydantic.
+
+A class may move a field into a nested table and keep the old key readable for a release:
+its class attribute ``renamed`` maps the old key to the new dotted one
+(``{"delta_v_th": "plasticity.delta_v_th"}``). :func:`from_dict`, :func:`replace` and a
+constructor wrapped by :func:`renamed` then take the old key with a ``FutureWarning``
+naming both, and refuse the two given at once.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ import dataclasses
 import functools
 import math
 import typing
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -47,6 +54,9 @@ __all__ = [
     "check_int",
     "check_bool",
     "from_dict_strict",
+    "renamed",
+    "replace",
+    "upgrade",
 ]
 
 
@@ -324,6 +334,7 @@ def from_dict(cls: type, data: Mapping[str, Any], *, source: str = "", prefix: s
         raise ParamTypeError(
             f"{where}{prefix or cls.__name__} must be a table of fields, got {data!r}"
         )
+    data = upgrade(cls, data, source=source, prefix=prefix)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields))
     if unknown:
@@ -336,6 +347,11 @@ def from_dict(cls: type, data: Mapping[str, Any], *, source: str = "", prefix: s
     for name, value in data.items():
         kind, detail = _kind(hints.get(name))
         if kind == "dataclass" and isinstance(value, Mapping):
+            # A partial table keeps the field's own defaults (a config's default_factory
+            # may differ from the nested class's defaults), not the class's.
+            default = _field_default(fields[name])
+            if isinstance(default, detail):
+                value = {**to_dict(default), **value}
             value = from_dict(detail, value, source=source, prefix=f"{prefix}{name}.")
         kwargs[name] = value
     try:
@@ -399,7 +415,11 @@ def from_dict_strict(
 def replace(obj: Any, changes: Mapping[str, Any], *, source: str = "") -> Any:
     """A copy of dataclass ``obj`` with dotted keys changed (``"fly.speed_cv": 0.2``), checked."""
     data = to_dict(obj)
+    renames = getattr(type(obj), "renamed", None) or {}
     for key, value in changes.items():
+        if key in renames:
+            _warn_renamed(type(obj), key, renames[key], source, stacklevel=3)
+            key = renames[key]
         node = data
         parts = key.split(".")
         for part in parts[:-1]:
@@ -410,3 +430,98 @@ def replace(obj: Any, changes: Mapping[str, Any], *, source: str = "") -> Any:
             node = node[part]
         node[parts[-1]] = value
     return from_dict(type(obj), data, source=source)
+
+
+def _field_default(f: dataclasses.Field) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None
+
+
+def _warn_renamed(
+    cls: type, old: str, new: str, source: str = "", prefix: str = "", stacklevel: int = 4
+) -> None:
+    where = f"{source}: " if source else ""
+    warnings.warn(
+        f"{where}{cls.__name__}'s key '{prefix}{old}' is deprecated: write '{prefix}{new}' "
+        f"(the table [{prefix}{new.rsplit('.', 1)[0]}], since cx_bodysize 0.2.0); the old key "
+        "is read until the next release",
+        FutureWarning,
+        stacklevel=stacklevel,
+    )
+
+
+def upgrade(
+    cls: type, data: Mapping[str, Any], *, source: str = "", prefix: str = "", warn: bool = True
+) -> Mapping[str, Any]:
+    """``data`` (a table of ``cls``'s fields) with the old keys of ``cls.renamed`` moved to
+    their new dotted places, each with a ``FutureWarning`` (unless ``warn`` is False); the
+    table itself if it has none.
+
+    Raises
+    ------
+    ParamError
+        For an old key given beside its new one (naming both), or an old key whose new
+        table is given but is not a table.
+    """
+    renames = getattr(cls, "renamed", None) or {}
+    old = [k for k in data if k in renames] if isinstance(data, Mapping) else []
+    if not old:
+        return data
+    where = f"{source}: " if source else ""
+    out = {k: dict(v) if isinstance(v, Mapping) else v for k, v in data.items()}
+    for key in old:
+        new = renames[key]
+        table, leaf = new.split(".")
+        node = out.setdefault(table, {})
+        if not isinstance(node, dict):
+            raise ParamTypeError(
+                f"{where}{prefix}{table} must be a table of fields, got {node!r} "
+                f"(the key {prefix}{key!r} goes into it)"
+            )
+        if leaf in node:
+            raise ParamError(
+                f"{where}{cls.__name__} gets both {prefix}{key}={out[key]!r} and "
+                f"{prefix}{new}={node[leaf]!r}: give {prefix}{new} only"
+            )
+        if warn:
+            _warn_renamed(cls, key, new, source, prefix)
+        node[leaf] = out.pop(key)
+    return out
+
+
+def renamed(cls: type) -> type:
+    """Class decorator (over ``@dataclass``): the constructor also takes the old keys of
+    ``cls.renamed`` as keywords (``CatchConfig(delta_v_th=0.1)``), with a
+    ``FutureWarning``, into the nested field they moved to, starting from that field's
+    value or default."""
+    init = cls.__init__
+    renames = cls.renamed
+
+    @functools.wraps(init)
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        old = [k for k in kwargs if k in renames]
+        if old:
+            fields = {f.name: f for f in dataclasses.fields(cls)}
+            given = {renames[k].split(".")[0] for k in old} & set(kwargs)
+            if given:
+                table = sorted(given)[0]
+                key = next(k for k in old if renames[k].startswith(f"{table}."))
+                raise ParamError(
+                    f"{cls.__name__} gets both {key}={kwargs[key]!r} and {table}="
+                    f"{kwargs[table]!r}: give {table} only"
+                )
+            for key in old:
+                table, leaf = renames[key].split(".")
+                _warn_renamed(cls, key, renames[key], stacklevel=3)
+                node = kwargs.get(table, _field_default(fields[table]))
+                try:
+                    kwargs[table] = dataclasses.replace(node, **{leaf: kwargs.pop(key)})
+                except ParamError as exc:
+                    raise type(exc)(f"{cls.__name__}.{key} (now {renames[key]}): {exc}") from None
+        init(self, *args, **kwargs)
+
+    cls.__init__ = __init__
+    return cls

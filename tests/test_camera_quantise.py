@@ -88,7 +88,7 @@ def test_a_fresh_run_gives_the_committed_row(quantise):
     assert len(row) == 1 and len(cell) == 20
     config = CatchConfig(tool_length_m=0.12, centroid_noise_px=bench.NOISE_PX, quantise=quantise)
     summary = run_catch(config, 300, figures=False)
-    step = config.delta_v_th
+    step = config.plasticity.delta_v_th
     assert abs(summary["v_th_final"] - float(row["v_th_final"].iloc[0])) <= step + 1e-9, summary
     errors = set(cell["learned_reach_error"].round(12))
     assert round(summary["learned_reach_error"], 12) in errors, (summary, sorted(errors))

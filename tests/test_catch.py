@@ -129,7 +129,7 @@ def test_every_trial_is_recorded_and_learning_uses_only_the_camera(tmp_path):
     v = [r["v_th_start"]] + [row["v_th"] for row in rows]
     for row, before, after in zip(rows, v[:-1], v[1:], strict=True):
         step = round(after - before, 9)
-        dv = config.delta_v_th
+        dv = config.plasticity.delta_v_th
         expected = {"incorrect_attempt": dv, "incorrect_give_up": -dv}.get(row["outcome"], 0.0)
         assert step == pytest.approx(expected)
     for name in (

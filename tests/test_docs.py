@@ -401,7 +401,14 @@ def _table(markdown: str, heading: str) -> list[list[str]]:
 
 
 def _resolve(expr: str):
-    """``pkg.module.Class.field``, ``...["key"]`` or ``pkg.module.Class(argument)``."""
+    """``pkg.module.Class.field``, ``...["key"]``, ``pkg.module.Class(argument)`` or
+    ``pkg.module.Class().table.field`` (a default instance's nested field)."""
+    if "()." in expr:
+        cls, attrs = expr.split("().", 1)
+        obj = _resolve(cls)()
+        for attr in attrs.split("."):
+            obj = getattr(obj, attr)
+        return obj
     m = re.fullmatch(r"([\w.]+)(\(\w+\)|(?:\[\"\w+\"\])*)", expr)
     assert m, f"cannot read {expr!r}"
     dotted, rest = m.groups()
@@ -636,7 +643,7 @@ def test_the_closed_loops_typed_settings_are_the_codes():
         "it looks near",
         f"the robot decides every {loop.near_give_up_steps * step_cm:g} cm",
         f"the mean of {config.frames_per_look} camera frames",
-        f"`explore_prob` = {config.explore_prob:g}",
+        f"`explore_prob` = {config.plasticity.explore_prob:g}",
     ):
         assert quoted in page, f"docs/model.md does not say {quoted!r}"
 

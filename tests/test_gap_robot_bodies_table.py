@@ -73,7 +73,7 @@ def test_the_page_says_how_far_apart_the_bodies_v_th_ends():
     page = " ".join((ROOT / "docs" / "bodies.md").read_text(encoding="utf-8").split())
     t = tables()
     apart = abs(t["ROBOTIS OP3"]["v_th_final"].median() - t["Darwin-OP2"]["v_th_final"].median())
-    assert abs(apart - GapRobotConfig().delta_v_th) < 1e-9, apart
+    assert abs(apart - GapRobotConfig().plasticity.delta_v_th) < 1e-9, apart
     assert "V_th ends at medians one step apart on the two bodies" in page
     wider = t["ROBOTIS OP3"]["true_stride_m"].iloc[0] / t["Darwin-OP2"]["true_stride_m"].iloc[0]
     assert round(5 * (wider - 1)) == 1, wider  # "a fifth wider"

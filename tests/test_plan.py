@@ -42,7 +42,9 @@ def test_a_short_plan_writes_its_rows_model_and_summary(short):
     for name in s["neurons"]:
         ups = sum(r["neuron"] == name and r["outcome"] == "incorrect_attempt" for r in rows)
         downs = sum(r["neuron"] == name and r["outcome"] == "incorrect_give_up" for r in rows)
-        assert s["v_th_final"][name] == pytest.approx(PlanConfig().delta_v_th * (ups - downs))
+        assert s["v_th_final"][name] == pytest.approx(
+            PlanConfig().plasticity.delta_v_th * (ups - downs)
+        )
     # The learned boundaries are the model's, converted through the body's k(d).
     assert s["boundary_k"] == pytest.approx(model.boundary_k(), rel=1e-11)
     # A plan reach walks its neuron's steps first.

@@ -64,10 +64,10 @@ def test_eq3s_step_was_chosen_on_the_tuning_seeds_alone():
     assert set(t["seed"]) <= TUNING and (t["status"] == "done").all()
     bare = t[t["tool_length_m"] == 0.0]
     median = bare.groupby("delta_v_th")["learned_reach_error"].apply(lambda e: e.abs().median())
-    assert CatchConfig().delta_v_th == median.idxmin(), median.to_dict()
+    assert CatchConfig().plasticity.delta_v_th == median.idxmin(), median.to_dict()
     now = _table("eq3_step_tuning")
     assert set(now["seed"]) <= TUNING and (now["status"] == "done").all()
-    assert set(now["delta_v_th"]) == set(t["delta_v_th"])
+    assert set(now["plasticity.delta_v_th"]) == set(t["delta_v_th"])
     assert set(map(int, now["seed"])) == set(map(int, t["seed"]))
 
 

@@ -167,10 +167,11 @@ def test_the_brain_widgets_load_no_body():
 # -- the trial player --------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def catch_config():
+    from cx_bodysize.validation import replace
     from robot_bridge.tasks.catch import CatchConfig
 
     # A large dV_th, so that four decisions hold attempts and a give-up.
-    return CatchConfig(balls=2, delta_v_th=0.6, max_trials=4)
+    return replace(CatchConfig(balls=2, max_trials=4), {"plasticity.delta_v_th": 0.6})
 
 
 @pytest.fixture(scope="module")

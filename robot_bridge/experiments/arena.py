@@ -48,7 +48,7 @@ from cx_bodysize.fb import FEATURES, FanShapedBody
 from cx_bodysize.io import RowLog
 from cx_bodysize.model import BodySizeModel
 from cx_bodysize.plasticity import Outcome
-from cx_bodysize.validation import param
+from cx_bodysize.validation import param, renamed
 from robot_bridge.arena import ArenaParams, TopViewArena
 from robot_bridge.experiments.common import (
     RecordsBody,
@@ -102,6 +102,7 @@ FIG7_TARGET = (1.0, 1.5)
 FIG7_STARTS = ((0.3, 0.3, 0.3), (1.0, 0.25, math.pi / 2), (1.75, 0.35, 2.6))
 
 
+@renamed
 @dataclass(frozen=True)
 class ArenaConfig(RobotConfig):
     """An arena run.
@@ -112,8 +113,8 @@ class ArenaConfig(RobotConfig):
         0.12 with the paper's tool, 0 without.
     balls : int
         Red balls to catch (paper: 10).
-    delta_v_th, explore_prob : float
-        Eq. 3's dV_th (mV) and the exploration probability.
+    plasticity : PlasticityParams
+        Eq. 3 (``[config.plasticity]``), as in :class:`~robot_bridge.tasks.catch.RobotConfig`.
     loop : LoopParams
         The closed loop's action sizes (its ``min_ball_px`` is the arena's approach test).
     distractors : int, in [0, 100]

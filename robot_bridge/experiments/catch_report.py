@@ -20,12 +20,13 @@ import numpy as np
 from cx_bodysize.model import DEFAULT_PB_PARAMS
 from cx_bodysize.pages import PageFigure, PageInputs, PageSection, k_per_mV
 from cx_bodysize.report_format import f2, f3, pct, pct1, seeds_of, table
+from cx_bodysize.validation import upgrade
 from robot_bridge.bodies import DarwinOPParams
 from robot_bridge.experiments.common import PAPER
 from robot_bridge.kinematics import reach_near_posture
 from robot_bridge.loop import network_angles
 from robot_bridge.scene import CatchScene
-from robot_bridge.tasks.catch import LoopParams
+from robot_bridge.tasks.catch import CatchConfig, LoopParams
 
 __all__ = [
     "STEP_TOOLS_M",
@@ -398,11 +399,17 @@ def _paper_step(delta_v_th: float, paper_dv: float) -> str:
     return f"against the {paper_dv:.2f} we read in the paper's units"
 
 
+def _step_column(t) -> str:
+    """A tuning table's column of Eq. 3's step: ``plasticity.delta_v_th``, or
+    ``delta_v_th`` in a table of before the key moved into ``[config.plasticity]``."""
+    return "plasticity.delta_v_th" if "plasticity.delta_v_th" in t.columns else "delta_v_th"
+
+
 def _step_medians(t) -> str:
     """Per tool, each step's median |error| and median attempts, of a tuning table."""
     parts = []
     for tool, g in t.groupby("tool_length_m"):
-        by = g.groupby("delta_v_th")
+        by = g.groupby(_step_column(g))
         err = by["learned_reach_error"].apply(lambda e: e.abs().median())
         att = by["attempts"].median()
         steps = list(err.index)
@@ -421,7 +428,7 @@ def _step_tuning(choice, now) -> str:
     (``sweeps/eq3_step_tuning.toml`` at a1c8941, on the body of then: the tuning seeds, two
     steps, with and without the tool), and what the same sweep gives on today's body
     (``docs/data/eq3_step_tuning.csv``)."""
-    steps = " and ".join(f"{s:g}" for s in sorted(choice["delta_v_th"].unique()))
+    steps = " and ".join(f"{s:g}" for s in sorted(choice[_step_column(choice)].unique()))
     return (
         f"The step was chosen on the tuning seeds {seeds_of(choice)} alone, on `darwin_op2` "
         "before it took the ROBOTIS OP2 description's masses (`docs/data/eq3_step_choice.csv`: "
@@ -431,7 +438,7 @@ def _step_tuning(choice, now) -> str:
         + ". It was not chosen again for the corrected body: Eq. 3's settings are the brain's, "
         "fixed before that body as before ROBOTIS OP3's and Hello Robot Stretch's. On it the "
         "same sweep (`docs/data/eq3_step_tuning.csv`) gives, at "
-        f"{' and '.join(f'{s:g}' for s in sorted(now['delta_v_th'].unique()))} mV, "
+        f"{' and '.join(f'{s:g}' for s in sorted(now[_step_column(now)].unique()))} mV, "
         + _step_medians(now)
         + "."
     )
@@ -439,7 +446,8 @@ def _step_tuning(choice, now) -> str:
 
 def _differences(i: PageInputs) -> list[str]:
     t, n, paper_t, paper_n, paper_failed_t, paper_failed_n, paper_dv = _paper(i)
-    cfg = t["config"]
+    # Eq. 3's table (the flat keys of a run made before they moved into it, too).
+    cfg = upgrade(CatchConfig, t["config"], warn=False)["plasticity"]
     slope = k_per_mV(i.table("vth_boundary"))
     step_k, step_lo_m, step_hi_m, step_of_reach = eq3_step(cfg["delta_v_th"], slope)
     rf = robot_figures()

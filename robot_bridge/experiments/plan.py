@@ -25,7 +25,8 @@ per decision of the learning phase), ``model.json`` (the trained
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +39,8 @@ from cx_bodysize.experiment import (
     register,
     run_and_write,
 )
-from cx_bodysize.validation import param
+from cx_bodysize.plasticity import PlasticityParams
+from cx_bodysize.validation import param, renamed
 from robot_bridge.agent import BodySizeAgent
 from robot_bridge.experiments.catch import _k_curve, reach_of_boundary
 from robot_bridge.experiments.common import (
@@ -69,6 +71,7 @@ def neuron_names(plan_steps: int) -> tuple[str, ...]:
     return tuple(f"steps{n}" for n in range(plan_steps + 1))
 
 
+@renamed
 @dataclass(frozen=True)
 class PlanConfig(CatchConfig):
     """The n-step plan: the fields of :class:`CatchConfig`, and these.
@@ -77,10 +80,14 @@ class PlanConfig(CatchConfig):
     ----------
     tool_length_m, d_min_m, d_max_m, test_lo_m, test_hi_m, test_step_m, test_exclusion_m, switch_tool_length_m : float, m
         As in :class:`CatchConfig`.
-    delta_v_th : float, mV
-        Eq. 3's dV_th, for every neuron: 0.1 mV, the catch's step until it was chosen again
-        (docs/model.md, "Eq. 3's step"). At 0.05 mV the farthest neuron did not settle
-        within the plan's learning balls (docs/multiple_outputs.md), so the plan keeps 0.1.
+    plasticity : PlasticityParams
+        Eq. 3 for every neuron (``[config.plasticity]``). ``delta_v_th`` 0.1 mV, the
+        catch's step until it was chosen again (docs/model.md, "Eq. 3's step"): at 0.05 mV
+        the farthest neuron did not settle within the plan's learning balls
+        (docs/multiple_outputs.md), so the plan keeps 0.1. ``explore_prob`` 0.25: an
+        exploration replaces a plan step, so the plan explores less than the one-neuron
+        loop; 0.5 left the last neurons learning slower on the tuning seeds 0-9, 0.1 and
+        0.25 both held. ``v_th_init`` 0 mV.
     centroid_noise_px : float, px
         Camera noise on the ball's image centre.
     step_noise, frames_per_look, loop
@@ -102,10 +109,6 @@ class PlanConfig(CatchConfig):
         Balls of the learning phase (default 40: the neurons learn one after another, as
         each becomes the smallest firing one for some balls; 20 and 30 balls left the
         last neuron short of its boundary on the tuning seeds 0-4).
-    explore_prob : float
-        As in :class:`CatchConfig`, here 0.25 (default): an exploration replaces a plan
-        step, so the plan explores less than the one-neuron loop; 0.5 left the last
-        neurons learning slower on the tuning seeds 0-9, 0.1 and 0.25 both held.
     test_balls : int, in [1, 10000]
         Balls of the frozen test of both protocols.
     compare_single : bool
@@ -114,8 +117,9 @@ class PlanConfig(CatchConfig):
     """
 
     balls: int = param(40, ge=1, le=MAX_BALLS)
-    delta_v_th: float = param(0.1, gt=0)  # mV
-    explore_prob: float = param(0.25, ge=0, le=1)
+    plasticity: PlasticityParams = field(
+        default_factory=partial(PlasticityParams, delta_v_th=0.1, explore_prob=0.25)
+    )
     plan_steps: int = param(3, ge=0, le=100)
     test_balls: int = param(10, ge=1, le=MAX_BALLS)
     compare_single: bool = True

@@ -17,6 +17,7 @@ import numpy as np
 
 __all__ = [
     "HasBody",
+    "HasPlasticity",
     "TaskEnv",
     "check_seed",
     "network_angles",
@@ -61,6 +62,75 @@ class HasBody:
         return dataclasses.replace(
             body, camera=dataclasses.replace(body.camera, quantise=bool(quantise))
         )
+
+
+class HasPlasticity:
+    """The mixin of a task config whose Eq. 3 parameters are its ``plasticity`` table (a
+    :class:`~cx_bodysize.plasticity.PlasticityParams`, ``[config.plasticity]`` in a file),
+    as its loop's sizes are ``loop``.
+
+    Before cx_bodysize 0.2.0 these were flat fields (``delta_v_th``, ``explore_prob`` and,
+    for the gap and the opening, ``v_th_init``). The old keys are read until the next
+    release, with a ``FutureWarning``: in files, ``--set`` and sweeps (``renamed``), as
+    flags (``--delta-v-th``, which stay), as constructor keywords
+    (:func:`~cx_bodysize.validation.renamed`) and as attributes."""
+
+    #: The old flat keys and where they went.
+    renamed = {
+        "delta_v_th": "plasticity.delta_v_th",
+        "explore_prob": "plasticity.explore_prob",
+        "v_th_init": "plasticity.v_th_init",
+    }
+    #: Values the flat layout could not set: left out of :meth:`digest_form` when they have
+    #: them (the catch's V_th started at 0, PlasticityParams' default).
+    implicit: dict = {}
+
+    def digest_form(self) -> dict:
+        """The config as plain data in the flat layout of cx_bodysize 0.2, for the digest
+        in a sweep's task keys: a config keeps its key (and a sweep its finished tasks)
+        across the move of these fields into ``plasticity``."""
+        from cx_bodysize.validation import to_dict
+
+        data = to_dict(self)
+        table = data.pop("plasticity")
+        for old, new in self.renamed.items():
+            leaf = new.split(".", 1)[1]
+            if leaf in table and f"plasticity.{leaf}" not in self.implicit:
+                data[old] = table.pop(leaf)
+        for key, value in self.implicit.items():
+            leaf = key.split(".", 1)[1]
+            if table.get(leaf) == value:
+                table.pop(leaf)
+        if table:
+            data["plasticity"] = table
+        return data
+
+    def _old(self, name: str) -> float:
+        import warnings
+
+        warnings.warn(
+            f"{type(self).__name__}.{name} is deprecated: read "
+            f"{type(self).__name__}.plasticity.{name} (since cx_bodysize 0.2.0); the old "
+            "name is read until the next release",
+            FutureWarning,
+            stacklevel=3,
+        )
+        return getattr(self.plasticity, name)
+
+    @property
+    def delta_v_th(self) -> float:
+        """Deprecated: ``plasticity.delta_v_th``."""
+        return self._old("delta_v_th")
+
+    @property
+    def explore_prob(self) -> float:
+        """Deprecated: ``plasticity.explore_prob``."""
+        return self._old("explore_prob")
+
+    @property
+    def v_th_init(self) -> float:
+        """Deprecated: ``plasticity.v_th_init``."""
+        return self._old("v_th_init")
 
 
 def _gym():

@@ -27,14 +27,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
 from cx_bodysize.plasticity import PlasticityParams
-from cx_bodysize.validation import Validated, param
+from cx_bodysize.validation import Validated, param, renamed
 from robot_bridge.agent import option_of
 from robot_bridge.scene import CatchScene
-from robot_bridge.tasks.base import HasBody, TaskEnv, network_angles, observation_vector
+from robot_bridge.tasks.base import (
+    HasBody,
+    HasPlasticity,
+    TaskEnv,
+    network_angles,
+    observation_vector,
+)
 
 __all__ = [
     "CatchConfig",
@@ -114,8 +121,9 @@ class LoopParams(Validated):
     max_blind_moves: int = param(5, ge=1, le=MAX_STEPS)
 
 
+@renamed
 @dataclass(frozen=True)
-class RobotConfig(HasBody, Validated):
+class RobotConfig(HasPlasticity, HasBody, Validated):
     """The fields every robot learning experiment has.
 
     Attributes
@@ -128,13 +136,14 @@ class RobotConfig(HasBody, Validated):
         (docs/bodies.md). A run's ``config.toml`` records its description.
     balls : int, in [1, 10000]
         Balls to present (paper: 10).
-    delta_v_th : float, mV
-        Eq. 3's dV_th (0.1; the catch's own is :class:`CatchConfig`'s).
-    explore_prob : float, in [0, 1]
-        Probability of an exploratory attempt after a silent decision while the ball looks
-        near (:class:`~cx_bodysize.plasticity.PlasticityParams`; far balls are never
-        explored, see ``LoopParams.near_ball_px``). Chosen on the tuning seeds 0-9
-        (docs/model.md, "Closed loop").
+    plasticity : PlasticityParams
+        Eq. 3 (``[config.plasticity]``): ``delta_v_th`` 0.1 mV (the catch's own is
+        :class:`CatchConfig`'s), ``v_th_init`` 0 mV (the paper's start), and
+        ``explore_prob`` 0.5, the probability of an exploratory attempt after a silent
+        decision while the ball looks near (far balls are never explored, see
+        ``LoopParams.near_ball_px``), chosen on the tuning seeds 0-9 (docs/model.md,
+        "Closed loop"). The flat keys of before (``delta_v_th``, ``explore_prob``) are
+        read for a release (:class:`~robot_bridge.tasks.base.HasPlasticity`).
     loop : LoopParams
         The closed loop's action sizes (pre-filter, approach steps).
     """
@@ -142,24 +151,26 @@ class RobotConfig(HasBody, Validated):
     tool_length_m: float = param(0.12, ge=0, le=0.2)  # m
     body: str = "darwin_op2"
     balls: int = param(10, ge=1, le=MAX_BALLS)
-    delta_v_th: float = param(0.1, gt=0)  # mV
-    explore_prob: float = param(0.5, ge=0, le=1)
+    plasticity: PlasticityParams = field(
+        default_factory=partial(PlasticityParams, delta_v_th=0.1, explore_prob=0.5)
+    )
     loop: LoopParams = field(default_factory=LoopParams)
 
     task = "the catch"
     needs = ("stand", "parallax", "reach", "walk|drive")
+    renamed = {
+        "delta_v_th": "plasticity.delta_v_th",
+        "explore_prob": "plasticity.explore_prob",
+    }
+    implicit = {"plasticity.v_th_init": 0.0}
 
     @property
     def label(self) -> str:
         """``"tool"`` or ``"no_tool"``."""
         return "tool" if self.tool_length_m > 0 else "no_tool"
 
-    @property
-    def plasticity(self) -> PlasticityParams:
-        """Eq. 3's parameters of this config (V_th from 0, as in the paper)."""
-        return PlasticityParams(delta_v_th=self.delta_v_th, explore_prob=self.explore_prob)
 
-
+@renamed
 @dataclass(frozen=True)
 class CatchConfig(RobotConfig):
     """A catch experiment.
@@ -170,11 +181,12 @@ class CatchConfig(RobotConfig):
         0.12 with the paper's tool, 0 without.
     balls : int, in [1, 10000]
         Balls to present (paper: 10).
-    delta_v_th, explore_prob : float
-        Eq. 3's dV_th (mV) and the exploration probability (see ``PlasticityParams``).
-        dV_th is 0.05 mV, our reading of the paper's step (docs/reproduction.md), chosen
-        on the tuning seeds 0-9 (docs/model.md, "Eq. 3's step"; what one step moves the
-        learned reach by is measured in docs/reproduction.md, "Where we differ, and why").
+    plasticity : PlasticityParams
+        Eq. 3 (``[config.plasticity]``): ``delta_v_th`` 0.05 mV, our reading of the paper's
+        step (docs/reproduction.md), chosen on the tuning seeds 0-9 (docs/model.md, "Eq. 3's
+        step"; what one step moves the learned reach by is measured in
+        docs/reproduction.md, "Where we differ, and why"); ``v_th_init`` 0 mV and
+        ``explore_prob`` 0.5 as in :class:`RobotConfig`.
     loop : LoopParams
         The closed loop's action sizes.
     max_trials : int, in [1, 100000]
@@ -212,7 +224,9 @@ class CatchConfig(RobotConfig):
         body's true reach (``trials_to_adopt`` in the summary).
     """
 
-    delta_v_th: float = param(0.05, gt=0)  # mV
+    plasticity: PlasticityParams = field(
+        default_factory=partial(PlasticityParams, delta_v_th=0.05, explore_prob=0.5)
+    )
     max_trials: int = param(MAX_TRIALS, ge=1, le=MAX_DECISIONS)
     d_min_m: float = param(0.4, gt=0.05)  # m
     d_max_m: float = param(1.5, gt=0.05, le=5.0)  # m

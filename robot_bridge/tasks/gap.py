@@ -13,14 +13,21 @@ margins) are drawn from the seed as the experiment draws them. ``phases=("learn"
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
 from cx_bodysize.plasticity import PlasticityParams
-from cx_bodysize.validation import Validated, param
+from cx_bodysize.validation import Validated, param, renamed
 from robot_bridge.agent import option_of
-from robot_bridge.tasks.base import HasBody, TaskEnv, network_angles, observation_vector
+from robot_bridge.tasks.base import (
+    HasBody,
+    HasPlasticity,
+    TaskEnv,
+    network_angles,
+    observation_vector,
+)
 from robot_bridge.tasks.catch import MAX_DECISIONS, MAX_TEST_POINTS
 
 __all__ = ["GAPS", "GAP_ENV_ID", "GapEnv", "GapRobotConfig", "gap_streams"]
@@ -33,8 +40,9 @@ GAPS = 240
 _PHASES = ("learn", "test")
 
 
+@renamed
 @dataclass(frozen=True)
-class GapRobotConfig(HasBody, Validated):
+class GapRobotConfig(HasPlasticity, HasBody, Validated):
     """The robot's gap crossing.
 
     Attributes
@@ -46,15 +54,14 @@ class GapRobotConfig(HasBody, Validated):
         (the mark must stay in the camera's view at the robot's feet and far away).
     edge_margin_max_m : float, m, in [0, 0.05]
         The robot stops uniformly 0 to this far short of the near edge.
-    delta_v_th : float, mV, > 0
-        Eq. 3's dV_th for the passable neuron (0.05 mV: at the boundary 0.1 mV moves it by
-        about 1.2 cm, the whole tolerance; docs/multiple_outputs.md).
-    v_th_init : float, mV
-        The passable neuron's innate V_th: the untrained neuron fires for every gap of the
-        default range (a test checks it), as the paper's V_th = 0 makes the untrained
-        robot reach for every ball.
-    explore_prob : float, in [0, 1]
-        Probability of a stride after a silent decision (exploration).
+    plasticity : PlasticityParams
+        Eq. 3 for the passable neuron (``[config.plasticity]``): ``delta_v_th`` 0.05 mV (at
+        the boundary 0.1 mV moves it by about 1.2 cm, the whole tolerance;
+        docs/multiple_outputs.md); ``v_th_init`` 1 mV, the innate V_th: the untrained
+        neuron fires for every gap of the default range (a test checks it), as the paper's
+        V_th = 0 makes the untrained robot reach for every ball; ``explore_prob`` 0.3, the
+        probability of a stride after a silent decision. The flat keys of before are read
+        for a release (:class:`~robot_bridge.tasks.base.HasPlasticity`).
     centroid_noise_px : float, px, >= 0
         Camera noise on the mark's image centre.
     quantise : bool
@@ -84,9 +91,9 @@ class GapRobotConfig(HasBody, Validated):
     gap_min_m: float = param(0.0, ge=0)  # m
     gap_max_m: float = param(0.25, gt=0, le=0.5)  # m
     edge_margin_max_m: float = param(0.01, ge=0, le=0.05)  # m
-    delta_v_th: float = param(0.05, gt=0)  # mV
-    v_th_init: float = 1.0  # mV
-    explore_prob: float = param(0.3, ge=0, le=1)
+    plasticity: PlasticityParams = field(
+        default_factory=partial(PlasticityParams, delta_v_th=0.05, v_th_init=1.0, explore_prob=0.3)
+    )
     centroid_noise_px: float = param(0.5, ge=0)  # px
     quantise: bool = True
     frames_per_look: int = param(4, ge=1, le=100)
@@ -120,13 +127,6 @@ class GapRobotConfig(HasBody, Validated):
                 f"{self.test_step_m!r}, x {self.test_repeats} test_repeats); "
                 f"at most {MAX_TEST_POINTS:,}"
             )
-
-    @property
-    def plasticity(self) -> PlasticityParams:
-        """Eq. 3's parameters of the passable neuron."""
-        return PlasticityParams(
-            delta_v_th=self.delta_v_th, v_th_init=self.v_th_init, explore_prob=self.explore_prob
-        )
 
     @property
     def test_widths(self) -> np.ndarray:

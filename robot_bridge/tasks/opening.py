@@ -15,15 +15,22 @@ that many lintels (``info["switch"]``); ``phases=("learn", "test")`` adds the te
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
 from cx_bodysize.plasticity import PlasticityParams
-from cx_bodysize.validation import Validated, param
+from cx_bodysize.validation import Validated, param, renamed
 from robot_bridge.agent import option_of
 from robot_bridge.opening import PASSES, WORLD_TOP_M
-from robot_bridge.tasks.base import HasBody, TaskEnv, network_angles, observation_vector
+from robot_bridge.tasks.base import (
+    HasBody,
+    HasPlasticity,
+    TaskEnv,
+    network_angles,
+    observation_vector,
+)
 
 __all__ = [
     "GRID_ABOVE_M",
@@ -47,16 +54,18 @@ TEST_MARGIN_M = 0.01
 GRID_BELOW_M, GRID_ABOVE_M = 0.04, 0.03
 
 
+@renamed
 @dataclass(frozen=True)
-class OpeningConfig(HasBody, Validated):
+class OpeningConfig(HasPlasticity, HasBody, Validated):
     """The robot before lintels (units in the names: m, deg, mV, px).
 
     ``lintels`` learning lintels of heights uniform in [``lintel_min_m``, ``lintel_max_m``]
     (above the floor, below the world's top), the lintel ``start_m`` to ``start_m + 0.05``
     ahead of the toes; helmet ``head_extension_m``, ``switch_head_extension_m`` after
     ``switch_helmet_at`` lintels (0: never); the approach stops with the mark
-    ``elevation_deg`` up in the squatting image. Eq. 3's ``delta_v_th``, ``v_th_init`` and
-    ``explore_prob`` for both neurons; ``centroid_noise_px`` (px), ``quantise`` and
+    ``elevation_deg`` up in the squatting image. ``plasticity``: Eq. 3 for both neurons
+    (``[config.plasticity]``; its flat keys of before read for a release,
+    :class:`~robot_bridge.tasks.base.HasPlasticity`); ``centroid_noise_px`` (px), ``quantise`` and
     ``frames_per_look`` as in the gap. The frozen
     test: ``test_repeats`` approaches to each height from ``test_lo_m`` to ``test_hi_m`` in
     steps of ``test_step_m``. A height of 0 is the body's (`lintel_range_m`, `test_range_m`):
@@ -77,9 +86,9 @@ class OpeningConfig(HasBody, Validated):
     switch_helmet_at: int = param(100, ge=0, le=100_000)
     switch_head_extension_m: float = param(0.06, ge=0, le=0.3)  # m
     elevation_deg: float = param(20.0, gt=5, lt=40)  # deg
-    delta_v_th: float = param(0.1, gt=0)  # mV
-    v_th_init: float = 0.9  # mV
-    explore_prob: float = param(0.3, ge=0, le=1)
+    plasticity: PlasticityParams = field(
+        default_factory=partial(PlasticityParams, delta_v_th=0.1, v_th_init=0.9, explore_prob=0.3)
+    )
     centroid_noise_px: float = param(0.5, ge=0)  # px
     quantise: bool = True
     frames_per_look: int = param(4, ge=1, le=100)
@@ -167,13 +176,6 @@ class OpeningConfig(HasBody, Validated):
         `lintel_range_m` to `GRID_ABOVE_M` over it (Darwin-OP2: 33 to 58 cm)."""
         lo, hi = self.lintel_range_m
         return np.round(np.arange(lo - GRID_BELOW_M, hi + GRID_ABOVE_M + 1e-4, 0.01), 4)
-
-    @property
-    def plasticity(self) -> PlasticityParams:
-        """Eq. 3's parameters of each neuron."""
-        return PlasticityParams(
-            delta_v_th=self.delta_v_th, v_th_init=self.v_th_init, explore_prob=self.explore_prob
-        )
 
     @property
     def test_heights(self) -> np.ndarray:
