@@ -131,15 +131,7 @@ def test_the_old_flags_set_the_table(tmp_path, capsys):
     assert "[config.plasticity]" in (out / "config.toml").read_text()
 
 
-#: Tables made before a field was added to their config (OpeningConfig.passes, d299c47):
-#: a new field changes every digest, so their keys are not today's.
-KEYS_OF_BEFORE = {"opening_bodies", "opening_bodies_removed"}
-
-
-@pytest.mark.parametrize(
-    "sweep",
-    sorted(p.stem for p in (ROOT / "sweeps").glob("*.toml") if p.stem not in KEYS_OF_BEFORE),
-)
+@pytest.mark.parametrize("sweep", sorted(p.stem for p in (ROOT / "sweeps").glob("*.toml")))
 def test_a_committed_sweep_tables_task_keys_are_the_ones_its_file_gives_today(sweep):
     """The digest in a task's key is of the config in the flat layout of before
     (``HasPlasticity.digest_form``): the move into ``plasticity`` keeps every key, so a
