@@ -32,6 +32,8 @@ def fake_build(tmp_path, monkeypatch):
         (work / "main").chmod(0o755)
         # with the files' sizes and sha256, as a real build writes it
         compiled._write_manifest(work, {"kind": compiled._KIND, "binary": "main"})
+        if "--install" in args:  # a background build's child moves its build into place
+            work.rename(args[args.index("--install") + 1])
         return subprocess.CompletedProcess(args, 0, "", "")
 
     monkeypatch.setattr(compiled.subprocess, "run", run)

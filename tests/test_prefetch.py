@@ -149,3 +149,52 @@ def test_a_failed_background_build_is_built_in_the_foreground(new_machine, monke
     winners = net.run_batch(a, b).winner
     assert compiled.builds_made() == before + 1  # the chunks of 16, built in the foreground
     assert np.array_equal(winners, ParallaxNetwork(SMALL, engine="numpy").run_batch(a, b).winner)
+
+
+_ENDS_EARLY = """
+from cx_bodysize.engine import build, scheduler
+from cx_bodysize.pb import ParallaxNetwork, ParallaxParams
+
+scheduler.BUILD_AFTER_ESTIMATES = 1
+net = ParallaxNetwork(ParallaxParams(n=8, gain_step=0.5), engine="standalone")
+net.estimate(0.6, 0.9)  # the single-estimate build, in the foreground
+net.run_batch([0.5, 0.7, 0.9] * 10, [0.7, 0.9, 1.2] * 10)  # chunks of 16: in the background
+assert build._PREFETCHING, "no background build started"
+print("exiting", flush=True)  # as a reproduce worker does, its background build half made
+"""
+
+
+@pytest.mark.slow
+def test_a_background_build_outlives_the_process_that_started_it(tmp_path, monkeypatch):
+    """A process that ends first (a ``reproduce`` worker) leaves its background build to
+    finish and install itself, so that the next run has it; before, the build died with
+    the process every time, half made, and the next run started it again."""
+    import subprocess
+    import sys
+    import time
+
+    monkeypatch.setenv("CX_BODYSIZE_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("CX_BODYSIZE_PREFETCH", "1")
+    root = compiled.cache_dir()
+    proc = subprocess.run(
+        [sys.executable, "-c", _ENDS_EARLY], capture_output=True, text=True, timeout=600
+    )
+    ended = time.time()
+    assert proc.returncode == 0 and "exiting" in proc.stdout, proc.stderr[-2000:]
+    assert list(root.glob("*.build-*")), "the chunks' build was not under way at the exit"
+    sizes: list[int] = []
+    deadline = ended + 600
+    while time.time() < deadline:
+        sizes = _batch_sizes()
+        if sizes == [1, 16] and not list(root.glob("*.build-*")):
+            break
+        time.sleep(1)
+    assert sizes == [1, 16], f"the chunks' build did not finish after its process ended: {sizes}"
+    (chunks,) = [
+        b
+        for b in compiled._builds(root)
+        if compiled._read_manifest(b / "manifest.json")["spec"]["batch"] == 16
+    ]
+    assert compiled._read_manifest(chunks / "manifest.json")["built_at"] > ended
+    assert build._usable(chunks) is not None  # complete: every file its manifest records
+    assert not list(root.glob("*.build-*")), "a half-made build folder is left"

@@ -39,7 +39,9 @@ What a build changes
     with float32 too, the winners and decisions on the accuracy grid were those of the
     float64 runtime in every case (``tests/test_engines.py`` compares the engines).
 
-``python -m cx_bodysize.engine.build build REQUEST DIR`` is the child's entry point.
+``python -m cx_bodysize.engine.build build [--install FINAL LOCK_FD] REQUEST DIR`` is the
+child's entry point (``--install``: a background build's, which moves the finished build into
+place itself and holds the key's lock through ``LOCK_FD``).
 """
 
 from __future__ import annotations
@@ -158,9 +160,11 @@ def _background_child() -> None:  # pragma: no cover - runs in the child
 
 
 def _background_build_child() -> None:  # pragma: no cover - runs in the child
-    """A background build's child: dies with its parent, at the lowest priority, below the
-    foreground and below the warm-up (whose compiles the next experiment waits for)."""
-    _die_with_parent()
+    """A background build's child: at the lowest priority, below the foreground and below
+    the warm-up (whose compiles the next experiment waits for). It outlives its parent: a
+    process that ends before its background build does (a ``reproduce`` worker) leaves the
+    build to finish and install itself for the next run, instead of killing it half made
+    every time. It stays in the parent's process group, so Ctrl-C stops it too."""
     with contextlib.suppress(OSError):
         os.nice(19)
 
@@ -256,7 +260,7 @@ def _ensure_built(
         if m is not None:
             _touch(final)
             return final, m
-    with _locked(root / f"{key}.lock"):
+    with _locked(root / f"{key}.lock") as lock:
         m, problem = _inspect(final)
         # Built by another process while we waited; or, asked to rebuild a broken build,
         # already rebuilt by another process (a newer build than the broken one).
@@ -286,28 +290,40 @@ def _ensure_built(
                     "for it ..."
                 )
             t0 = time.perf_counter()
-            proc = subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "cx_bodysize.engine.build",
-                    "build",
-                    str(work / "request.json"),
-                    str(work),
-                ],
-                capture_output=True,
-                text=True,
-                preexec_fn=(_background_build_child if background else _die_with_parent)
-                if os.name == "posix"
-                else None,
-                # A background build compiles one file at a time: it takes what the
-                # foreground leaves of one core, not every core (make's -j).
-                env=dict(os.environ, **({_BUILD_JOBS: "1"} if background else {})),
-            )
-            if proc.returncode != 0 or not (work / _MANIFEST).is_file():
+            command = [sys.executable, "-m", "cx_bodysize.engine.build", "build"]
+            folders = [str(work / "request.json"), str(work)]
+            if background:
+                # The child installs the build itself (``--install FINAL``), holding this
+                # key's lock through the descriptor it is given, and writes its output to
+                # an unnamed file, not to pipes that end with this process.
+                with tempfile.TemporaryFile("w+") as log:
+                    proc = subprocess.run(
+                        [*command, "--install", str(final), str(lock.fileno()), *folders],
+                        stdin=subprocess.DEVNULL,
+                        stdout=log,
+                        stderr=subprocess.STDOUT,
+                        pass_fds=(lock.fileno(),),
+                        preexec_fn=_background_build_child if os.name == "posix" else None,
+                        # It compiles one file at a time: it takes what the foreground
+                        # leaves of one core, not every core (make's -j).
+                        env=dict(os.environ, **{_BUILD_JOBS: "1"}),
+                    )
+                    log.seek(0)
+                    output = log.read()
+                made = proc.returncode == 0 and (final / _MANIFEST).is_file()
+            else:
+                proc = subprocess.run(
+                    [*command, *folders],
+                    capture_output=True,
+                    text=True,
+                    preexec_fn=_die_with_parent if os.name == "posix" else None,
+                )
+                output = proc.stdout + proc.stderr
+                made = proc.returncode == 0 and (work / _MANIFEST).is_file()
+            if not made:
                 raise RuntimeError(
                     f"compiled build failed (exit code {proc.returncode}); its last output:\n"
-                    f"{(proc.stdout + proc.stderr)[-3000:]}"
+                    f"{output[-3000:]}"
                 )
             seconds = time.perf_counter() - t0
             if background:
@@ -315,7 +331,7 @@ def _ensure_built(
             else:
                 _notify(f"built {what} in {seconds:.1f} s, kept in {root} for later runs")
                 _record_build_time(root, seconds)
-            os.rename(work, final)
+                os.rename(work, final)
             _BUILDS[0] += 1
         except BaseException:
             shutil.rmtree(work, ignore_errors=True)
@@ -521,7 +537,32 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
     _write_manifest(Path(directory), manifest)  # with the files' sizes and sha256
 
 
+def _install(directory: str, final: str, lock_fd: int) -> None:  # pragma: no cover - child
+    """A background build's last step, in its child: move the finished build folder into
+    place (the parent may be gone), then let go of the key's lock it was given."""
+    work = Path(directory)
+    if not Path(final).exists():
+        os.rename(work, final)
+    else:  # (cannot happen under the lock; never replace a build)
+        shutil.rmtree(work, ignore_errors=True)
+    os.close(lock_fd)
+
+
 if __name__ == "__main__":  # pragma: no cover - run in a child process
-    if len(sys.argv) != 4 or sys.argv[1] != "build":
-        sys.exit("usage: python -m cx_bodysize.engine.build build REQUEST DIR")
-    _build(sys.argv[2], sys.argv[3])
+    args = sys.argv[1:]
+    usage = "usage: python -m cx_bodysize.engine.build build [--install FINAL LOCK_FD] REQUEST DIR"
+    install = None
+    if args[:1] == ["build"] and args[1:2] == ["--install"] and len(args) == 6:
+        if not args[3].isdigit():
+            sys.exit(usage)
+        install, args = (args[2], int(args[3])), ["build", *args[4:]]
+    if len(args) != 3 or args[0] != "build":
+        sys.exit(usage)
+    try:
+        _build(args[1], args[2])
+    except BaseException:
+        if install is not None:  # nobody may be left to clear it (the next build would)
+            shutil.rmtree(args[2], ignore_errors=True)
+        raise
+    if install is not None:
+        _install(args[2], *install)

@@ -60,7 +60,9 @@ def cache_dir() -> Path:
 
 @contextlib.contextmanager
 def _locked(path: Path, *, blocking: bool = True):
-    """An exclusive advisory lock on ``path`` (created if missing), held for the block.
+    """An exclusive advisory lock on ``path`` (created if missing), held for the block:
+    yields the open lock file (a child given its descriptor holds the lock with it, after
+    this process is gone).
 
     Non-blocking: yields False (and holds nothing) if another process holds it.
     """
@@ -73,7 +75,7 @@ def _locked(path: Path, *, blocking: bool = True):
             yield False
             return
         try:
-            yield True
+            yield f
         finally:
             fcntl.flock(f.fileno(), fcntl.LOCK_UN)
 
