@@ -39,9 +39,9 @@ What a build changes
     with float32 too, the winners and decisions on the accuracy grid were those of the
     float64 runtime in every case (``tests/test_engines.py`` compares the engines).
 
-``python -m cx_bodysize.engine.build build [--install FINAL LOCK_FD] REQUEST DIR`` is the
-child's entry point (``--install``: a background build's, which moves the finished build into
-place itself and holds the key's lock through ``LOCK_FD``).
+``python -m cx_bodysize.engine.build build [--install FINAL] REQUEST DIR`` is the child's
+entry point (``--install``: a background build's, which moves the finished build into place
+itself, under the key's lock that it holds through the descriptor its parent passed on).
 """
 
 from __future__ import annotations
@@ -298,7 +298,7 @@ def _ensure_built(
                 # an unnamed file, not to pipes that end with this process.
                 with tempfile.TemporaryFile("w+") as log:
                     proc = subprocess.run(
-                        [*command, "--install", str(final), str(lock.fileno()), *folders],
+                        [*command, "--install", str(final), *folders],
                         stdin=subprocess.DEVNULL,
                         stdout=log,
                         stderr=subprocess.STDOUT,
@@ -537,25 +537,12 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
     _write_manifest(Path(directory), manifest)  # with the files' sizes and sha256
 
 
-def _install(directory: str, final: str, lock_fd: int) -> None:  # pragma: no cover - child
-    """A background build's last step, in its child: move the finished build folder into
-    place (the parent may be gone), then let go of the key's lock it was given."""
-    work = Path(directory)
-    if not Path(final).exists():
-        os.rename(work, final)
-    else:  # (cannot happen under the lock; never replace a build)
-        shutil.rmtree(work, ignore_errors=True)
-    os.close(lock_fd)
-
-
 if __name__ == "__main__":  # pragma: no cover - run in a child process
     args = sys.argv[1:]
-    usage = "usage: python -m cx_bodysize.engine.build build [--install FINAL LOCK_FD] REQUEST DIR"
+    usage = "usage: python -m cx_bodysize.engine.build build [--install FINAL] REQUEST DIR"
     install = None
-    if args[:1] == ["build"] and args[1:2] == ["--install"] and len(args) == 6:
-        if not args[3].isdigit():
-            sys.exit(usage)
-        install, args = (args[2], int(args[3])), ["build", *args[4:]]
+    if args[:1] == ["build"] and args[1:2] == ["--install"] and len(args) == 5:
+        install, args = args[2], ["build", *args[3:]]
     if len(args) != 3 or args[0] != "build":
         sys.exit(usage)
     try:
@@ -564,5 +551,5 @@ if __name__ == "__main__":  # pragma: no cover - run in a child process
         if install is not None:  # nobody may be left to clear it (the next build would)
             shutil.rmtree(args[2], ignore_errors=True)
         raise
-    if install is not None:
-        _install(args[2], *install)
+    if install is not None:  # under the key's lock (its descriptor, passed on) until we exit
+        os.rename(args[2], install)

@@ -95,7 +95,7 @@ class HasPlasticity:
         table = data.pop("plasticity")
         for old, new in self.renamed.items():
             leaf = new.split(".", 1)[1]
-            if leaf in table and f"plasticity.{leaf}" not in self.implicit:
+            if leaf in table:
                 data[old] = table.pop(leaf)
         for key, value in self.implicit.items():
             leaf = key.split(".", 1)[1]
