@@ -30,7 +30,9 @@ import marked  # noqa: E402 - benchmarks/marked.py, beside this script
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "data" / "camera_quantise.csv"
 PAGE = ROOT / "docs" / "robot.md"
-START, END = "<!-- camera_quantise:start -->", "<!-- camera_quantise:end -->"
+#: The block of docs/robot.md this script writes.
+BLOCK = marked.block(PAGE, "camera_quantise")
+START, END = BLOCK.start, BLOCK.end
 SEEDS = "300-319"
 TOOLS_M = (0.0, 0.12)
 NOISE_PX = 0.5
@@ -123,13 +125,8 @@ def block(t: pd.DataFrame) -> list[str]:
     return [START, *table(t), END]
 
 
-def page_block(page: str) -> list[str]:
-    """The generated part of ``page`` (the text of docs/robot.md), as lines."""
-    return marked.page_block(page, START, END)
-
-
-def write(lines: list[str], page: Path = PAGE) -> None:
-    marked.write_block(lines, page, START, END)
+#: The generated part of a page's text, as lines; and the page rewritten with new lines.
+page_block, write = BLOCK.of, BLOCK.write
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -4,6 +4,29 @@ scripts that write their tables into docs/ (``--write``)."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
+
+
+class Block(NamedTuple):
+    """The block of the file ``page`` from ``<!-- NAME:start -->`` to ``<!-- NAME:end -->``
+    (:func:`block` makes one by its name)."""
+
+    page: Path
+    start: str
+    end: str
+
+    def of(self, text: str) -> list[str]:
+        """The block of ``text`` (a page's text), both markers included, as lines."""
+        return page_block(text, self.start, self.end)
+
+    def write(self, lines: list[str]) -> None:
+        """Replace the block of the file ``page`` with ``lines``."""
+        write_block(lines, self.page, self.start, self.end)
+
+
+def block(page: Path, name: str) -> Block:
+    """The block named ``name`` of the file ``page``."""
+    return Block(page, f"<!-- {name}:start -->", f"<!-- {name}:end -->")
 
 
 def page_block(page: str, start: str, end: str) -> list[str]:

@@ -38,7 +38,9 @@ CANDIDATES = {
 SEEDS = (0, 1, 2)
 GRID = AccuracyConfig(n=240)
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "model.md"
-START, END = "<!-- pb_scales:start -->", "<!-- pb_scales:end -->"
+#: The block of docs/model.md this script writes.
+BLOCK = marked.block(PAGE, "pb_scales")
+START, END = BLOCK.start, BLOCK.end
 
 
 def score(params: ParallaxParams) -> dict:
@@ -111,13 +113,8 @@ def block(table: list[tuple[str, float, dict]]) -> list[str]:
     ]
 
 
-def page_block(page: str) -> list[str]:
-    """The generated part of ``page`` (the text of docs/model.md), as lines."""
-    return marked.page_block(page, START, END)
-
-
-def write(lines: list[str], page: Path = PAGE) -> None:
-    marked.write_block(lines, page, START, END)
+#: The generated part of a page's text, as lines; and the page rewritten with new lines.
+page_block, write = BLOCK.of, BLOCK.write
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -41,7 +41,9 @@ WINDOW_MS = 200.0
 SEEDS = (0, 1, 2)
 GRID_N = 240
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "performance.md"
-START, END = "<!-- window_dt:start -->", "<!-- window_dt:end -->"
+#: The block of docs/performance.md this script writes.
+BLOCK = marked.block(PAGE, "window_dt")
+START, END = BLOCK.start, BLOCK.end
 
 
 def run(dt_ms: float, engine: str | None = None) -> dict:
@@ -143,13 +145,8 @@ def block(rows: list[dict]) -> list[str]:
     ]
 
 
-def page_block(page: str) -> list[str]:
-    """The generated part of ``page`` (the text of docs/performance.md), as lines."""
-    return marked.page_block(page, START, END)
-
-
-def write(lines: list[str], page: Path = PAGE) -> None:
-    marked.write_block(lines, page, START, END)
+#: The generated part of a page's text, as lines; and the page rewritten with new lines.
+page_block, write = BLOCK.of, BLOCK.write
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -14,14 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cx_bodysize.experiment import (
-    Experiment,
-    Result,
-    RunContext,
-    Summary,
-    register,
-    run_and_write,
-)
+from cx_bodysize.experiment import Experiment, Result, RunContext, Summary, register, run_alias
 from cx_bodysize.pb import ParallaxNetwork, ParallaxParams
 from cx_bodysize.validation import Validated, param
 
@@ -211,6 +204,8 @@ class AccuracyExperiment(Experiment):
     nwb = True
     #: The figures a sweep sums up.
     key_figures = ("accuracy", "one_winner", "max_abs_error")
+    #: ``--cases N`` for the config field ``n`` (as ``--n N``).
+    flag_aliases = {"n": ("--cases",)}
 
     def run(self, config: AccuracyConfig, seed: int, ctx: RunContext) -> Result:
         """Decode every case of :func:`accuracy_grid` with one batched network run."""
@@ -286,20 +281,6 @@ class AccuracyExperiment(Experiment):
             f"max |error| {s['max_abs_error']:.3f}"
         )
 
-    def add_arguments(self, parser) -> None:
-        """``--cases N``."""
-        parser.add_argument(
-            "--cases",
-            type=int,
-            default=None,
-            metavar="N",
-            help="number of (k, alpha) cases (config field n; default 240)",
-        )
-
-    def overrides(self, args) -> dict:
-        """``--cases`` sets ``n``."""
-        return {} if getattr(args, "cases", None) is None else {"n": args.cases}
-
     def report(self, results: dict[str, Result], out: Path) -> list[str]:
         """The PB section of ``reproduce``'s report."""
         s = results[self.name].summary
@@ -327,34 +308,14 @@ class AccuracyExperiment(Experiment):
 EXPERIMENT = register(AccuracyExperiment())
 
 
-def run_parallax_sweep(
-    config: AccuracyConfig = AccuracyConfig(),
-    seed: int = 0,
-    out_dir: str | Path | None = None,
-    *,
-    engine: str | None = None,
-    figures: bool = True,
-) -> Result:
-    """Run the accuracy experiment (see :func:`cx_bodysize.experiment.run_and_write`).
-
-    Parameters
-    ----------
-    config : AccuracyConfig
-    seed : int
-        Draws the alphas.
-    out_dir : path-like, optional
-        Where to write ``config.toml``, ``trials.csv``, ``accuracy.png``, ``raster.png`` and,
-        last, ``summary.json``. Nothing is written if None.
-    engine : str, optional
-        See :mod:`cx_bodysize.engine`.
-    figures : bool
-        Whether to draw the PNG figures.
-
-    Returns
-    -------
-    Result
-        Summary keys: ``accuracy`` (fraction within ``tolerance``), ``one_winner``
-        (fraction with exactly one layer-2 neuron firing), ``max_abs_error``,
-        ``mean_error``, ``in_range``, ``winner_time_ms_max``.
-    """
-    return run_and_write(EXPERIMENT, config, seed, out_dir, engine=engine, figures=figures)
+#: ``run_parallax_sweep(config=None, seed=0, out_dir=None, ...)``: the accuracy sweep.
+run_parallax_sweep = run_alias(
+    EXPERIMENT,
+    "run_parallax_sweep",
+    "Run the accuracy experiment: the decoded k against Eq. 1 over the network's range.",
+    seed="Draws the alphas.",
+    writes="``trials.csv``, ``accuracy.png``, ``raster.png``",
+    returns="""Summary keys (:class:`ParallaxSummary`): ``accuracy`` (fraction within
+    ``tolerance``), ``one_winner`` (fraction with exactly one layer-2 neuron firing),
+    ``max_abs_error``, ``mean_error``, ``in_range``, ``winner_time_ms_max``.""",
+)

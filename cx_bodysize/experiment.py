@@ -28,6 +28,7 @@ import dataclasses
 import hashlib
 import importlib
 import importlib.metadata
+import inspect
 import json
 import logging
 import math
@@ -66,6 +67,7 @@ __all__ = [
     "load_config",
     "names",
     "register",
+    "run_alias",
     "run_and_write",
     "write_reproduce_configs",
 ]
@@ -959,6 +961,114 @@ def run_and_write(
             _tell(say, f"{exp.name} in {out}: removed the previous run's {', '.join(stale)}")
         _write_summary(out, exp, result.summary, written)
     return result
+
+
+_ALIAS_DOC = """{summary}
+
+Parameters
+----------
+config : {config}, optional
+    Default: the experiment's (``{config}()``).
+seed : int, >= 0
+    {seed}
+out_dir : path-like, optional
+    Where to write ``config.toml``, {writes} and, last, ``summary.json``.
+    Nothing is written if None.
+engine : str, optional
+    See :mod:`cx_bodysize.engine`.
+progress : bool
+    Show progress bars on the terminal.
+figures : bool
+    Draw the PNG figures (with ``out_dir``).
+{inputs}
+Returns
+-------
+Result
+    {returns}
+
+Notes
+-----
+``{name}(...)`` is ``run_and_write("{experiment}", ...)``
+(:func:`~cx_bodysize.experiment.run_and_write`), the run of ``cx-bodysize {experiment}``.
+"""
+
+
+def _doc_text(text: str, indent: str = "    ") -> str:
+    """``text`` cleaned (:func:`inspect.cleandoc`), its lines after the first indented for
+    a numpydoc entry."""
+    return ("\n" + indent).join(inspect.cleandoc(text).splitlines())
+
+
+def run_alias(
+    experiment: Experiment,
+    name: str,
+    summary: str,
+    *,
+    seed: str,
+    writes: str,
+    returns: str,
+    inputs: Mapping[str, tuple[Any, str, str]] | None = None,
+) -> Callable[..., Result]:
+    """A named, documented :func:`run_and_write` of one experiment (``run_catch``, ...).
+
+    The function is ``name(config=None, seed=0, out_dir=None, *, engine=None,
+    progress=False, figures=True, **inputs)``; its docstring is ``summary`` and the
+    parameters every run has, with what ``seed`` seeds, what the run ``writes`` and what it
+    ``returns``. ``inputs`` are its in-memory inputs (``RunContext.inputs``): each keyword
+    with its default, its type and its description; one given a value other than its
+    default is passed on (a run given one is never resumed).
+    """
+    extra = dict(inputs or {})
+    config_type = experiment.config_type
+
+    kw_only = inspect.Parameter.KEYWORD_ONLY
+    positional = inspect.Parameter.POSITIONAL_OR_KEYWORD
+    params = [
+        inspect.Parameter("config", positional, default=None, annotation=config_type | None),
+        inspect.Parameter("seed", positional, default=0, annotation=int),
+        inspect.Parameter("out_dir", positional, default=None, annotation=str | Path | None),
+        inspect.Parameter("engine", kw_only, default=None, annotation=str | None),
+        inspect.Parameter("progress", kw_only, default=False, annotation=bool),
+        inspect.Parameter("figures", kw_only, default=True, annotation=bool),
+        *(inspect.Parameter(k, kw_only, default=d) for k, (d, _, _) in extra.items()),
+    ]
+    signature = inspect.Signature(params, return_annotation=Result)
+
+    # No defaults in the def: the signature is ``signature`` (and Sphinx shows it so).
+    def run(*args, **kw):
+        try:
+            bound = signature.bind(*args, **kw)
+        except TypeError as exc:
+            raise TypeError(f"{name}(): {exc}") from None
+        bound.apply_defaults()
+        a = bound.arguments
+        return run_and_write(
+            experiment,
+            a["config"],
+            a["seed"],
+            a["out_dir"],
+            engine=a["engine"],
+            progress=a["progress"],
+            figures=a["figures"],
+            inputs={k: a[k] for k, (default, _, _) in extra.items() if a[k] is not default},
+        )
+
+    run.__signature__ = signature
+    run.__name__ = run.__qualname__ = name
+    run.__module__ = type(experiment).__module__
+    run.__doc__ = _ALIAS_DOC.format(
+        summary=inspect.cleandoc(summary),
+        config=config_type.__name__,
+        seed=_doc_text(seed),
+        writes=_doc_text(writes),
+        returns=_doc_text(returns),
+        inputs="".join(
+            f"{k} : {kind}\n    {_doc_text(text)}\n" for k, (_, kind, text) in extra.items()
+        ),
+        name=name,
+        experiment=experiment.name,
+    )
+    return run
 
 
 def _tell(say: Callable[[str], None] | None, line: str) -> None:

@@ -157,6 +157,33 @@ def writable_target(path: str | os.PathLike, *, what: str = "file") -> Path:
     return target
 
 
+@contextlib.contextmanager
+def _replacing(p: Path, target: Path, suffix: str, what: str = "file"):
+    """The path of an empty temporary file beside ``target`` (the file ``p`` names or leads
+    to), which replaces ``target`` in one rename when the block has written it: with the
+    user's usual mode, once :func:`writable_target` has checked ``p`` again (nothing took
+    its place meanwhile). On any error the temporary file is removed, and an OSError names
+    ``p``, never the temporary file."""
+    tmp = None
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
+        os.close(fd)
+        yield tmp
+        os.chmod(tmp, 0o666 & ~_umask())
+        writable_target(p, what=what)
+        os.replace(tmp, target)
+    except OSError as exc:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        raise _on_user_path(exc, p) from None
+    except BaseException:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        raise
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` through a temporary file and an atomic rename.
 
@@ -174,27 +201,11 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
         never the temporary file.
     """
     p = Path(path)
-    target = writable_target(p)
-    tmp = None
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-        with os.fdopen(fd, "wb") as fh:
+    with _replacing(p, writable_target(p), ".tmp") as tmp:
+        with open(tmp, "wb") as fh:
             fh.write(data)
             fh.flush()
-            os.fchmod(fh.fileno(), 0o666 & ~_umask())
             os.fsync(fh.fileno())
-        writable_target(p)  # again, just before the rename: nothing took its place
-        os.replace(tmp, target)
-    except OSError as exc:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-        raise _on_user_path(exc, p) from None
-    except BaseException:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-        raise
     return p
 
 
@@ -661,26 +672,9 @@ def write_nwb(
                     **_nwb_times(s["timestamps"]),
                 )
             )
-    target = writable_target(p, what="the NWB file")
-    tmp = None
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp.nwb", dir=target.parent)
-        os.close(fd)
+    with _replacing(p, writable_target(p, what="the NWB file"), ".tmp.nwb", "the NWB file") as tmp:
         with pynwb.NWBHDF5IO(tmp, "w") as io_:
             io_.write(nwbfile)
-        os.chmod(tmp, 0o666 & ~_umask())
-        writable_target(p, what="the NWB file")
-        os.replace(tmp, target)
-    except OSError as exc:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-        raise _on_user_path(exc, p) from None
-    except BaseException:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-        raise
     return p
 
 

@@ -21,7 +21,6 @@ tool): the nearest point of the body on the arm's side, as a humanoid's are from
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from types import SimpleNamespace
@@ -29,10 +28,10 @@ from types import SimpleNamespace
 import numpy as np
 import pymunk
 
-from cx_bodysize.validation import check_int, check_number
+from cx_bodysize.validation import check_int
 from robot_bridge import stepper
 from robot_bridge.bodies import Body, load_body
-from robot_bridge.camera import CameraParams, Detection, PinholeCamera
+from robot_bridge.camera import CameraParams, Detection
 from robot_bridge.drive import DriveMotion, MobileParams
 from robot_bridge.ground_truth import farthest_boundary
 from robot_bridge.scene_base import ParallaxAcquisition, SceneBase
@@ -100,39 +99,26 @@ class DriveByScene(SceneBase):
                 f"DriveByScene.body must be a mobile_manipulator, got {self.body.name} "
                 f"({self.body.kind}); a humanoid's scene is robot_bridge.CatchScene"
             )
-        base = params if params is not None else self.body.params
-        tool_length_m = check_number("DriveByScene", "tool_length_m", tool_length_m, ge=0, le=0.5)
-        self.params = dataclasses.replace(base, tool_length_m=float(tool_length_m))
-        self.camera_params = camera_params if camera_params is not None else self.body.camera
-        self.ball_params = ball_params if ball_params is not None else BallParams()
-        self.behaviour = behaviour if behaviour is not None else self.body.behaviour
-        self.step_noise = float(check_number("DriveByScene", "step_noise", step_noise, ge=0))
-        self.centroid_noise_px = float(
-            check_number("DriveByScene", "centroid_noise_px", centroid_noise_px, ge=0)
+        self._configure(
+            self.body,
+            tool_length_m,
+            ball_distance_m,
+            seed,
+            centroid_noise_px=centroid_noise_px,
+            step_noise=step_noise,
+            motion_threshold_px=motion_threshold_px,
+            frames_per_look=frames_per_look,
+            dt_s=dt_s,
+            params=params,
+            camera_params=camera_params,
+            ball_params=ball_params,
+            behaviour=behaviour,
         )
-        self.motion_threshold_px = float(
-            check_number("DriveByScene", "motion_threshold_px", motion_threshold_px, gt=0)
-        )
-        self.frames_per_look = check_int("DriveByScene", "frames_per_look", frames_per_look, ge=1)
-        self.dt_s = float(check_number("DriveByScene", "dt_s", dt_s, gt=0, le=0.01))
-        self.seed = seed
-        self.initial_ball_distance_m = self._check_ball_distance(ball_distance_m)
-        self.camera = PinholeCamera(self.camera_params, self.centroid_noise_px)
         c = self.camera_params
         # The other image axis (the camera is mounted on its side: its rows are vertical).
         self._f_other = (c.width_px / 2) / math.tan(math.radians(c.hfov_deg) / 2)
-        self.last_acquisition = None
         self.last_size_px = float("nan")
         self.reset()
-
-    def _check_ball_distance(self, d) -> float:
-        r = self.ball_params.radius_m
-        d = check_number("DriveByScene", "ball_distance_m", d)
-        if d < r:
-            raise ValueError(
-                f"DriveByScene.ball_distance_m must be at least the ball radius ({r} m), got {d!r}"
-            )
-        return float(d)
 
     # --- set-up ----------------------------------------------------------------------------
     def reset(self) -> None:

@@ -8,7 +8,6 @@ proprioception (`acquire_parallax`, `attempt_catch`, `detect`); the ground truth
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 import time
@@ -16,11 +15,11 @@ import time
 import numpy as np
 import pymunk
 
-from cx_bodysize.validation import check_int, check_number
+from cx_bodysize.validation import check_number
 from robot_bridge import behaviours
 from robot_bridge.behaviours import BehaviourParams
 from robot_bridge.bodies import DEFAULT_BODY, Body, load_body
-from robot_bridge.camera import CameraParams, Detection, PinholeCamera
+from robot_bridge.camera import CameraParams, Detection
 from robot_bridge.darwin import DarwinOP, RobotFellError
 from robot_bridge.ground_truth import farthest_boundary
 from robot_bridge.kinematics import HumanoidParams
@@ -81,6 +80,8 @@ class CatchScene(SceneBase):
     then reach, and let the camera tell whether the ball moved.
     """
 
+    _ball_too_near = " so the ball is not inside the robot's foot"
+
     def __init__(
         self,
         tool_length_m: float = 0.0,
@@ -98,31 +99,22 @@ class CatchScene(SceneBase):
         behaviour: BehaviourParams | None = None,
         body: Body | str | None = None,
     ) -> None:
-        self.body = load_body(DEFAULT_BODY if body is None else body)
-        base = params if params is not None else self.body.params
-        tool_length_m = check_number("CatchScene", "tool_length_m", tool_length_m, ge=0, le=0.5)
-        self.params = dataclasses.replace(base, tool_length_m=tool_length_m)
-        self.camera_params = camera_params if camera_params is not None else self.body.camera
-        self.ball_params = ball_params if ball_params is not None else BallParams()
-        self.behaviour = behaviour if behaviour is not None else self.body.behaviour
-        step_noise = check_number("CatchScene", "step_noise", step_noise, ge=0)
-        centroid_noise_px = check_number("CatchScene", "centroid_noise_px", centroid_noise_px, ge=0)
-        motion_threshold_px = check_number(
-            "CatchScene", "motion_threshold_px", motion_threshold_px, gt=0
+        self._configure(
+            load_body(DEFAULT_BODY if body is None else body),
+            tool_length_m,
+            ball_distance_m,
+            seed,
+            centroid_noise_px=centroid_noise_px,
+            step_noise=step_noise,
+            motion_threshold_px=motion_threshold_px,
+            frames_per_look=frames_per_look,
+            dt_s=dt_s,
+            params=params,
+            camera_params=camera_params,
+            ball_params=ball_params,
+            behaviour=behaviour,
         )
-        dt_s = check_number("CatchScene", "dt_s", dt_s, gt=0, le=0.01)  # stable servos
-        frames_per_look = check_int("CatchScene", "frames_per_look", frames_per_look, ge=1)
-        self.frames_per_look = frames_per_look
-        ball_distance_m = self._check_ball_distance(ball_distance_m)
-        self.step_noise = float(step_noise)
-        self.centroid_noise_px = float(centroid_noise_px)
-        self.motion_threshold_px = float(motion_threshold_px)
-        self.dt_s = float(dt_s)
-        self.seed = seed
-        self.initial_ball_distance_m = float(ball_distance_m)
-        self.camera = PinholeCamera(self.camera_params, self.centroid_noise_px)
         self.time_s = 0.0
-        self.last_acquisition: ParallaxAcquisition | None = None
         self._observers: list[tuple[int, object]] = []
         self._stepper: Stepper | None = None
         self._steps_taken = 0
@@ -147,16 +139,6 @@ class CatchScene(SceneBase):
                 config, ball_distance_m, seed, tool_length_m=tool_length_m
             )
         return super().from_config(config, ball_distance_m, seed, tool_length_m=tool_length_m)
-
-    def _check_ball_distance(self, d: float) -> float:
-        r = self.ball_params.radius_m
-        d = check_number("CatchScene", "ball_distance_m", d)
-        if d < r:
-            raise ValueError(
-                f"CatchScene.ball_distance_m must be at least the ball radius ({r} m) so the ball is "
-                f"not inside the robot's foot, got {d!r}"
-            )
-        return d
 
     def reset(self) -> None:
         """Back to the start: standing at x = 0, the first ball, fresh random streams.

@@ -10,7 +10,9 @@ import math
 
 import numpy as np
 
-from robot_bridge.camera import Detection
+from cx_bodysize.validation import check_int, check_number
+from robot_bridge.camera import Detection, PinholeCamera
+from robot_bridge.world import BallParams
 
 __all__ = ["ParallaxAcquisition", "SceneBase"]
 
@@ -49,10 +51,68 @@ class ParallaxAcquisition:
 
 
 class SceneBase:
-    """The mixin of a catch scene: ``from_config`` and the frame averaging of its views
-    (a subclass has ``frames_per_look`` and ``detect()``)."""
+    """The mixin of a catch scene: the settings every one checks and keeps
+    (``_configure``), ``from_config`` and the frame averaging of its views (a subclass
+    has ``detect()``)."""
 
     frames_per_look: int
+    #: Why a ball may not be nearer than its radius, for the error that says so.
+    _ball_too_near = ""
+
+    def _configure(
+        self,
+        body,
+        tool_length_m,
+        ball_distance_m,
+        seed,
+        *,
+        centroid_noise_px,
+        step_noise,
+        motion_threshold_px,
+        frames_per_look,
+        dt_s,
+        params,
+        camera_params,
+        ball_params,
+        behaviour,
+    ) -> None:
+        """Check and keep a scene's settings (each error names the scene's class): the
+        ``body`` (a :class:`~robot_bridge.bodies.Body`) and its ``params``,
+        ``camera_params`` and ``behaviour`` unless given, the tool on the arm, the noise,
+        the physics step ``dt_s`` (s, at most 10 ms: the servos are stable) and the first
+        ball's distance; then the camera."""
+        name = type(self).__name__
+        self.body = body
+        base = params if params is not None else body.params
+        tool_length_m = check_number(name, "tool_length_m", tool_length_m, ge=0, le=0.5)
+        self.params = dataclasses.replace(base, tool_length_m=float(tool_length_m))
+        self.camera_params = camera_params if camera_params is not None else body.camera
+        self.ball_params = ball_params if ball_params is not None else BallParams()
+        self.behaviour = behaviour if behaviour is not None else body.behaviour
+        self.step_noise = float(check_number(name, "step_noise", step_noise, ge=0))
+        self.centroid_noise_px = float(
+            check_number(name, "centroid_noise_px", centroid_noise_px, ge=0)
+        )
+        self.motion_threshold_px = float(
+            check_number(name, "motion_threshold_px", motion_threshold_px, gt=0)
+        )
+        self.dt_s = float(check_number(name, "dt_s", dt_s, gt=0, le=0.01))
+        self.frames_per_look = check_int(name, "frames_per_look", frames_per_look, ge=1)
+        self.seed = seed
+        self.initial_ball_distance_m = float(self._check_ball_distance(ball_distance_m))
+        self.camera = PinholeCamera(self.camera_params, self.centroid_noise_px)
+        self.last_acquisition: ParallaxAcquisition | None = None
+
+    def _check_ball_distance(self, d: float) -> float:
+        """``d`` (m) if the ball is not nearer than its radius."""
+        r = self.ball_params.radius_m
+        d = check_number(type(self).__name__, "ball_distance_m", d)
+        if d < r:
+            raise ValueError(
+                f"{type(self).__name__}.ball_distance_m must be at least the ball radius "
+                f"({r} m){self._ball_too_near}, got {d!r}"
+            )
+        return d
 
     @classmethod
     def from_config(

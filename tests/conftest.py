@@ -1,7 +1,9 @@
-"""Shared test set-up: a non-interactive matplotlib backend, no background builds, and one
-shared PB network."""
+"""Shared test set-up: a non-interactive matplotlib backend, no background builds, one
+shared PB network, and :func:`load_script` (``from conftest import load_script``)."""
 
+import importlib.util
 import os
+from pathlib import Path
 
 import matplotlib
 import pytest
@@ -11,6 +13,17 @@ import pytest
 os.environ.setdefault("CX_BODYSIZE_PREFETCH", "0")
 
 matplotlib.use("Agg")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_script(path: str, name: str | None = None):
+    """A script of this checkout (``benchmarks/pb_scales.py``, ``docs/generate.py``: files,
+    not a package), loaded as a module of its own."""
+    spec = importlib.util.spec_from_file_location(name or Path(path).stem, ROOT / path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.fixture(scope="session")

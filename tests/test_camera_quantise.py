@@ -7,22 +7,17 @@ the camera, the loop or learning that moves a run's learned reach.
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location(
-        "camera_quantise", ROOT / "benchmarks" / "camera_quantise.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("benchmarks/camera_quantise.py")
 
 
 def test_the_page_quotes_the_committed_sweep():

@@ -245,6 +245,23 @@ def test_the_catch_env_is_registered_and_passes_the_checker(small_config):
     check_env(env.unwrapped, skip_render_check=True)
 
 
+def _play(env, agent, seed, v_th_of):
+    """One episode of ``agent`` in ``env``: each step's outcome (``no_parallax`` for
+    none), V_th after it (``v_th_of(agent.model)``) and reward."""
+    obs, info = env.reset(seed=seed)
+    outcomes, v_th, rewards = [], [], []
+    done = False
+    while not done:
+        action = agent.act(obs, info, env)
+        obs, reward, terminated, truncated, info = env.step(action)
+        outcome = agent.observe(reward, info)
+        outcomes.append(outcome.value if outcome is not None else "no_parallax")
+        v_th.append(v_th_of(agent.model))
+        rewards.append(reward)
+        done = terminated or truncated
+    return outcomes, v_th, rewards
+
+
 def test_the_cx_agent_makes_the_trials_of_run_catch(small_config):
     from robot_bridge.envs import CatchEnv, CXAgent
     from robot_bridge.experiments.catch import run_catch
@@ -253,18 +270,7 @@ def test_the_cx_agent_makes_the_trials_of_run_catch(small_config):
     result = run_catch(small_config, seed, figures=False)
     reference = result.trial_rows
     env, agent = CatchEnv(small_config), CXAgent()
-    obs, info = env.reset(seed=seed)
-    outcomes, v_th, rewards = [], [], []
-    done = False
-    while not done:
-        action = agent.act(obs, info, env)
-        obs, reward, terminated, truncated, step_info = env.step(action)
-        outcome = agent.observe(reward, step_info)
-        outcomes.append(outcome.value if outcome is not None else "no_parallax")
-        v_th.append(agent.model.v_th)
-        rewards.append(reward)
-        info = step_info
-        done = terminated or truncated
+    outcomes, v_th, rewards = _play(env, agent, seed, lambda model: model.v_th)
     assert outcomes == [r["outcome"] for r in reference]
     assert v_th == [r["v_th"] for r in reference]
     # a reward of 1 for every ball the run caught (within its max_trials)
@@ -314,18 +320,7 @@ def test_the_gap_agent_makes_the_decisions_of_run_gap_robot(gap_config):
     rows = run_gap_robot(gap_config, seed, figures=False).trial_rows
     reference = [r for r in rows if r["phase"] == "learn"]
     env, agent = GapEnv(gap_config), GapCXAgent()
-    obs, info = env.reset(seed=seed)
-    outcomes, v_th, rewards = [], [], []
-    done = False
-    while not done:
-        action = agent.act(obs, info, env)
-        obs, reward, terminated, truncated, step_info = env.step(action)
-        outcome = agent.observe(reward, step_info)
-        outcomes.append(outcome.value if outcome is not None else "no_parallax")
-        v_th.append(agent.model.v_th["passable"])
-        rewards.append(reward)
-        info = step_info
-        done = terminated or truncated
+    outcomes, v_th, rewards = _play(env, agent, seed, lambda model: model.v_th["passable"])
     assert outcomes == [r["outcome"] for r in reference]
     assert v_th == [r["v_th"] for r in reference]
     assert rewards == [

@@ -4,21 +4,18 @@ unoptimised build, and it simulates whole blocks of identical estimates."""
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
+from conftest import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench", ROOT / "benchmarks" / "bench.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
-    return bench
+    return load_script("benchmarks/bench.py")
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc, as the benchmark does")

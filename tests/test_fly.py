@@ -456,18 +456,12 @@ def test_the_fly_page_quotes_the_angle_one_network_step_resolves():
     (``benchmarks/fly_resolution.py``): the range it quotes is that of the default flies at
     the tested gaps, and a gap's resolved angle shrinks as the gap widens (Eq. 1's k grows
     faster with beta - alpha there), which a wrong geometry would not give."""
-    import importlib.util
-    from pathlib import Path
+    from conftest import ROOT, load_script
 
-    root = Path(__file__).resolve().parents[1]
-    spec = importlib.util.spec_from_file_location(
-        "fly_resolution", root / "benchmarks" / "fly_resolution.py"
-    )
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_script("benchmarks/fly_resolution.py")
     for deg in bench.resolution_deg().values():
         assert np.all(np.diff(deg) < 0)
     lo, hi = bench.resolution_range()
-    page = " ".join((root / "docs" / "fly.md").read_text(encoding="utf-8").split())
+    page = " ".join((ROOT / "docs" / "fly.md").read_text(encoding="utf-8").split())
     quoted = f"a change of beta - alpha of {lo:.2f} to {hi:.1f} degrees over the tested gaps"
     assert quoted in page, f"docs/fly.md does not say {quoted!r}: reword it"

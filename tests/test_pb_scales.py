@@ -7,22 +7,19 @@ neuron or its scales that moves a figure the page quotes, or a figure typed by h
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import re
 from pathlib import Path
 
 import pytest
+from conftest import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "model.md"
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("pb_scales", ROOT / "benchmarks" / "pb_scales.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("benchmarks/pb_scales.py")
 
 
 def _page() -> str:

@@ -7,23 +7,18 @@ neuron, its drive or the PB that moves the boundary, or engines that disagree.
 from __future__ import annotations
 
 import csv
-import importlib.util
 import math
 import re
 from pathlib import Path
 
 import pytest
+from conftest import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location(
-        "vth_boundary", ROOT / "benchmarks" / "vth_boundary.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("benchmarks/vth_boundary.py")
 
 
 def _table() -> dict[float, dict]:

@@ -8,20 +8,17 @@ quotes, or a figure typed by hand.
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
+from conftest import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "performance.md"
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("window_dt", ROOT / "benchmarks" / "window_dt.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("benchmarks/window_dt.py")
 
 
 def _cells(line: str) -> list[str]:

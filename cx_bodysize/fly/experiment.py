@@ -17,18 +17,10 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from cx_bodysize.experiment import (
-    Experiment,
-    Result,
-    RunContext,
-    Summary,
-    register,
-    run_and_write,
-)
+from cx_bodysize.experiment import Experiment, Result, RunContext, Summary, register, run_alias
 from cx_bodysize.fly.arena import GapArena
 from cx_bodysize.fly.brain import FlyBrain
 from cx_bodysize.fly.fly import FlyParams, crossing_probability
@@ -576,20 +568,6 @@ class GapExperiment(Experiment):
             f"{name} {_mm(c[name]['boundary_mm'])}" for name in c
         )
 
-    def add_arguments(self, parser) -> None:
-        """``--flies N``."""
-        parser.add_argument(
-            "--flies",
-            type=int,
-            default=None,
-            metavar="N",
-            help="flies per condition (config field flies; default 40)",
-        )
-
-    def overrides(self, args) -> dict:
-        """``--flies`` sets ``flies``."""
-        return {} if getattr(args, "flies", None) is None else {"flies": args.flies}
-
     def report(self, results: dict[str, Result], out) -> list[str]:
         """The gap section of ``reproduce``'s report, its sentences derived from the numbers."""
         s = results[self.name].summary
@@ -706,50 +684,25 @@ def _mm(x) -> str:
     return "none" if x is None or not math.isfinite(x) else f"{x:.2f}"
 
 
-def run_gap(
-    config: GapConfig | None = None,
-    seed: int = 0,
-    out_dir: str | Path | None = None,
-    *,
-    engine: str | None = None,
-    progress: bool = False,
-    figures: bool = True,
-) -> Result:
-    """Develop the six populations of flies and test them on the gaps.
-
-    Parameters
-    ----------
-    config : GapConfig, optional
-        Default ``GapConfig()``.
-    seed : int, >= 0
-        Root of a SeedSequence: one child per condition, one grandchild per fly. A fly's
-        generator draws its body length, the gaps and speeds of its approaches, its
-        explorations and its crossing outcomes.
-    out_dir : path-like, optional
-        Where to write ``attempts.csv`` (one row per test approach), ``development.csv``
-        (one row per development decision), ``attempt_rate.png``, ``failures.png``,
-        ``development.png`` and, last, ``summary.json``. Nothing is written if None.
-    engine : str, optional
-        See :mod:`cx_bodysize.engine`.
-    progress : bool
-        Show a progress bar over development rounds.
-    figures : bool
-        Whether to draw the PNG figures.
-
-    Returns
-    -------
-    Result
-        ``conditions.<name>`` for light_small, light_large, dark_small, dark_large,
-        pb_blocked (dCREB2) and pb_tnt (PB output blocked at test), each with ``gaps_mm``, ``attempt_rate`` (attempts per approach),
-        ``success_rate`` (successful crossings per approach), ``failures`` (unsuccessful
-        attempts, counted over the population) per gap, and ``boundary_mm`` (50% decision
-        boundary, mm); also ``approaches``, ``crossing_probability`` (mean over the flies),
-        ``widest_crossable_mm``, ``limit_mm``, ``body_length_mm`` and V_th statistics;
-        ``size_effects`` (light, dark) and ``findings`` (see :class:`GapSummary`).
-    """
-    return run_and_write(
-        EXPERIMENT, config, seed, out_dir, engine=engine, progress=progress, figures=figures
-    )
+#: ``run_gap(config=None, seed=0, out_dir=None, ...)``: the fly's gap crossing.
+run_gap = run_alias(
+    EXPERIMENT,
+    "run_gap",
+    "Develop the six populations of flies and test them on the gaps.",
+    seed="""Root of a SeedSequence: one child per condition, one grandchild per fly. A
+    fly's generator draws its body length, the gaps and speeds of its approaches, its
+    explorations and its crossing outcomes.""",
+    writes="""``attempts.csv`` (one row per test approach), ``development.csv`` (one row per
+    development decision), ``attempt_rate.png``, ``failures.png``, ``development.png``""",
+    returns="""The summary (:class:`GapSummary`): ``conditions.<name>`` for light_small,
+    light_large, dark_small, dark_large, pb_blocked (dCREB2) and pb_tnt (PB output
+    blocked at test), each with ``gaps_mm``, ``attempt_rate`` (attempts per approach),
+    ``success_rate`` (successful crossings per approach), ``failures`` (unsuccessful
+    attempts, counted over the population) per gap, and ``boundary_mm`` (50% decision
+    boundary, mm); also ``approaches``, ``crossing_probability`` (mean over the flies),
+    ``widest_crossable_mm``, ``limit_mm``, ``body_length_mm`` and V_th statistics;
+    ``size_effects`` (light, dark) and ``findings``.""",
+)
 
 
 def _write_rows(

@@ -36,14 +36,7 @@ import numpy as np
 
 from cx_bodysize.cx import CentralComplex
 from cx_bodysize.eb import EllipsoidBody
-from cx_bodysize.experiment import (
-    Experiment,
-    Result,
-    RunContext,
-    Summary,
-    register,
-    run_and_write,
-)
+from cx_bodysize.experiment import Experiment, Result, RunContext, Summary, register, run_alias
 from cx_bodysize.fb import FEATURES, FanShapedBody
 from cx_bodysize.io import RowLog
 from cx_bodysize.model import BodySizeModel
@@ -53,9 +46,8 @@ from robot_bridge.arena import ArenaParams, TopViewArena
 from robot_bridge.experiments.common import (
     RecordsBody,
     RobotConfig,
+    ToolFlags,
     new_model,
-    tool_flags,
-    tool_override,
 )
 from robot_bridge.loop import CatchLoop
 from robot_bridge.scene import CatchScene
@@ -303,7 +295,7 @@ class ArenaSummary(Summary):
     learn_wall_s: float
 
 
-class ArenaExperiment(RecordsBody, Experiment):
+class ArenaExperiment(ToolFlags, RecordsBody, Experiment):
     """The top-view arena with the whole central complex (``cx-bodysize arena``)."""
 
     name = "arena"
@@ -420,14 +412,6 @@ class ArenaExperiment(RecordsBody, Experiment):
             f"{s['trials']} trials, V_th {s['v_th_final']:.2f} mV"
         )
 
-    def add_arguments(self, parser) -> None:
-        """``--tool/--no-tool`` (the config's fields have flags of their own, ``--balls``, ...)."""
-        tool_flags(parser)
-
-    def overrides(self, args) -> dict:
-        """``--tool/--no-tool`` as a config change."""
-        return tool_override(args)
-
     def report(self, results: dict[str, Result], out: Path) -> list[str]:
         """The arena section of ``reproduce``'s report, its sentences derived from the numbers."""
         s = results[self.name].summary
@@ -461,42 +445,18 @@ class ArenaExperiment(RecordsBody, Experiment):
 EXPERIMENT = register(ArenaExperiment())
 
 
-def run_arena(
-    config: ArenaConfig | None = None,
-    seed: int = 0,
-    out_dir: str | Path | None = None,
-    *,
-    engine: str | None = None,
-    progress: bool = False,
-    figures: bool = True,
-) -> Result:
-    """Run the arena: catch ``config.balls`` red balls, then (optionally) Fig. 7.
-
-    Parameters
-    ----------
-    config : ArenaConfig
-    seed : int
-        Seeds the ball positions, the robot's noise, the EB, FB and the exploration.
-    out_dir : path-like, optional
-        Where to write ``config.toml``, ``events.csv``, ``model.json``, the figures and
-        ``summary.json`` (last).
-    engine : str, optional
-        See :mod:`cx_bodysize.engine`.
-    progress : bool
-        Show a progress bar.
-    figures : bool
-        Write the PNG figures (with ``out_dir``).
-
-    Returns
-    -------
-    Result
-        The summary: ``balls``, ``balls_caught``, ``trials``, ``v_th_final``,
-        ``fig7`` counts, ``choices_red_fraction`` (visual-learning run); in memory also
-        ``result.events`` (rows of events.csv), ``result.paths`` and ``result.model``.
-    """
-    return run_and_write(
-        EXPERIMENT, config, seed, out_dir, engine=engine, progress=progress, figures=figures
-    )
+#: ``run_arena(config=None, seed=0, out_dir=None, ...)``: run the arena.
+run_arena = run_alias(
+    EXPERIMENT,
+    "run_arena",
+    "Run the arena: catch ``config.balls`` red balls, then (optionally) Fig. 7.",
+    seed="Seeds the ball positions, the robot's noise, the EB, FB and the exploration.",
+    writes="``events.csv``, ``model.json``, the figures",
+    returns="""The summary (:class:`ArenaSummary`): ``balls``, ``balls_caught``, ``trials``,
+    ``v_th_final``, ``fig7`` counts, ``choices_red_fraction`` (visual-learning run); in
+    memory also ``result.events`` (rows of events.csv), ``result.paths`` and
+    ``result.model``.""",
+)
 
 
 def _fig7(config: ArenaConfig, runner: _Runner, learned: BodySizeModel, ss, engine) -> dict:

@@ -26,14 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cx_bodysize.experiment import (
-    Experiment,
-    Result,
-    RunContext,
-    Summary,
-    register,
-    run_and_write,
-)
+from cx_bodysize.experiment import Experiment, Result, RunContext, Summary, register, run_alias
 from cx_bodysize.geometry import parallax_ratio
 from cx_bodysize.model import BodySizeModel
 from robot_bridge.agent import BodySizeAgent
@@ -42,12 +35,11 @@ from robot_bridge.experiments.common import (
     PAPER,
     Recorder,
     RecordsBody,
+    ToolFlags,
     first_within,
     new_model,
     paper_figures,
     robot_nwb,
-    tool_flags,
-    tool_override,
 )
 from robot_bridge.loop import TRIAL_COLUMNS, catch_row
 from robot_bridge.scene import CatchScene, scene_class
@@ -295,7 +287,7 @@ class CatchSummary(Summary):
     learn_wall_s: float
 
 
-class CatchExperiment(RecordsBody, Experiment):
+class CatchExperiment(ToolFlags, RecordsBody, Experiment):
     """Catch trials with one body (``cx-bodysize catch``): learn the reach, then test it."""
 
     name = "catch"
@@ -415,21 +407,17 @@ class CatchExperiment(RecordsBody, Experiment):
     flag_aliases = {"tool_length_m": ("--tool-length",), "centroid_noise_px": ("--noise-px",)}
 
     def add_arguments(self, parser) -> None:
-        """``--tool/--no-tool`` and ``--animate`` (the config's fields have flags of their
-        own, ``--balls``, ``--max-trials``, ``--tool-length``, ``--noise-px``, ...)."""
+        """``--tool/--no-tool`` (:class:`~robot_bridge.experiments.common.ToolFlags`) and
+        ``--animate``."""
         from argparse import SUPPRESS
 
-        tool_flags(parser)
+        super().add_arguments(parser)
         parser.add_argument(
             "--animate",
             action="store_true",
             default=SUPPRESS,
             help="also write trial.gif, one catch attempt in side view",
         )
-
-    def overrides(self, args) -> dict:
-        """``--tool/--no-tool`` as a config change."""
-        return tool_override(args)
 
     def reproduce_runs(self) -> list[tuple[str, CatchConfig]]:
         """With the 12 cm tool and without it (the same balls), and tool adoption: ten balls
@@ -600,63 +588,27 @@ ADOPTION = CatchConfig(
 EXPERIMENT = register(CatchExperiment())
 
 
-def run_catch(
-    config: CatchConfig | None = None,
-    seed: int = 0,
-    out_dir: str | Path | None = None,
-    *,
-    model: BodySizeModel | None = None,
-    engine: str | None = None,
-    loop_params=None,
-    progress: bool = False,
-    figures: bool = True,
-    animate: bool = False,
-) -> Result:
-    """Run the catch-trial protocol of Fig. 5 (with the tool) or Fig. 8 (without).
-
-    Parameters
-    ----------
-    config : CatchConfig
-    seed : int
-        Seeds the balls (shared between tool and no tool), the scene noise and the
-        exploration.
-    out_dir : path-like, optional
-        Where to write ``config.toml``, ``trials.csv``, ``model.json``, the figures and
-        ``summary.json``.
-    model : BodySizeModel, optional
-        A model to continue training (e.g. trained with the tool, now without it); a fresh
-        one with V_th = 0 if None.
-    engine : str, optional
-        See :mod:`cx_bodysize.engine`.
-    loop_params : LoopParams, optional
-        Replaces ``config.loop``.
-    progress : bool
-        Show a progress bar on the terminal.
-    figures : bool
-        Draw the PNG figures.
-    animate : bool
-        Also write ``trial.gif``, one trial in side view.
-
-    Returns
-    -------
-    Result
-        The summary (``result["v_th_final"]``, ...; also ``summary.json``); in memory,
-        ``result.trial_rows`` (as in trials.csv), ``result.test`` (the test grid) and
-        ``result.model`` (the trained BodySizeModel).
-    """
-    inputs = {
-        k: v for k, v in (("model", model), ("loop_params", loop_params), ("animate", animate)) if v
-    }
-    return run_and_write(
-        EXPERIMENT,
-        config,
-        seed,
-        out_dir,
-        engine=engine,
-        progress=progress,
-        figures=figures,
-        inputs=inputs,
-    )
+#: ``run_catch(config=None, seed=0, out_dir=None, ...)``: run the catch trials.
+run_catch = run_alias(
+    EXPERIMENT,
+    "run_catch",
+    "Run the catch-trial protocol of Fig. 5 (with the tool) or Fig. 8 (without).",
+    seed="Seeds the balls (shared between tool and no tool), the scene noise and the exploration.",
+    writes="``trials.csv``, ``model.json``, the figures",
+    returns="""The summary (:class:`CatchSummary`: ``result["v_th_final"]``, ...; also
+    ``summary.json``); in memory, ``result.trial_rows`` (as in trials.csv),
+    ``result.test`` (the test grid) and ``result.model`` (the trained BodySizeModel).""",
+    inputs={
+        "model": (
+            None,
+            "BodySizeModel, optional",
+            """A model to continue training (e.g. trained with the tool, now without it);
+            a fresh one with V_th = 0 if None.""",
+        ),
+        "loop_params": (None, "LoopParams, optional", "Replaces ``config.loop``."),
+        "animate": (False, "bool", "Also write ``trial.gif``, one trial in side view."),
+    },
+)
 
 
 def _figures(summary: dict, rows: list[dict], test: dict, model, last) -> dict:

@@ -19,14 +19,13 @@ __all__ = [
     "Recorder",
     "RecordsBody",
     "RobotConfig",
+    "ToolFlags",
     "first_within",
     "new_model",
     "output_model",
     "paper_figures",
     "robot_nwb",
     "robot_subject",
-    "tool_flags",
-    "tool_override",
     "v_th_series",
 ]
 
@@ -189,19 +188,23 @@ def v_th_series(rows: list[dict], column: str, description: str) -> dict:
     }
 
 
-def tool_flags(parser) -> None:
-    """``--tool`` (the 12 cm tool) and ``--no-tool``."""
-    tool = parser.add_mutually_exclusive_group()
-    tool.add_argument(
-        "--tool", dest="tool", action="store_true", default=None, help="with the 12 cm tool"
-    )
-    tool.add_argument("--no-tool", dest="tool", action="store_false", help="without the tool")
+class ToolFlags:
+    """The mixin of an experiment with a tool: ``--tool`` (the 12 cm tool) and
+    ``--no-tool`` set ``tool_length_m`` (the config's fields have flags of their own,
+    ``--balls``, ``--tool-length``, ...)."""
 
+    def add_arguments(self, parser) -> None:
+        """``--tool`` and ``--no-tool``."""
+        tool = parser.add_mutually_exclusive_group()
+        tool.add_argument(
+            "--tool", dest="tool", action="store_true", default=None, help="with the 12 cm tool"
+        )
+        tool.add_argument("--no-tool", dest="tool", action="store_false", help="without the tool")
 
-def tool_override(args) -> dict:
-    """``--tool/--no-tool`` as ``tool_length_m``."""
-    tool = getattr(args, "tool", None)
-    return {} if tool is None else {"tool_length_m": 0.12 if tool else 0.0}
+    def overrides(self, args) -> dict:
+        """``--tool/--no-tool`` as ``tool_length_m``."""
+        tool = getattr(args, "tool", None)
+        return {} if tool is None else {"tool_length_m": 0.12 if tool else 0.0}
 
 
 def _nwb_cell(value):

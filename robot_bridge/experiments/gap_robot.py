@@ -37,14 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cx_bodysize.experiment import (
-    Experiment,
-    Result,
-    RunContext,
-    Summary,
-    register,
-    run_and_write,
-)
+from cx_bodysize.experiment import Experiment, Result, RunContext, Summary, register, run_alias
 from cx_bodysize.geometry import parallax_ratio
 from cx_bodysize.model import MultiOutputModel
 from cx_bodysize.plasticity import Outcome
@@ -458,17 +451,13 @@ def _figures(summary: dict) -> dict:
 EXPERIMENT = register(GapRobotExperiment())
 
 
-def run_gap_robot(
-    config: GapRobotConfig | None = None,
-    seed: int = 0,
-    out_dir: str | Path | None = None,
-    *,
-    engine: str | None = None,
-    progress: bool = False,
-    figures: bool = True,
-) -> Result:
-    """Run the robot's gap crossing (see the module's docstring); returns its Result
-    (``result.model`` the trained :class:`~cx_bodysize.model.MultiOutputModel`)."""
-    return run_and_write(
-        EXPERIMENT, config, seed, out_dir, engine=engine, progress=progress, figures=figures
-    )
+#: ``run_gap_robot(config=None, seed=0, out_dir=None, ...)``: run the gap crossing.
+run_gap_robot = run_alias(
+    EXPERIMENT,
+    "run_gap_robot",
+    "Run the robot's gap crossing (see :mod:`robot_bridge.experiments.gap_robot`).",
+    seed="Seeds the gaps, the scene's noise, the exploration and the test grid.",
+    writes="``strides.csv``, ``model.json``, the figures",
+    returns="""The summary (:class:`GapRobotSummary`); in memory also ``result.model``, the
+    trained :class:`~cx_bodysize.model.MultiOutputModel`.""",
+)

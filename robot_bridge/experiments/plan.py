@@ -31,14 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cx_bodysize.experiment import (
-    Experiment,
-    Result,
-    RunContext,
-    Summary,
-    register,
-    run_and_write,
-)
+from cx_bodysize.experiment import Experiment, Result, RunContext, Summary, register, run_alias
 from cx_bodysize.plasticity import PlasticityParams
 from cx_bodysize.validation import param, renamed
 from robot_bridge.agent import BodySizeAgent
@@ -577,17 +570,14 @@ def _figures(summary: dict) -> dict:
 EXPERIMENT = register(PlanExperiment())
 
 
-def run_plan(
-    config: PlanConfig | None = None,
-    seed: int = 0,
-    out_dir: str | Path | None = None,
-    *,
-    engine: str | None = None,
-    progress: bool = False,
-    figures: bool = True,
-) -> Result:
-    """Run the n-step plan experiment (see the module's docstring); returns its Result
-    (``result.model`` the trained :class:`~cx_bodysize.model.MultiOutputModel`)."""
-    return run_and_write(
-        EXPERIMENT, config, seed, out_dir, engine=engine, progress=progress, figures=figures
-    )
+#: ``run_plan(config=None, seed=0, out_dir=None, ...)``: run the n-step plan.
+run_plan = run_alias(
+    EXPERIMENT,
+    "run_plan",
+    "Run the n-step plan experiment (see :mod:`robot_bridge.experiments.plan`).",
+    seed="Seeds the balls (those of the catch for the seed), the scene's noise and the "
+    "exploration.",
+    writes="``plan.csv``, ``model.json``, the figures",
+    returns="""The summary (:class:`PlanSummary`); in memory also ``result.model``, the
+    trained :class:`~cx_bodysize.model.MultiOutputModel`.""",
+)
