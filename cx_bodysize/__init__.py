@@ -9,7 +9,7 @@ Brian2.
 
 from __future__ import annotations
 
-import importlib
+from cx_bodysize._lazy import lazy_names
 
 __version__ = "0.2.0"
 
@@ -77,14 +77,4 @@ def import_brian2():
     return brian2
 
 
-def __getattr__(name: str):
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'cx_bodysize' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())

@@ -66,6 +66,24 @@ NAMES_MAX = 1000
 _DRIVE_CODE = "I_D_post = clip(w_drive, I_D_post, inf*mV/ms)"
 
 
+def _driven(layer2, group, pre, post, w_drive, name: str, clock, codeobj_class) -> _State:
+    """``group`` driven from ``layer2`` (synapse ``pre`` -> neuron ``post``, each latching
+    its ``w_drive``; Brian2 objects ``pb_to_NAME`` and ``NAME_spikes``), with its monitor."""
+    syn = b2.Synapses(
+        layer2,
+        group,
+        model="w_drive : volt/second",
+        on_pre=_DRIVE_CODE,
+        clock=clock,
+        codeobj_class=codeobj_class,
+        name=f"pb_to_{name}",
+    )
+    syn.connect(i=pre, j=post)
+    syn.w_drive = w_drive
+    mon = b2.SpikeMonitor(group, codeobj_class=codeobj_class, name=f"{name}_spikes")
+    return _State([group, syn, mon], group, mon)
+
+
 def _real_array(name: str, value) -> np.ndarray:
     """``value`` as a float array; ValueError for non-real or non-finite values, or values
     past +-``V_TH_BOUND_MV``; TypeError for a masked array (its mask would be lost)."""
@@ -218,20 +236,9 @@ class DecisionNeuron:
         # the winner's spike sets the drive (a latched current, as the paper's "input
         # current proportional to the index"). The larger drive wins if two layer-2 neurons
         # fire in one step, whatever the order of execution.
-        syn = b2.Synapses(
-            layer2,
-            group,
-            model="w_drive : volt/second",
-            on_pre=_DRIVE_CODE,
-            clock=clock,
-            codeobj_class=codeobj_class,
-            name="pb_to_decision",
-        )
         pre = np.arange(n * batch)
-        syn.connect(i=pre, j=pre // n)
-        syn.w_drive = np.tile(p.drive(np.arange(n), n), batch) * mV / ms
-        mon = b2.SpikeMonitor(group, codeobj_class=codeobj_class, name="decision_spikes")
-        return _State([group, syn, mon], group, mon)
+        drive = np.tile(p.drive(np.arange(n), n), batch) * mV / ms
+        return _driven(layer2, group, pre, pre // n, drive, "decision", clock, codeobj_class)
 
     def inputs(self, batch: int | None = None, v_th=0.0) -> dict:
         """The per-run variables of the decision group, in SI base units.
@@ -458,20 +465,17 @@ class OutputNeurons:
         b_idx, j_idx, i_idx = np.meshgrid(
             np.arange(batch), np.arange(m), np.arange(n), indexing="ij"
         )
-        syn = b2.Synapses(
+        drives = np.stack([p.drive(np.arange(n), n) for p in self.params])  # (m, n)
+        return _driven(
             layer2,
             group,
-            model="w_drive : volt/second",
-            on_pre=_DRIVE_CODE,
-            clock=clock,
-            codeobj_class=codeobj_class,
-            name="pb_to_outputs",
+            (b_idx * n + i_idx).ravel(),
+            (b_idx * m + j_idx).ravel(),
+            np.broadcast_to(drives, (batch, m, n)).ravel() * mV / ms,
+            "outputs",
+            clock,
+            codeobj_class,
         )
-        syn.connect(i=(b_idx * n + i_idx).ravel(), j=(b_idx * m + j_idx).ravel())
-        drives = np.stack([p.drive(np.arange(n), n) for p in self.params])  # (m, n)
-        syn.w_drive = np.broadcast_to(drives, (batch, m, n)).ravel() * mV / ms
-        mon = b2.SpikeMonitor(group, codeobj_class=codeobj_class, name="outputs_spikes")
-        return _State([group, syn, mon], group, mon)
 
     def _v_th(self, v_th, rows: int | None) -> np.ndarray:
         v = _real_array("v_th", v_th)

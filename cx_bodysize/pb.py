@@ -386,34 +386,28 @@ class _Objects:
         )
         self.l2.namespace.update(namespace)
         offsets = (np.arange(batch) * n)[:, None]
+
+        def synapses(source, name, pre, post, w):
+            # One estimate's synapses (pre -> post, 0-based), repeated for each of the batch.
+            syn = b2.Synapses(
+                source,
+                self.l2,
+                model="w : 1",
+                on_pre="I_syn_post += w*weight_unit",
+                clock=clock,
+                codeobj_class=cls,
+                namespace=namespace,
+                name=name,
+            )
+            syn.connect(i=(offsets + pre).ravel(), j=(offsets + post).ravel())
+            syn.w = w
+            return syn
+
         pre, post, w = connectivity(p)
-        self.s12 = b2.Synapses(
-            self.l1,
-            self.l2,
-            model="w : 1",
-            on_pre="I_syn_post += w*weight_unit",
-            clock=clock,
-            codeobj_class=cls,
-            namespace=namespace,
-            name="pb_l1_l2",
-        )
-        self.s12.connect(i=(offsets + pre).ravel(), j=(offsets + post).ravel())
-        self.s12.w = np.tile(w, batch)
+        self.s12 = synapses(self.l1, "pb_l1_l2", pre, post, np.tile(w, batch))
         j = np.arange(n - 1)
-        lat_pre = np.concatenate([j, j + 1])
-        lat_post = np.concatenate([j + 1, j])
-        self.s22 = b2.Synapses(
-            self.l2,
-            self.l2,
-            model="w : 1",
-            on_pre="I_syn_post += w*weight_unit",
-            clock=clock,
-            codeobj_class=cls,
-            namespace=namespace,
-            name="pb_l2_l2",
-        )
-        self.s22.connect(i=(offsets + lat_pre).ravel(), j=(offsets + lat_post).ravel())
-        self.s22.w = p.w_lateral
+        lateral = (np.concatenate([j, j + 1]), np.concatenate([j + 1, j]))
+        self.s22 = synapses(self.l2, "pb_l2_l2", *lateral, p.w_lateral)
         self.m2 = b2.SpikeMonitor(self.l2, codeobj_class=cls, name="pb_spikes2")
         self.net = b2.Network(self.l1, self.l2, self.s12, self.s22, self.m2, name="pb_network")
         # Layer 1's spikes are reported by single estimates (for rasters); batches need

@@ -16,7 +16,7 @@ neither pymunk nor Brian2.
 
 from __future__ import annotations
 
-import importlib
+from cx_bodysize._lazy import lazy_names
 
 _LAZY = {
     "BodySizeAgent": "robot_bridge.agent",
@@ -51,14 +51,4 @@ _LAZY = {
 __all__ = sorted(_LAZY)
 
 
-def __getattr__(name: str):
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'robot_bridge' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())

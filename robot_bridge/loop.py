@@ -31,11 +31,23 @@ __all__ = [
     "PlanLoop",
     "TRIAL_COLUMNS",
     "PLAN_BASE_COLUMNS",
+    "PARALLAX_COLUMNS",
+    "OUTCOME_COLUMNS",
+    "TIME_COLUMNS",
     "catch_row",
     "network_angles",
     "plan_columns",
     "plan_row",
 ]
+
+#: The columns of a decision's parallax in every robot table: the angles alpha and beta
+#: (rad), the camera's baseline E (m) and the PB's k.
+PARALLAX_COLUMNS = ("alpha", "beta", "E_m", "k")
+#: The columns of a decision's outcome in every robot table: whether it explored, whether an
+#: attempt was made and succeeded, and Eq. 3's Outcome value.
+OUTCOME_COLUMNS = ("explore", "attempted", "success", "outcome")
+#: The scene times (s) at the start and at the end of a trial.
+TIME_COLUMNS = ("t_start_s", "t_stop_s")
 
 #: Columns of a trial row (trials.csv): the trial and ball (0-based), the true toe-to-ball
 #: distance (m, for the record only), the angles alpha and beta (rad) and the baseline E
@@ -44,25 +56,8 @@ __all__ = [
 #: V_th after the trial (mV), the toes' and the ball's positions (m), the tool (m), and the
 #: scene times (s) at the start and at the end of the trial.
 TRIAL_COLUMNS = (
-    "trial",
-    "ball",
-    "distance_m",
-    "alpha",
-    "beta",
-    "E_m",
-    "k",
-    "k_eq1",
-    "fired",
-    "explore",
-    "attempted",
-    "success",
-    "outcome",
-    "v_th",
-    "robot_x_m",
-    "ball_x_m",
-    "tool_length_m",
-    "t_start_s",
-    "t_stop_s",
+    *("trial", "ball", "distance_m", *PARALLAX_COLUMNS, "k_eq1", "fired", *OUTCOME_COLUMNS),
+    *("v_th", "robot_x_m", "ball_x_m", "tool_length_m", *TIME_COLUMNS),
 )
 
 
@@ -183,23 +178,8 @@ class CatchLoop:
 #: reach (``plan_steps``) and the distance they covered (``walked_m``, m, measured), and
 #: every neuron's decision and V_th after the trial (``fired_<name>``, ``v_th_<name>``, mV).
 PLAN_BASE_COLUMNS = (
-    "trial",
-    "ball",
-    "distance_m",
-    "alpha",
-    "beta",
-    "E_m",
-    "k",
-    "neuron",
-    "plan_steps",
-    "walked_m",
-    "explore",
-    "attempted",
-    "success",
-    "outcome",
-    "robot_x_m",
-    "t_start_s",
-    "t_stop_s",
+    *("trial", "ball", "distance_m", *PARALLAX_COLUMNS, "neuron", "plan_steps", "walked_m"),
+    *(*OUTCOME_COLUMNS, "robot_x_m", *TIME_COLUMNS),
 )
 
 

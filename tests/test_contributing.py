@@ -76,19 +76,24 @@ def test_the_same_circuit_is_compiled_without_an_edit_of_the_engine(
     )
 
 
+def _counted(runner, runs: list, batch: int):
+    """``runner``, each of its runs appending ``batch`` to ``runs``."""
+    original = runner.run
+
+    def run(*args, **kwargs):
+        runs.append(batch)
+        return original(*args, **kwargs)
+
+    runner.run = run
+    return runner
+
+
 def test_a_new_engine_is_one_registered_factory(pb_net):
     runs = []
 
     def counting(builder, spec):
         runner = RuntimeRunner(builder, spec, engine.codeobj_class("numpy"))
-        original = runner.run
-
-        def run(*args, **kwargs):
-            runs.append(spec["batch"])
-            return original(*args, **kwargs)
-
-        runner.run = run
-        return runner
+        return _counted(runner, runs, spec["batch"])
 
     engine.register_engine("counting_test", counting)
     try:
@@ -122,15 +127,7 @@ def test_a_new_engine_is_an_engine_subclass_with_its_own_chunk_plan(pb_net):
             return [2] * (-(-total // 2))
 
         def runner(self, builder, spec):
-            inner = super().runner(builder, spec)
-            original = inner.run
-
-            def run(*args, **kwargs):
-                runs.append(spec["batch"])
-                return original(*args, **kwargs)
-
-            inner.run = run
-            return inner
+            return _counted(super().runner(builder, spec), runs, spec["batch"])
 
     engine_obj = Pairs("numpy")
     engine_obj.name = "pairs_test"

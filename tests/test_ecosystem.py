@@ -277,19 +277,25 @@ def test_the_cx_agent_makes_the_trials_of_run_catch(small_config):
     assert sum(r == 1.0 for r in rewards) == result.summary["balls_caught"] >= 1
 
 
-def test_the_env_follows_gymnasiums_conventions(small_config):
-    from robot_bridge.envs import CatchEnv
-
-    env = CatchEnv(small_config)
+def _refuses_bad_input(env_class, good_config, *, action, seed, config):
+    """A step before reset, the bad ``action`` and ``seed``, and a ``config`` that is a
+    dict, not the env's config class, are each refused with an error that says so."""
+    env = env_class(good_config)
     with pytest.raises(RuntimeError, match="reset"):
         env.step(0)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action must be"):
-        env.step(7)
+        env.step(action)
     with pytest.raises(ValueError, match="seed"):
-        env.reset(seed=-1)
-    with pytest.raises(TypeError, match="CatchConfig"):
-        CatchEnv(config={"balls": 2})
+        env.reset(seed=seed)
+    with pytest.raises(TypeError, match=type(good_config).__name__):
+        env_class(config=config)
+
+
+def test_the_env_follows_gymnasiums_conventions(small_config):
+    from robot_bridge.envs import CatchEnv
+
+    _refuses_bad_input(CatchEnv, small_config, action=7, seed=-1, config={"balls": 2})
     with pytest.raises(ValueError, match="render_mode"):
         CatchEnv(small_config, render_mode="human")
 
@@ -331,16 +337,7 @@ def test_the_gap_agent_makes_the_decisions_of_run_gap_robot(gap_config):
 def test_the_gap_env_refuses_bad_input(gap_config):
     from robot_bridge.envs import GapEnv
 
-    env = GapEnv(gap_config)
-    with pytest.raises(RuntimeError, match="reset"):
-        env.step(0)
-    env.reset(seed=0)
-    with pytest.raises(ValueError, match="action must be"):
-        env.step(3)
-    with pytest.raises(ValueError, match="seed"):
-        env.reset(seed=1.5)
-    with pytest.raises(TypeError, match="GapRobotConfig"):
-        GapEnv(config={"gaps": 2})
+    _refuses_bad_input(GapEnv, gap_config, action=3, seed=1.5, config={"gaps": 2})
 
 
 # -- the page ------------------------------------------------------------------------------

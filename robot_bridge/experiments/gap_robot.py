@@ -43,6 +43,7 @@ from cx_bodysize.model import MultiOutputModel
 from cx_bodysize.plasticity import Outcome
 from robot_bridge.agent import BodySizeAgent
 from robot_bridge.experiments.common import Recorder, RecordsBody, output_model, robot_nwb
+from robot_bridge.loop import OUTCOME_COLUMNS, PARALLAX_COLUMNS, TIME_COLUMNS
 from robot_bridge.stride import GapScene, MarkParams, true_stride_m
 from robot_bridge.tasks.base import network_angles, run_episode
 from robot_bridge.tasks.gap import GapEnv, GapRobotConfig, gap_streams
@@ -61,23 +62,8 @@ PASSABLE = "passable"
 
 #: Columns of ``strides.csv``: one row per decision.
 STRIDE_COLUMNS = (
-    "phase",
-    "trial",
-    "gap_m",
-    "edge_margin_m",
-    "mark_distance_m",
-    "alpha",
-    "beta",
-    "E_m",
-    "k",
-    "fired",
-    "explore",
-    "attempted",
-    "success",
-    "outcome",
-    "v_th",
-    "t_start_s",
-    "t_stop_s",
+    *("phase", "trial", "gap_m", "edge_margin_m", "mark_distance_m", *PARALLAX_COLUMNS),
+    *("fired", *OUTCOME_COLUMNS, "v_th", *TIME_COLUMNS),
 )
 
 
