@@ -649,7 +649,8 @@ def _cmd_cache(args) -> int:
         info = compiled.cache_info()
         print(
             f"{info['folder']}: {len(info['builds'])} builds, {info['total_mb']:.1f} MB, "
-            f"{info['stale_build_folders']} stale build folders"
+            f"{info['stale_build_folders']} stale build folders; {info['objects']} objects "
+            f"shared between builds, {info['objects_mb']:.1f} MB"
         )
         for b in info["builds"]:
             age_days = (time.time() - b["last_used"]) / 86400

@@ -175,6 +175,9 @@ def test_a_background_build_outlives_the_process_that_started_it(tmp_path, monke
 
     monkeypatch.setenv("CX_BODYSIZE_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setenv("CX_BODYSIZE_PREFETCH", "1")
+    # Every object compiled: with the single estimate's objects shared, the chunks' build
+    # can be done before the process exits, and the test would not see it under way.
+    monkeypatch.setenv("CX_BODYSIZE_OBJECT_CACHE", "0")
     root = compiled.cache_dir()
     proc = subprocess.run(
         [sys.executable, "-c", _ENDS_EARLY], capture_output=True, text=True, timeout=600

@@ -64,7 +64,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cx_bodysize.engine import codegen, inprocess
+from cx_bodysize.engine import codegen, inprocess, objcache
 from cx_bodysize.engine.buildtime import (
     drop_precompiled_header,
     one_shot_makefile,
@@ -497,12 +497,19 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
             f.write(inprocess.link_rule())
     pch = precompiled_header(Path(directory))
     one_shot = one_shot_makefile(Path(directory))
+    # The objects an earlier build compiled from the same text (cx_bodysize.engine.objcache).
+    missing = None
+    if objcache.enabled():
+        # The build's environment but its sources: Python, Brian2, NumPy, the compiler.
+        toolchain = {k: v for k, v in request["env"].items() if k != "source"}
+        missing = objcache.prefill(Path(directory), json.dumps(toolchain, sort_keys=True))
     b2.device.compile_source(directory, "gcc", debug=False, clean=False)
     if library:
         proc = subprocess.run(
             ["make", inprocess.LIBRARY], cwd=directory, capture_output=True, text=True
         )
         library = proc.returncode == 0 and (Path(directory) / inprocess.LIBRARY).is_file()
+    objcache.store(Path(directory), missing)
     drop_precompiled_header(Path(directory))
     outputs = {
         key: {
@@ -532,6 +539,7 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
         "serves": serves,
         "precompiled_header": pch,
         "one_shot_makefile": one_shot,
+        "objects_compiled": None if missing is None else len(missing),
         "built_at": time.time(),
     }
     _write_manifest(Path(directory), manifest)  # with the files' sizes and sha256

@@ -106,8 +106,9 @@ def cache_info() -> dict:
     dict
         ``folder``, ``builds`` (list of dicts with ``key``, ``builder``, ``parts`` (the
         factories the spec names, such as a readout), ``batch``, ``size_mb``,
-        ``last_used`` (Unix time, s), ``valid``), ``total_mb`` and
-        ``stale_build_folders``.
+        ``last_used`` (Unix time, s), ``valid``), ``total_mb``,
+        ``stale_build_folders``, and the objects shared between builds
+        (:mod:`cx_bodysize.engine.objcache`): ``objects`` and ``objects_mb``.
     """
     root = cache_dir()
     builds = []
@@ -124,19 +125,24 @@ def cache_info() -> dict:
         except (ValueError, KeyError):
             entry.update(builder=None, parts=[], batch=None, valid=False)
         builds.append(entry)
+    objects = list((root.parent / "objects").glob("*.o"))
     return {
         "folder": str(root),
         "builds": builds,
         "total_mb": sum(b["size_mb"] for b in builds),
         "stale_build_folders": len(_stale_build_folders(root)),
+        "objects": len(objects),
+        "objects_mb": sum(p.stat().st_size for p in objects if p.is_file()) / 1e6,
     }
 
 
 def clear_cache() -> int:
-    """Delete every build in :func:`cache_dir` (they are rebuilt on use); returns how many.
+    """Delete every build in :func:`cache_dir` (they are rebuilt on use), and the objects
+    they share (:mod:`cx_bodysize.engine.objcache`); returns how many builds.
 
-    Each is deleted under its key's lock. Folders of builds in progress are left to their
-    builders; those of killed builders (no one holds their lock) are deleted too.
+    Each build is deleted under its key's lock. Folders of builds in progress are left to
+    their builders; those of killed builders (no one holds their lock) are deleted too. A
+    build being made that misses an object compiles it.
     """
     root = cache_dir()
     builds = _builds(root)
@@ -148,6 +154,7 @@ def clear_cache() -> int:
             if got:
                 shutil.rmtree(stale, ignore_errors=True)
     _remove_crash_records(root, every=True)
+    shutil.rmtree(root.parent / "objects", ignore_errors=True)
     return len(builds)
 
 
