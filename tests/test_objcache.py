@@ -120,3 +120,15 @@ def test_a_folder_without_sources_is_left_alone(tmp_path, cache):
     (tmp_path / "makefile").write_text("all:\n\ttrue\n")
     assert objcache.prefill(tmp_path, "g++") is None
     assert (tmp_path / "makefile").read_text() == "all:\n\ttrue\n"
+
+
+def test_a_cache_that_cannot_be_used_costs_only_the_compiles(tmp_path, cache):
+    """The object folder is a file here: nothing is found, nothing filed, no error, and the
+    build is made as without the cache."""
+    cache.parent.mkdir(parents=True)
+    cache.write_text("not a folder")
+    folder = _build(tmp_path / "one")
+    missing = objcache.prefill(folder, "g++ test")
+    assert len(missing) == 3
+    assert _make(folder)[-1] == "3"
+    assert objcache.store(folder, missing) == 0

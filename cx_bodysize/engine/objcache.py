@@ -118,35 +118,45 @@ def _sha(path: Path) -> str:
 def prefill(directory: Path, toolchain: str) -> dict[str, str] | None:
     """Put the cached objects of the build in ``directory`` in place and make make use
     them; returns the key of each object still to compile (its path in the build -> key).
-    A build that cannot be read this way (no ``SRCS``) is left as it is (None)."""
+
+    A build that cannot be read this way (no ``SRCS``), or a file that cannot be read or
+    written on the way, leaves make to compile what it finds older than its sources
+    (None): an object put in place is one compiled from the same text, whatever make
+    then does with it."""
     directory = Path(directory)
     makefile = directory / "makefile"
-    text = makefile.read_text()
-    sources = [s for s in _sources(text) if s.endswith(".cpp")]
-    if not sources:
-        return None
-    sources += ["cx_lib.cpp"] if (directory / "cx_lib.cpp").is_file() else []
-    flags = _flags(text)
-    folder = cache_folder()
     try:
-        held = {name.split("-")[0]: name for name in os.listdir(folder) if name.endswith(".o")}
+        text = makefile.read_text()
+        sources = [s for s in _sources(text) if s.endswith(".cpp")]
+        if not sources:
+            return None
+        sources += ["cx_lib.cpp"] if (directory / "cx_lib.cpp").is_file() else []
+        flags = _flags(text)
+        folder = cache_folder()
+        try:
+            names = os.listdir(folder)
+        except OSError:
+            names = []
+        held = {name.split("-")[0]: name for name in names if name.endswith(".o")}
+        found, missing = [], {}
+        for src in sources:
+            obj = src[: -len(".cpp")] + ".o"
+            key = _key(directory / src, directory, flags, toolchain)
+            name = held.get(key)
+            if name is not None and _take(folder / name, directory / obj):
+                found.append(obj)
+            else:
+                missing[obj] = key
+        # The precompiled header only if something is compiled, never a reason to compile.
+        new = _PCH_LINE.sub("$(OBJS) make.deps: | \\1" if missing else "", text)
+        if new != text:
+            tmp = makefile.with_name("makefile.part")
+            tmp.write_text(new)
+            os.replace(tmp, makefile)
+        for obj in found:
+            os.utime(directory / obj)  # newer than the makefile, just rewritten
     except OSError:
-        held = {}
-    found, missing = [], {}
-    for src in sources:
-        obj = src[: -len(".cpp")] + ".o"
-        key = _key(directory / src, directory, flags, toolchain)
-        name = held.get(key)
-        if name is not None and _take(folder / name, directory / obj):
-            found.append(obj)
-        else:
-            missing[obj] = key
-    # The precompiled header only if something is compiled, and never a reason to compile.
-    new = _PCH_LINE.sub("$(OBJS) make.deps: | \\1" if missing else "", text)
-    if new != text:
-        makefile.write_text(new)
-    for obj in found:
-        os.utime(directory / obj)  # newer than the makefile, just rewritten
+        return None
     return missing
 
 
