@@ -36,11 +36,11 @@ $(OBJS) make.deps: cx_pch.h.gch
 """
 
 
-def _build(folder: Path, a_value: int = 1) -> Path:
+def _build(folder: Path, a_value: int = 1, declarations: str = "") -> Path:
     (folder / "code_objects").mkdir(parents=True)
     (folder / "makefile").write_text(MAKEFILE)
     (folder / "cx_pch.h").write_text('#include "objects.h"\n#include <cstdio>\n')
-    (folder / "objects.h").write_text("int a();\nint b();\n")
+    (folder / "objects.h").write_text("int a();\nint b();\n" + declarations)
     (folder / "code_objects" / "a.h").write_text(f"#define A_VALUE {a_value}\n")
     (folder / "code_objects" / "a.cpp").write_text(
         '#include "code_objects/a.h"\n#include "objects.h"\nint a() { return A_VALUE; }\n'
@@ -94,6 +94,30 @@ def test_a_second_build_compiles_only_what_differs(tmp_path, cache):
     assert len(objcache.prefill(_build(tmp_path / "four"), "g++ other")) == 3
 
 
+def test_declarations_a_unit_does_not_name_are_not_in_its_key(tmp_path, cache):
+    """objects.h declares every array of a network: a declaration (or a comment) that a
+    unit does not name leaves its key as it was, the type of one it names does not."""
+    variable = "extern int used_by_b;\n"
+    first = _build(tmp_path / "one", declarations=variable)
+    (first / "code_objects" / "b.cpp").write_text(
+        '#include "objects.h"\nint used_by_b = 4;\nint b() { return 2 + used_by_b; }\n'
+    )
+    missing = objcache.prefill(first, "g++ test")
+    assert _make(first)[-1] == "7"
+    objcache.store(first, missing)
+
+    other = _build(tmp_path / "two", declarations=variable + "extern double *_array_other;\n// x\n")
+    (other / "code_objects" / "b.cpp").write_text((first / "code_objects" / "b.cpp").read_text())
+    assert objcache.prefill(other, "g++ test") == {}
+    assert _make(other)[-1] == "7"
+
+    wider = _build(tmp_path / "three", declarations="extern long used_by_b;\n")
+    (wider / "code_objects" / "b.cpp").write_text(
+        '#include "objects.h"\nlong used_by_b = 4;\nint b() { return 2 + used_by_b; }\n'
+    )
+    assert list(objcache.prefill(wider, "g++ test")) == ["code_objects/b.o"]
+
+
 def test_a_damaged_cached_object_is_compiled_again(tmp_path, cache):
     first = _build(tmp_path / "one")
     missing = objcache.prefill(first, "g++ test")
@@ -132,3 +156,21 @@ def test_a_cache_that_cannot_be_used_costs_only_the_compiles(tmp_path, cache):
     assert len(missing) == 3
     assert _make(folder)[-1] == "3"
     assert objcache.store(folder, missing) == 0
+
+
+def test_the_survey_counts_keys_and_objects(tmp_path, cache):
+    """benchmarks/objcache_keys.py on two builds of the same sources and one of another:
+    each object is counted, and no key stands for two objects."""
+    from conftest import load_script
+
+    survey = load_script("benchmarks/objcache_keys.py").survey
+    builds = tmp_path / "builds"
+    for name, value in (("one", 1), ("two", 1), ("three", 5)):
+        folder = _build(builds / name, a_value=value)
+        (folder / "manifest.json").write_text('{"env": {"compiler": "g++"}}')
+        _make(folder)
+    figures = survey(builds)
+    assert figures["objects"] == 9
+    assert figures["keys"] == 4  # a.o of a_value 1 and 5, b.o, main.o
+    assert figures["distinct_objects"] == 4
+    assert figures["keys_with_two_objects"] == 0
