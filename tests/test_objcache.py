@@ -111,6 +111,18 @@ def test_declarations_a_unit_does_not_name_are_not_in_its_key(tmp_path, cache):
     assert objcache.prefill(other, "g++ test") == {}
     assert _make(other)[-1] == "7"
 
+    # A unit that pastes tokens (##) may name what its text does not spell: objects.h whole.
+    pasting = '#include "objects.h"\n#define V(x) used_##x\nint used_by_b = 4;\n'
+    pasting += "int b() { return 2 + V(by_b); }\n"
+    one = _build(tmp_path / "pasting_one", declarations=variable)
+    (one / "code_objects" / "b.cpp").write_text(pasting)
+    missing = objcache.prefill(one, "g++ test")
+    assert _make(one)[-1] == "7"
+    objcache.store(one, missing)
+    two = _build(tmp_path / "pasting_two", declarations=variable + "extern double *_array_other;\n")
+    (two / "code_objects" / "b.cpp").write_text(pasting)
+    assert list(objcache.prefill(two, "g++ test")) == ["code_objects/b.o"]
+
     wider = _build(tmp_path / "three", declarations="extern long used_by_b;\n")
     (wider / "code_objects" / "b.cpp").write_text(
         '#include "objects.h"\nlong used_by_b = 4;\nint b() { return 2 + used_by_b; }\n'
@@ -174,3 +186,22 @@ def test_the_survey_counts_keys_and_objects(tmp_path, cache):
     assert figures["keys"] == 4  # a.o of a_value 1 and 5, b.o, main.o
     assert figures["distinct_objects"] == 4
     assert figures["keys_with_two_objects"] == 0
+
+
+def test_a_build_for_another_cpu_has_another_key(monkeypatch):
+    """Brian2 compiles with -march=native: the build key holds the CPU's features, so a home
+    folder shared by machines of other CPUs never gives one machine another's build."""
+    from cx_bodysize.engine import build
+
+    spec = {"batch": 1}
+    try:
+        build._machine.cache_clear()
+        here = build._key("cx_bodysize.pb:build_network", spec)[0]
+        assert build._machine()["cpu"] == objcache.cpu_features()
+        assert objcache.cpu_features() or not Path("/proc/cpuinfo").exists()
+        monkeypatch.setattr(objcache, "cpu_features", lambda: "another cpu")
+        build._machine.cache_clear()
+        assert build._key("cx_bodysize.pb:build_network", spec)[0] != here
+    finally:
+        monkeypatch.undo()
+        build._machine.cache_clear()

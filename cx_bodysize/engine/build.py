@@ -9,7 +9,8 @@ Build
     process; the caller's session keeps its own), into a folder of the cache,
     :func:`~cx_bodysize.engine.cache.cache_dir`. A build takes about 10 s and happens once
     per machine for each network shape: the key (``_key``) is a digest of the builder's
-    name and spec, the versions of Python, Brian2 and NumPy, the compiler, and the source
+    name and spec, the versions of Python, Brian2 and NumPy, the CPU's features (the
+    builds are compiled with ``-march=native``), the compiler, and the source
     of the builder's module and of every package module it imports
     (:func:`~cx_bodysize.engine.network.source_digest`), of this module, of the runner's
     (:mod:`cx_bodysize.engine.compiled`) and of :mod:`cx_bodysize.engine.codegen`.
@@ -121,6 +122,9 @@ def _machine() -> dict:
         "brian2": brian2.__version__,
         "numpy": np.__version__,
         "machine": platform.machine(),
+        # The CPU's features: Brian2 compiles with -march=native, so a build made on one
+        # CPU need not run on another (a home folder shared by a cluster's machines).
+        "cpu": objcache.cpu_features(),
         "compiler": compiler,
         "float": FLOAT,
     }

@@ -8,18 +8,19 @@ what it compiled after (:func:`store`), in ``objects`` beside the builds' folder
 (``~/.cache/cx_bodysize/objects``).
 
 An object's key is the sha256 of everything its compile reads but the system headers:
-the toolchain (the build key's versions of Python, Brian2 and NumPy and the compiler's
-``--version`` line), the CPU's features (the flags have ``-march=native``), the makefile's
-flags, the source, and every header it includes by ``#include "..."`` or ``-include``,
-followed through the headers they include, with their names. A system header changes with
-the toolchain or the machine's libraries. ``objects.h``, which every code object includes,
-declares every array of its network, so it differs between networks of other shapes (another
-batch, other output neurons) where most objects do not: it goes into a unit's key without
-its comments and without the declarations of variables the unit never names
-(``_declarations_named``), which put nothing in an object. A cached object is written
-through a temporary file and a rename and named by its own sha256 too, which a lookup
-checks: a damaged one is deleted and compiled anew. The folder is kept under
-:data:`MAX_BYTES` (the objects used longest ago go first).
+the toolchain (the build key's versions of Python, Brian2 and NumPy, the CPU's features,
+:func:`cpu_features`, since the flags have ``-march=native``, and the compiler's
+``--version`` line), the makefile's flags, the source, and every header it includes by
+``#include "..."`` or ``-include``, followed through the headers they include, with their
+names. A system header changes with the toolchain or the machine's libraries.
+``objects.h``, which every code object includes, declares every array of its network, so
+it differs between networks of other shapes (another batch, other output neurons) where
+most objects do not: it goes into a unit's key without its comments and without the
+declarations of variables the unit never names (``_declarations_named``), which put
+nothing in an object. A cached object is written through a temporary file and a rename
+and named by its own sha256 too, which a lookup checks: a damaged one is deleted and
+compiled anew. The folder is kept under :data:`MAX_BYTES` (the objects used longest ago
+go first).
 
 Make sees a prefilled object newer than its source and the makefile, so it compiles only
 the others; the precompiled header (:mod:`cx_bodysize.engine.buildtime`) becomes an
@@ -41,7 +42,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-__all__ = ["MAX_BYTES", "cache_folder", "enabled", "prefill", "store"]
+__all__ = ["MAX_BYTES", "cache_folder", "cpu_features", "enabled", "prefill", "store"]
 
 #: The most the object folder may hold (bytes); the least recently used go first beyond it.
 MAX_BYTES = 512 * 2**20
@@ -96,31 +97,37 @@ def _includes(path: Path) -> list[str]:
     return _INCLUDE.findall(path.read_text(errors="replace"))
 
 
-def _cpu() -> str:
-    """The CPU's feature flags (``-march=native`` compiles for them), from /proc/cpuinfo."""
+def cpu_features() -> str:
+    """A digest of the CPU's feature flags (``-march=native`` compiles for them), from
+    /proc/cpuinfo (``flags`` on x86, ``Features`` on ARM); empty where there is none."""
     try:
         with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
-            return next((line for line in f if line.startswith("flags")), "")
+            line = next((ln for ln in f if ln.startswith(("flags", "Features"))), "")
     except OSError:
         return ""
+    flags = sorted(set(line.partition(":")[2].split()))
+    return hashlib.sha256(" ".join(flags).encode()).hexdigest()[:16] if flags else ""
 
 
 def _key(source: Path, root: Path, flags: str, toolchain: str) -> str:
-    forced = re.findall(r"-include (\S+)", flags)
-    headers = _headers(source, root, forced)
+    headers = _headers(source, root, re.findall(r"-include (\S+)", flags))
     objects_h = (root / "objects.h").resolve()
-    names = set(_IDENTIFIER.findall(source.read_text(errors="replace")))
-    for header in headers:
-        if header != objects_h:
-            names |= set(_IDENTIFIER.findall(header.read_text(errors="replace")))
+    own = source.read_bytes()
+    texts = {path: path.read_bytes() for path in headers}
+    # Token pasting (##) could name a variable the text never spells: then objects.h whole.
+    pasted = b"##" in own or any(b"##" in text for text in texts.values())
+    names = set(_IDENTIFIER.findall(own.decode(errors="replace")))
+    for path, text in texts.items():
+        if path != objects_h:
+            names |= set(_IDENTIFIER.findall(text.decode(errors="replace")))
     h = hashlib.sha256()
-    for part in (toolchain, _cpu(), flags, source.relative_to(root).as_posix()):
+    for part in (toolchain, flags, source.relative_to(root).as_posix()):
         h.update(part.encode() + b"\0")
-    h.update(source.read_bytes() + b"\0")
-    for header in headers:
-        h.update(header.relative_to(root.resolve()).as_posix().encode() + b"\0")
-        text = header.read_bytes()
-        if header == objects_h and b"##" not in b"".join(p.read_bytes() for p in headers):
+    h.update(own + b"\0")
+    for path in headers:
+        h.update(path.relative_to(root.resolve()).as_posix().encode() + b"\0")
+        text = texts[path]
+        if path == objects_h and not pasted:
             text = _declarations_named(text.decode(errors="replace"), names).encode()
         h.update(text + b"\0")
     return h.hexdigest()
