@@ -31,13 +31,12 @@ def survey(folder: Path) -> dict:
     n = 0
     for build in sorted(p for p in folder.iterdir() if (p / "manifest.json").is_file()):
         env = json.loads((build / "manifest.json").read_text()).get("env", {})
-        toolchain = json.dumps({k: v for k, v in env.items() if k != "source"}, sort_keys=True)
+        toolchain = objcache.toolchain(env)
         text = (build / "makefile").read_text()
         flags = objcache._flags(text)
-        sources = [s for s in objcache._sources(text) if s.endswith(".cpp")] + ["cx_lib.cpp"]
-        for src in sources:
+        for src in objcache._units(build, text):
             obj = build / (src[: -len(".cpp")] + ".o")
-            if not (build / src).is_file() or not obj.is_file():
+            if not obj.is_file():
                 continue
             n += 1
             key = objcache._key(build / src, build, flags, toolchain)
@@ -56,7 +55,7 @@ def survey(folder: Path) -> dict:
 def _whole_key(source: Path, root: Path, flags: str, toolchain: str) -> str:
     h = hashlib.sha256((toolchain + flags).encode())
     h.update(source.read_bytes())
-    for header in objcache._headers(source, root, ["cx_pch.h"]):
+    for header in objcache._headers(source, root, objcache._forced(flags)):
         h.update(header.read_bytes())
     return h.hexdigest()
 

@@ -504,9 +504,7 @@ def _build(request_path: str, directory: str) -> None:  # pragma: no cover - run
     # The objects an earlier build compiled from the same text (cx_bodysize.engine.objcache).
     missing = None
     if objcache.enabled():
-        # The build's environment but its sources: Python, Brian2, NumPy, the compiler.
-        toolchain = {k: v for k, v in request["env"].items() if k != "source"}
-        missing = objcache.prefill(Path(directory), json.dumps(toolchain, sort_keys=True))
+        missing = objcache.prefill(Path(directory), objcache.toolchain(request["env"]))
     b2.device.compile_source(directory, "gcc", debug=False, clean=False)
     if library:
         proc = subprocess.run(

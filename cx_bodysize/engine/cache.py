@@ -33,6 +33,7 @@ __all__ = [
     "MAX_CACHE_MB",
     "cache_dir",
     "cache_info",
+    "objects_dir",
     "clear_cache",
     "prune_cache",
     "is_plain",
@@ -56,6 +57,12 @@ def cache_dir() -> Path:
         xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
         root = os.path.join(xdg, "cx_bodysize")
     return Path(root) / "standalone"
+
+
+def objects_dir() -> Path:
+    """Where the objects builds share are kept (:mod:`cx_bodysize.engine.objcache`):
+    ``objects`` beside :func:`cache_dir`."""
+    return cache_dir().parent / "objects"
 
 
 @contextlib.contextmanager
@@ -125,7 +132,7 @@ def cache_info() -> dict:
         except (ValueError, KeyError):
             entry.update(builder=None, parts=[], batch=None, valid=False)
         builds.append(entry)
-    objects = list((root.parent / "objects").glob("*.o"))
+    objects = list(objects_dir().glob("*.o"))
     return {
         "folder": str(root),
         "builds": builds,
@@ -154,7 +161,7 @@ def clear_cache() -> int:
             if got:
                 shutil.rmtree(stale, ignore_errors=True)
     _remove_crash_records(root, every=True)
-    shutil.rmtree(root.parent / "objects", ignore_errors=True)
+    shutil.rmtree(objects_dir(), ignore_errors=True)
     return len(builds)
 
 

@@ -36,18 +36,30 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import os
 import re
 import shutil
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 
-__all__ = ["MAX_BYTES", "cache_folder", "cpu_features", "enabled", "prefill", "store"]
+from cx_bodysize.engine.buildtime import PCH
+
+__all__ = [
+    "MAX_BYTES",
+    "cache_folder",
+    "cpu_features",
+    "enabled",
+    "prefill",
+    "store",
+    "toolchain",
+]
 
 #: The most the object folder may hold (bytes); the least recently used go first beyond it.
 MAX_BYTES = 512 * 2**20
 #: The precompiled header's prerequisite line (buildtime.precompiled_header writes it).
-_PCH_LINE = re.compile(r"^\$\(OBJS\) make\.deps: (cx_pch\.h\.gch)$", re.M)
+_PCH_LINE = re.compile(rf"^\$\(OBJS\) make\.deps: ({re.escape(PCH)}\.gch)$", re.M)
 _INCLUDE = re.compile(r'^\s*#\s*include\s*"([^"]+)"', re.M)
 #: A one-line declaration of a variable (no function, no initialiser) and its name.
 _EXTERN = re.compile(r"^extern [^;{}()=]*?\b(\w+)\s*;\s*$")
@@ -60,15 +72,34 @@ def enabled() -> bool:
 
 
 def cache_folder() -> Path:
-    """The object folder: ``objects`` beside the builds' ``standalone`` folder."""
-    from cx_bodysize.engine.cache import cache_dir
+    """The object folder (:func:`cx_bodysize.engine.cache.objects_dir`)."""
+    from cx_bodysize.engine.cache import objects_dir
 
-    return cache_dir().parent / "objects"
+    return objects_dir()
+
+
+def toolchain(env: Mapping) -> str:
+    """The toolchain part of an object's key: a build key's environment (``env``, its
+    versions of Python, Brian2 and NumPy, the CPU's features, the compiler) but its
+    sources."""
+    return json.dumps({k: v for k, v in env.items() if k != "source"}, sort_keys=True)
 
 
 def _sources(makefile: str) -> list[str]:
     m = re.search(r"^SRCS = (.*)$", makefile, flags=re.M)
     return m.group(1).split() if m else []
+
+
+def _units(directory: Path, makefile: str) -> list[str]:
+    """The C++ translation units of the build in ``directory``: the makefile's sources,
+    and the in-process library's ``cx_lib.cpp`` if it has one."""
+    units = [s for s in _sources(makefile) if s.endswith(".cpp")]
+    return units + ["cx_lib.cpp"] if units and (directory / "cx_lib.cpp").is_file() else units
+
+
+def _forced(flags: str) -> list[str]:
+    """The headers the flags include in every unit (``-include NAME``)."""
+    return re.findall(r"-include (\S+)", flags)
 
 
 def _flags(makefile: str) -> str:
@@ -110,7 +141,7 @@ def cpu_features() -> str:
 
 
 def _key(source: Path, root: Path, flags: str, toolchain: str) -> str:
-    headers = _headers(source, root, re.findall(r"-include (\S+)", flags))
+    headers = _headers(source, root, _forced(flags))
     objects_h = (root / "objects.h").resolve()
     own = source.read_bytes()
     texts = {path: path.read_bytes() for path in headers}
@@ -141,8 +172,8 @@ def _declarations_named(objects_h: str, names: set[str]) -> str:
     other shapes; a declaration of a variable that a unit never names, and a comment, put
     nothing in its object (no code, no symbol: an ``extern`` declaration needs no complete
     type). Every other line is kept as it is, the types of the variables the unit names
-    among them. On this machine's build cache (11,412 objects) no two objects of one key
-    differed (``benchmarks/objcache_keys.py``)."""
+    among them. ``benchmarks/objcache_keys.py`` checks a build cache for a key that
+    stands for two objects."""
     kept = []
     for line in objects_h.splitlines():
         if line.lstrip().startswith("//"):
@@ -170,10 +201,9 @@ def prefill(directory: Path, toolchain: str) -> dict[str, str] | None:
     makefile = directory / "makefile"
     try:
         text = makefile.read_text()
-        sources = [s for s in _sources(text) if s.endswith(".cpp")]
+        sources = _units(directory, text)
         if not sources:
             return None
-        sources += ["cx_lib.cpp"] if (directory / "cx_lib.cpp").is_file() else []
         flags = _flags(text)
         folder = cache_folder()
         try:
